@@ -27,7 +27,8 @@ import numpy as np
 from . import loop, metrics, params
 from .errors import NonFiniteError
 
-SUMMARY_KEYS = ('y_tail_max', 's1_tail_max', 's2_tail_max', 'v_tail_tv', 'v_max_abs',
+SUMMARY_KEYS = ('y_tail_max', 's1_tail_max', 's2_tail_max', 's1_true_tail_max',
+                's2_true_tail_max', 'v_tail_tv', 'v_max_abs',
                 'obs_err_tail_max', 'reach_time_s1', 'reach_time_s2')
 
 
@@ -92,7 +93,8 @@ def run_mode(mode: str, common, plant, obs, ctrl, duration: Optional[float]):
     sig = cl.run(duration)
     elapsed = time.perf_counter() - t0
     m = metrics.compute_metrics(sig, mode, duration=(
-        duration if duration is not None else plant.duration))
+        duration if duration is not None else plant.duration),
+        gains=metrics.surface_gains(ctrl))
     return sig, m, elapsed
 
 
@@ -112,7 +114,7 @@ def summary_line(m: dict, out: pathlib.Path, elapsed: float) -> str:
 def table(results: Dict[str, dict]) -> str:
     keys = ('y_tail_max', 'y_iae', 's1_tail_max', 's2_tail_max', 'reach_time_s1',
             'reach_time_s2', 'v_tail_tv', 'u_tail_tv', 'v_max_abs', 'obs_err_tail_max',
-            'ghat_err_tail_rms')
+            'ghat_err_tail_rms', 's1_true_tail_max', 's2_true_tail_max')
     modes = list(results)
     w = max(len(k) for k in keys)
     lines = [f'{"metric":<{w}}  ' + '  '.join(f'{m:>10}' for m in modes)]

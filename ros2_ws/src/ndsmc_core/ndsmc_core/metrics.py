@@ -11,14 +11,15 @@ from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
 
-__all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time']
+__all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'true_surfaces',
+           'surface_gains']
 
 KEYS = (
     'mode', 'duration_s', 'samples', 'y_tail_max', 'y_iae', 's1_tail_max', 's2_tail_max',
     'reach_time_s1', 'reach_time_s2', 'v_tail_tv', 'u_tail_tv', 'v_max_abs',
     'obs_err_tail_max', 'ghat_err_tail_rms', 'loop_latency_ms_p50', 'loop_latency_ms_p99',
     'loop_latency_ms_max', 'period_jitter_ms_p99', 'deadline_misses', 'messages_expected',
-    'messages_recorded',
+    'messages_recorded', 's1_true_tail_max', 's2_true_tail_max',
 )
 
 #: |s| band of reach_time_s1/s2.
@@ -45,6 +46,38 @@ def reach_time(t: np.ndarray, s: np.ndarray, band: float = REACH_BAND) -> Option
     return float(t[last + 1]) if last + 1 < t.size else None
 
 
+def surface_gains(controller_params) -> Dict[str, tuple]:
+    """``{'k': ..., 'lam': ...}`` of a ControllerParams' mode (smc.k / dsmc.k, ...)."""
+    smc = controller_params.mode == 'smc'
+    return {'k': tuple(controller_params.smc_k if smc else controller_params.dsmc_k),
+            'lam': tuple(controller_params.smc_lam if smc else controller_params.dsmc_lam)}
+
+
+def true_surfaces(mode: str, k, lam, x1, x2, g1, g2, g1d, v, xd2, xd2_dot):
+    """The controller's surfaces evaluated on the plant's true state and derivatives.
+
+    With the recorded ground truth g (plant_sim's /plant/uncertainty), x1' = x2 + g1,
+    x2' = v + g2 (v held over the step) and x1'' = x2' + g1'::
+
+        smc:          s1 = k1 x1 + k2 x1',  s2 = lam1 (x2 - x_d2)              (Eq. 31, 35)
+        dsmc, ltro:   s1 = k1 x1 + k2 x1' + k3 x1''                            (Eq. 45, 70)
+                      s2 = lam1 (x2 - x_d2) + lam2 (x2' - x_d2')               (Eq. 51, 73)
+
+    ``k`` and ``lam`` are gain vectors, or (N, n) arrays for a batch of N runs.
+    """
+    k = np.asarray(k, dtype=float)
+    lam = np.asarray(lam, dtype=float)
+    kk = [k[..., i] for i in range(k.shape[-1])]
+    ll = [lam[..., i] for i in range(lam.shape[-1])]
+    x1d = x2 + g1
+    x2d = v + g2
+    if mode == 'smc':
+        return kk[0] * x1 + kk[1] * x1d, ll[0] * (x2 - xd2)
+    x1dd = x2d + g1d
+    return (kk[0] * x1 + kk[1] * x1d + kk[2] * x1dd,
+            ll[0] * (x2 - xd2) + ll[1] * (x2d - xd2_dot))
+
+
 def _nominal_dt(t: np.ndarray) -> Optional[float]:
     if t.size < 2:
         return None
@@ -54,7 +87,8 @@ def _nominal_dt(t: np.ndarray) -> Optional[float]:
 def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional[float] = None,
                     t_tail: Optional[float] = None, timing: Optional[Mapping[str, Any]] = None,
                     messages_expected: Optional[int] = None,
-                    messages_recorded: Optional[int] = None) -> Dict[str, Any]:
+                    messages_recorded: Optional[int] = None,
+                    gains: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
     """Every key of metrics.md from the sampled signals of one run.
 
     Parameters
@@ -79,6 +113,11 @@ def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional
         ``dt``. None (offline): latency, jitter and deadline keys are None.
     messages_expected, messages_recorded : int, optional
         Per-run totals over all recorded topics (ROS runs), passed through.
+    gains : mapping, optional
+        ``{'k': ..., 'lam': ...}`` of the controller's surfaces (:func:`surface_gains`).
+        With it and the ground truth ``g1, g2`` plus ``x2, v, xd2, xd2_dot`` the true
+        surfaces (:func:`true_surfaces`; g1' = numpy.gradient(g1, t)) give
+        ``s1_true_tail_max`` and ``s2_true_tail_max``; otherwise they are None.
 
     Returns
     -------
@@ -146,6 +185,14 @@ def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional
             and np.any(tail)):
         e = np.concatenate([(g1 - gh1)[tail], (g2 - gh2)[tail]])
         m['ghat_err_tail_rms'] = float(np.sqrt(np.mean(e * e)))
+
+    xd2, xd2d = col('xd2'), col('xd2_dot')
+    if (gains is not None and n >= 2 and all(a is not None for a in (x2, g1, g2, v, xd2, xd2d))
+            and np.any(tail)):
+        st1, st2 = true_surfaces(mode, gains['k'], gains['lam'], x1, x2, g1, g2,
+                                 np.gradient(g1, t), v, xd2, xd2d)
+        m['s1_true_tail_max'] = tail_max_abs(st1)
+        m['s2_true_tail_max'] = tail_max_abs(st2)
 
     if timing is not None:
         m.update(_timing_metrics(timing))

@@ -1,0 +1,614 @@
+"""The closed loop in array form: N runs advance together over a leading batch axis.
+
+The update functions are pure, in the manner of python-control's ``nlsys``
+``updfcn(t, x, u, params)``: they take the time, a state (a dict of arrays of shape
+(N, ...)), the inputs and the per-member parameters (a :class:`Members`) and return
+the next state and the outputs, without touching their arguments. They perform the
+same floating point operations in the same order as the scalar classes
+(:mod:`.plant`, :mod:`.observer`, :mod:`.controllers`), so member i of a batch equals
+``loop.ClosedLoop`` run with member i's parameters to rounding (tests/test_core_batch.py
+pins it to 1e-9 for every mode). The scalar classes stay the nodes' implementation
+(they cost ~14 us per step against ~60 us for a batch of one; bench/bench_core.py).
+
+Divergence: a member whose step gives a non-finite value (where the scalar loop raises
+NonFiniteError) is marked diverged at that step and frozen at its last finite state; the
+other members are not affected (every operation is element-wise).
+
+Metrics are accumulated while stepping (:class:`MetricsAccumulator`) so a batch of
+10,000 runs of 1000 steps needs O(N) memory; ``record=True`` also returns every
+samples.csv column as an (N, steps) array.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .controllers import ltro_gains
+from .loop import columns_for
+from .metrics import KEYS, REACH_BAND, true_surfaces
+from .observer import lyapunov_P
+from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
+
+__all__ = ['Members', 'members', 'plant_rhs', 'plant_step', 'observer_init',
+           'observer_update', 'controller_init', 'controller_update', 'simulate',
+           'BatchResult', 'MetricsAccumulator', 'METRIC_KEYS']
+
+#: The metrics the engine computes (the offline subset of metrics.KEYS, same definitions).
+METRIC_KEYS = tuple(k for k in KEYS if not k.startswith(('loop_latency', 'period_jitter',
+                                                         'deadline', 'messages', 'mode')))
+
+
+@dataclass(frozen=True)
+class Members:
+    """Per-member parameters of a batch, as arrays with a leading axis of length N.
+
+    Build it with :func:`members` from the params dataclasses. One batch has one
+    controller mode, one switching function and one dt (the members step together).
+    """
+
+    n: int
+    mode: str
+    switching: str
+    dt: float
+    a1: np.ndarray
+    a2: np.ndarray
+    x0: np.ndarray          # (N, 2)
+    g1_on: np.ndarray       # (N,) bool: mismatched g1 (improved model and switch on)
+    g2_on: np.ndarray       # (N,) bool
+    K: np.ndarray           # (N, 4) column factor of the weight law, row-major 2x2
+    rho: np.ndarray
+    xhat0: np.ndarray       # (N, 2)
+    h1: np.ndarray
+    h2: np.ndarray
+    k: np.ndarray           # (N, 3) dsmc.k or (N, 2) smc.k
+    lam: np.ndarray         # (N, 2) dsmc.lam or (N, 1) smc.lam
+    width: np.ndarray       # boundary layer
+    v_max: np.ndarray
+    L1: np.ndarray          # (N, 3) LTRO gains
+    L2: np.ndarray          # (N, 2)
+
+
+def _observer_K(o: ObserverParams, c: CommonParams) -> Tuple[float, ...]:
+    A = np.array(c.A)
+    if o.law == 'lyapunov':
+        K = o.eta * lyapunov_P(c, o.Q)
+    else:
+        K = -o.eta * np.linalg.inv(A).T
+    return tuple(float(v) for v in K.reshape(-1))
+
+
+def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
+            controllers: Sequence[ControllerParams],
+            commons: Optional[Sequence[CommonParams]] = None) -> Members:
+    """Stack N parameter sets into a :class:`Members`.
+
+    Parameters
+    ----------
+    plants, observers, controllers : sequences of length N of the params dataclasses
+    commons : sequence of CommonParams, optional
+        Default: the paper's for every member. All must share dt.
+
+    Raises
+    ------
+    ValueError
+        If the lengths differ or the members do not share mode, switching and dt.
+    """
+    n = len(plants)
+    commons = [CommonParams()] * n if commons is None else list(commons)
+    if not (len(observers) == len(controllers) == len(commons) == n) or n == 0:
+        raise ValueError('members: plants, observers, controllers and commons need the same '
+                         f'length > 0 (got {n}, {len(observers)}, {len(controllers)}, '
+                         f'{len(commons)})')
+    for what, vals in (('mode', [c.mode for c in controllers]),
+                       ('switching', [c.switching for c in controllers]),
+                       ('dt', [c.dt for c in commons])):
+        if len(set(vals)) != 1:
+            raise ValueError(f'members: one batch needs one {what} (got {sorted(set(vals))})')
+    mode = controllers[0].mode
+    kcache: Dict[tuple, tuple] = {}
+    gcache: Dict[tuple, tuple] = {}
+    K, L1, L2 = [], [], []
+    for o, c, ct in zip(observers, commons, controllers):
+        key = (o.law, o.eta, tuple(o.Q), c.a1, c.a2)
+        if key not in kcache:
+            kcache[key] = _observer_K(o, c)
+        K.append(kcache[key])
+        gkey = (ct.ltro_phi, ct.ltro_mu)
+        if mode == 'dsmc_ltro':
+            if gkey not in gcache:
+                g = ltro_gains(*gkey)
+                gcache[gkey] = (tuple(g['L1']), tuple(g['L2']))
+            L1.append(gcache[gkey][0])
+            L2.append(gcache[gkey][1])
+        else:
+            L1.append((0.0, 0.0, 0.0))
+            L2.append((0.0, 0.0))
+    smc = mode == 'smc'
+
+    def arr(vals):
+        return np.array(vals, dtype=float)
+
+    return Members(
+        n=n, mode=mode, switching=controllers[0].switching, dt=float(commons[0].dt),
+        a1=arr([c.a1 for c in commons]), a2=arr([c.a2 for c in commons]),
+        x0=arr([p.x0 for p in plants]).reshape(n, 2),
+        g1_on=np.array([p.mismatched and p.model == 'improved' for p in plants]),
+        g2_on=np.array([p.matched for p in plants]),
+        K=arr(K).reshape(n, 4), rho=arr([o.rho for o in observers]),
+        xhat0=arr([o.xhat0 for o in observers]).reshape(n, 2),
+        h1=arr([c.h1 for c in controllers]), h2=arr([c.h2 for c in controllers]),
+        k=arr([c.smc_k if smc else c.dsmc_k for c in controllers]).reshape(n, 2 if smc else 3),
+        lam=arr([c.smc_lam if smc else c.dsmc_lam for c in controllers]).reshape(
+            n, 1 if smc else 2),
+        width=arr([c.boundary_layer for c in controllers]),
+        v_max=arr([c.v_max for c in controllers]),
+        L1=arr(L1).reshape(n, 3), L2=arr(L2).reshape(n, 2))
+
+
+# ------------------------------------------------------------------------------ plant
+
+def _tanh(a: np.ndarray) -> np.ndarray:
+    """tanh element-wise by ``math.tanh`` (libm), bit-equal to the scalar classes.
+
+    numpy's own SIMD tanh differs from libm in the last bit for ~30 % of arguments
+    (measured), and one ulp flips sign(s) where the SMC surface s2 sits exactly on 0:
+    the runs then part by h2 dt per step. sin, cos and sqrt are bit-equal in both.
+    """
+    return np.fromiter(map(math.tanh, a.tolist()), float, count=a.size)
+
+
+def _g(t, x1, x2, p: Members):
+    g1 = np.where(p.g1_on, x1 * np.sin(x2), 0.0)
+    g2 = np.where(p.g2_on, (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * np.cos(t)), 0.0)
+    return g1, g2
+
+
+def plant_rhs(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, p: Members):
+    """x' = f(t, x, v) of Eq. 1 with Eq. 79 (g1 per member on or off): (x1', x2')."""
+    g1, g2 = _g(t, x1, x2, p)
+    return x2 + g1, v + g2
+
+
+def plant_step(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, dt: float,
+               p: Members):
+    """One classical RK4 step with v held (as ``DuffingHolmes.step_floats``)."""
+    f = plant_rhs
+    h2 = 0.5 * dt
+    k1a, k1b = f(t, x1, x2, v, p)
+    k2a, k2b = f(t + h2, x1 + h2 * k1a, x2 + h2 * k1b, v, p)
+    k3a, k3b = f(t + h2, x1 + h2 * k2a, x2 + h2 * k2b, v, p)
+    k4a, k4b = f(t + dt, x1 + dt * k3a, x2 + dt * k3b, v, p)
+    w = dt / 6.0
+    return (x1 + w * (k1a + 2.0 * k2a + 2.0 * k3a + k4a),
+            x2 + w * (k1b + 2.0 * k2b + 2.0 * k3b + k4b))
+
+
+# --------------------------------------------------------------------------- observer
+
+def observer_init(p: Members) -> Dict[str, np.ndarray]:
+    """Observer state after ``reset``: xhat = xhat0, W = 0 (Eq. 13)."""
+    n = p.n
+    z = np.zeros(n)
+    return {'xh1': p.xhat0[:, 0].copy(), 'xh2': p.xhat0[:, 1].copy(),
+            'W': np.zeros((6, n)), 'Wd': np.zeros((6, n)), 's0': z, 's1': z, 's2': z,
+            'xp1': z, 'xp2': z, 'vprev': z, 'hprev': z}
+
+
+def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarray],
+                    x1: np.ndarray, x2: np.ndarray, vp: np.ndarray, p: Members):
+    """One step of the neural observer (Eq. 13-17, semi-implicit; see observer.py).
+
+    Parameters
+    ----------
+    k : int
+        Step index (0: first stamp, no prediction; 1: no v' yet).
+    t, h : float
+        Stamp and interval to the previous stamp (None at k = 0).
+    z : dict
+        Observer state (:func:`observer_init`).
+    x1, x2, vp : ndarray (N,)
+        Measured state at t and the command held since the previous stamp.
+
+    Returns
+    -------
+    (dict, dict)
+        New state and the estimate: ``xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd, W``.
+    """
+    a1, a2 = p.a1, p.a2
+    W = z['W']
+    xh1, xh2 = z['xh1'], z['xh2']
+    vdot = 0.0
+    if h is not None:
+        u = vp + a1 * z['xp1'] + a2 * z['xp2']
+        s = (z['s0'], z['s1'], z['s2'])
+        g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
+        g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
+        xh1, xh2 = xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)
+        if k >= 2:
+            vdot = (vp - z['vprev']) / z['hprev']
+    s0, s1, s2 = _tanh(x1), _tanh(x2), np.full(p.n, math.tanh(t))
+    e1, e2 = x1 - xh1, x2 - xh2
+    nrm = np.sqrt(e1 * e1 + e2 * e2)
+    K = p.K
+    rho = p.rho
+    m1, m2 = K[:, 0] * e1 + K[:, 1] * e2, K[:, 2] * e1 + K[:, 3] * e2
+    rn = rho * nrm
+    Wd = np.stack([m1 * s0 - rn * W[0], m1 * s1 - rn * W[1], m1 * s2 - rn * W[2],
+                   m2 * s0 - rn * W[3], m2 * s1 - rn * W[4], m2 * s2 - rn * W[5]])
+    if h is not None:
+        W = W + h * Wd
+        Wdd = (Wd - z['Wd']) / h
+    else:
+        Wdd = np.zeros_like(Wd)
+    g1 = W[0] * s0 + W[1] * s1 + W[2] * s2
+    g2 = W[3] * s0 + W[4] * s1 + W[5] * s2
+    z0, z1 = x2 + g1, vp + g2
+    c0, c1, c2 = 1.0 - s0 * s0, 1.0 - s1 * s1, 1.0 - s2 * s2
+    sd0, sd1, sd2 = c0 * z0, c1 * z1, c2
+    g1d = (Wd[0] * s0 + Wd[1] * s1 + Wd[2] * s2) + (W[0] * sd0 + W[1] * sd1 + W[2] * sd2)
+    g2d = (Wd[3] * s0 + Wd[4] * s1 + Wd[5] * s2) + (W[3] * sd0 + W[4] * sd1 + W[5] * sd2)
+    zz0, zz1 = z1 + g1d, vdot + g2d
+    sdd0 = -2.0 * s0 * sd0 * z0 + c0 * zz0
+    sdd1 = -2.0 * s1 * sd1 * z1 + c1 * zz1
+    sdd2 = -2.0 * s2 * sd2
+    g1dd = (Wdd[0] * s0 + Wdd[1] * s1 + Wdd[2] * s2
+            + 2.0 * (Wd[0] * sd0 + Wd[1] * sd1 + Wd[2] * sd2)
+            + W[0] * sdd0 + W[1] * sdd1 + W[2] * sdd2)
+    g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
+            + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
+            + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+    new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': s0, 's1': s1, 's2': s2,
+           'xp1': x1, 'xp2': x2,
+           'vprev': vp if h is not None else z['vprev'],
+           'hprev': np.full(p.n, h) if h is not None else z['hprev']}
+    est = {'xh1': xh1, 'xh2': xh2, 'g1': g1, 'g2': g2, 'g1d': g1d, 'g2d': g2d,
+           'g1dd': g1dd, 'g2dd': g2dd, 'W': W}
+    return new, est
+
+
+# -------------------------------------------------------------------------- controller
+
+def _sw(kind: str, s: np.ndarray, width: np.ndarray) -> np.ndarray:
+    if kind == 'sign':
+        return np.sign(s)
+    if kind == 'sat':
+        return np.clip(s / width, -1.0, 1.0)
+    return _tanh(s / width)
+
+
+def controller_init(p: Members) -> Dict[str, np.ndarray]:
+    """Controller states after ``reset`` (all zero): x_d2, x_d2', u, LTRO estimates."""
+    n = p.n
+    z = {name: np.zeros(n) for name in ('xd2', 'xd2d', 'u', 'xd2dd', 'udot')}
+    if p.mode == 'dsmc_ltro':
+        z.update({'X1': np.zeros((3, n)), 'X2': np.zeros((2, n)),
+                  'X1d': np.zeros((3, n)), 'X2d': np.zeros((2, n))})
+    return z
+
+
+def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
+                      x1: np.ndarray, x2: np.ndarray, est: Optional[Dict[str, np.ndarray]],
+                      p: Members):
+    """One controller step of ``p.mode`` (SMC Eq. 31-39, DSMC Eq. 45-55, LTRO Eq. 61-77).
+
+    Returns
+    -------
+    (dict, dict)
+        New state and the outputs ``v`` and the internals of ``topics.internals_layout``
+        (``u, udot, xd2, xd2_dot, xd2_ddot, s1, s2`` and in dsmc_ltro the X-hats).
+    """
+    a1, a2, h1, h2 = p.a1, p.a2, p.h1, p.h2
+    kind, width = p.switching, p.width
+    new = dict(z)
+    if p.mode == 'smc':
+        xd2 = z['xd2'] + h * z['xd2d'] if h is not None else z['xd2']
+        k1, k2 = p.k[:, 0], p.k[:, 1]
+        lam1 = p.lam[:, 0]
+        xh1, xh2, g1, g2, g1d = est['xh1'], est['xh2'], est['g1'], est['g2'], est['g1d']
+        s1 = k1 * xh1 + k2 * (xd2 + g1)
+        xd2_dot = (-g1d - (k1 / k2) * (xd2 + g1) - (h1 / k2) * s1
+                   - (h2 / k2) * _sw(kind, s1, width))
+        s2 = lam1 * (xh2 - xd2)
+        u = (-(g2 - a1 * xh1 - a2 * xh2 - xd2_dot) - (h1 / lam1) * s2
+             - (h2 / lam1) * _sw(kind, s2, width))
+        if h is None:
+            udot = xd2_ddot = np.zeros(p.n)
+        else:
+            udot = (u - z['u']) / h
+            xd2_ddot = (xd2_dot - z['xd2d']) / h
+        new.update(xd2=xd2, xd2d=xd2_dot, u=u)
+        out = {'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2_dot, 'xd2_ddot': xd2_ddot,
+               's1': s1, 's2': s2}
+    else:
+        if h is not None:
+            xd2 = z['xd2'] + h * z['xd2d']
+            xd2d = z['xd2d'] + h * z['xd2dd']
+            u = z['u'] + h * z['udot']
+        else:
+            xd2, xd2d, u = z['xd2'], z['xd2d'], z['u']
+        k1, k2, k3 = p.k[:, 0], p.k[:, 1], p.k[:, 2]
+        lam1, lam2 = p.lam[:, 0], p.lam[:, 1]
+        if p.mode == 'dsmc':
+            xh1, xh2, g1, g2 = est['xh1'], est['xh2'], est['g1'], est['g2']
+            g1d, g2d, g1dd = est['g1d'], est['g2d'], est['g1dd']
+            xh2d = u + g2 - a1 * xh1 - a2 * xh2
+            s1 = k1 * xh1 + k2 * (xd2 + g1) + k3 * (xd2d + g1d)
+            xd2dd = (-g1dd - (k1 / k3) * (xd2 + g1) - (k2 / k3) * (xd2d + g1d)
+                     - (h1 / k3) * s1 - (h2 / k3) * _sw(kind, s1, width))
+            s2 = lam1 * (xh2 - xd2) + lam2 * (xh2d - xd2d)
+            udot = (-(lam1 / lam2) * (xh2d - xd2d)
+                    - (g2d - a1 * (xd2 + g1) - a2 * xh2d - xd2dd)
+                    - (h1 / lam2) * s2 - (h2 / lam2) * _sw(kind, s2, width))
+            out = {}
+        else:
+            X1, X2 = z['X1'], z['X2']
+            if h is not None:
+                X1 = X1 + h * z['X1d']
+                X2 = X2 + h * z['X2d']
+            L1, L2 = p.L1, p.L2
+            X10, X11, X12 = X1[0], X1[1], X1[2]
+            X20, X21 = X2[0], X2[1]
+            known = a1 * a2 * x1 - a1 * x2 + a2 * a2 * x2 - a2 * u
+            r1 = x1 - X10
+            r2 = x2 - X20
+            s1 = k1 * X10 + k2 * X11 + k3 * X12
+            kE1X = k1 * X11 + k2 * X12
+            kL1 = k1 * L1[:, 0] + k2 * L1[:, 1] + k3 * L1[:, 2]
+            xd2dd = -(kE1X + kL1 * r1 + h1 * s1 + h2 * _sw(kind, s1, width)) / k3
+            s2 = lam1 * (X20 - xd2) + lam2 * (X21 - xd2d)
+            lamE2X = lam1 * X21
+            lamL2 = lam1 * L2[:, 0] + lam2 * L2[:, 1]
+            udot = -known - (lamE2X + lamL2 * r2 - (lam1 * xd2d + lam2 * xd2dd)
+                             + h1 * s2 + h2 * _sw(kind, s2, width)) / lam2
+            new.update(X1=X1, X2=X2,
+                       X1d=np.stack([X11 + L1[:, 0] * r1, X12 + L1[:, 1] * r1,
+                                     xd2dd + L1[:, 2] * r1]),
+                       X2d=np.stack([X21 + L2[:, 0] * r2, known + udot + L2[:, 1] * r2]))
+            out = {'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12, 'X2hat0': X20,
+                   'X2hat1': X21}
+        new.update(xd2=xd2, xd2d=xd2d, u=u, xd2dd=xd2dd, udot=udot)
+        out = dict({'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
+                    's1': s1, 's2': s2}, **out)
+    v = -a1 * x1 - a2 * x2 + u
+    v = np.where(p.v_max > 0.0, np.clip(v, -p.v_max, p.v_max), v)
+    out['v'] = v
+    return new, out
+
+
+# ----------------------------------------------------------------------------- metrics
+
+class MetricsAccumulator:
+    """The offline metrics of metrics.md (:data:`METRIC_KEYS`), accumulated per step.
+
+    Same definitions as :func:`metrics.compute_metrics` on the full columns (the tail is
+    t >= t0 + T/2, reach times use the band |s| <= REACH_BAND); sums are accumulated in
+    step order, so they differ from compute_metrics' pairwise sums by rounding only.
+    The true surfaces (``s1_true_tail_max``, ``s2_true_tail_max``) need g1' at a sample,
+    a central difference of the recorded g1 (one-sided at the ends, as numpy.gradient),
+    so they are evaluated one step late.
+    """
+
+    def __init__(self, p: Members, t: np.ndarray, duration: float):
+        n = p.n
+        self.p = p
+        self.t = t
+        self.steps = t.size
+        self.duration = duration
+        self.t_tail = float(t[0]) + 0.5 * duration
+        self.ltro = p.mode == 'dsmc_ltro'
+        self.edges = np.append(t, t[0] + duration)
+        z = np.zeros(n)
+        self.y_tail_max = np.full(n, -np.inf)
+        self.y_iae = z.copy()
+        self.s1_tail = np.full(n, -np.inf)
+        self.s2_tail = np.full(n, -np.inf)
+        self.s1_out = np.full(n, -1)
+        self.s2_out = np.full(n, -1)
+        self.v_tv = z.copy()
+        self.u_tv = z.copy()
+        self.v_max = np.full(n, -np.inf)
+        self.obs_err = np.full(n, -np.inf)
+        self.gsq = z.copy()
+        self.ntail = 0
+        self.s1t = np.full(n, -np.inf)
+        self.s2t = np.full(n, -np.inf)
+        self._prev = None       # previous sample's v, u (tail total variation)
+        self._hist = []         # the last two samples for the true surfaces
+
+    def add(self, k: int, row: Dict[str, np.ndarray]) -> None:
+        """Account for sample k (``row``: the samples.csv columns at t_k)."""
+        t = self.t[k]
+        x1, x2, v, u = row['x1'], row['x2'], row['v'], row['u']
+        a1 = np.abs(x1)
+        self.y_iae += a1 * (self.edges[k + 1] - self.edges[k])
+        self.v_max = np.maximum(self.v_max, np.abs(v))
+        for name, acc in (('s1', self.s1_out), ('s2', self.s2_out)):
+            out = ~(np.abs(row[name]) <= REACH_BAND)
+            acc[out] = k
+        tail = t >= self.t_tail
+        if tail:
+            self.y_tail_max = np.maximum(self.y_tail_max, a1)
+            self.s1_tail = np.maximum(self.s1_tail, np.abs(row['s1']))
+            self.s2_tail = np.maximum(self.s2_tail, np.abs(row['s2']))
+            if self._prev is not None:
+                self.v_tv += np.abs(v - self._prev[0])
+                self.u_tv += np.abs(u - self._prev[1])
+            self._prev = (v, u)
+            if self.ltro:
+                xh1, xh2 = row['X1hat0'], row['X2hat0']
+                gh1, gh2 = row['X1hat1'] - x2, row['X2hat1'] - v
+            else:
+                xh1, xh2, gh1, gh2 = row['x1hat'], row['x2hat'], row['g1hat'], row['g2hat']
+            err = np.maximum(np.abs(x1 - xh1), np.abs(x2 - xh2))
+            self.obs_err = np.maximum(self.obs_err, err)
+            e1, e2 = row['g1'] - gh1, row['g2'] - gh2
+            self.gsq += e1 * e1 + e2 * e2
+            self.ntail += 1
+        keep = {c: row[c] for c in ('x1', 'x2', 'g1', 'g2', 'v', 'xd2', 'xd2_dot')}
+        self._hist.append((k, keep))
+        if len(self._hist) == 3:
+            self._true(1)
+            self._hist.pop(0)
+        elif k == 1:
+            self._true(0)
+
+    def _true(self, i: int) -> None:
+        """True surfaces at the sample self._hist[i] (g1' by numpy.gradient's formula)."""
+        k, r = self._hist[i]
+        t = self.t
+        g1 = r['g1']
+        if i == 0 and k == 0:
+            g1d = (self._hist[1][1]['g1'] - g1) / (t[1] - t[0])
+        elif i == len(self._hist) - 1:
+            g1d = (g1 - self._hist[i - 1][1]['g1']) / (t[k] - t[k - 1])
+        else:
+            d1, d2 = t[k] - t[k - 1], t[k + 1] - t[k]
+            a = -d2 / (d1 * (d1 + d2))
+            b = (d2 - d1) / (d1 * d2)
+            c = d1 / (d2 * (d1 + d2))
+            g1d = a * self._hist[i - 1][1]['g1'] + b * g1 + c * self._hist[i + 1][1]['g1']
+        s1, s2 = true_surfaces(self.p.mode, self.p.k, self.p.lam, r['x1'], r['x2'], g1,
+                               r['g2'], g1d, r['v'], r['xd2'], r['xd2_dot'])
+        if t[k] >= self.t_tail:
+            self.s1t = np.maximum(self.s1t, np.abs(s1))
+            self.s2t = np.maximum(self.s2t, np.abs(s2))
+
+    def result(self, freeze: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+        """Metric arrays (N,) keyed as :data:`METRIC_KEYS` (NaN where undefined)."""
+        if len(self._hist) >= 2:
+            self._true(len(self._hist) - 1)
+            self._hist = []
+        n, t = self.p.n, self.t
+
+        def fin(a):
+            return np.where(np.isfinite(a), a, np.nan)
+
+        def reach(last):
+            idx = np.minimum(last + 1, self.steps - 1)
+            r = np.where(last < 0, t[0], t[idx])
+            return np.where(last + 1 < self.steps, r, np.nan)
+
+        m = {
+            'duration_s': np.full(n, float(self.duration)),
+            'samples': np.full(n, float(self.steps)),
+            'y_tail_max': fin(self.y_tail_max), 'y_iae': self.y_iae,
+            's1_tail_max': fin(self.s1_tail), 's2_tail_max': fin(self.s2_tail),
+            'reach_time_s1': reach(self.s1_out), 'reach_time_s2': reach(self.s2_out),
+            'v_tail_tv': self.v_tv if self.ntail >= 2 else np.full(n, np.nan),
+            'u_tail_tv': self.u_tv if self.ntail >= 2 else np.full(n, np.nan),
+            'v_max_abs': fin(self.v_max), 'obs_err_tail_max': fin(self.obs_err),
+            'ghat_err_tail_rms': (np.sqrt(self.gsq / (2 * self.ntail)) if self.ntail
+                                  else np.full(n, np.nan)),
+            's1_true_tail_max': fin(self.s1t), 's2_true_tail_max': fin(self.s2t),
+        }
+        return {k: m[k] for k in METRIC_KEYS}
+
+
+# --------------------------------------------------------------------------- the loop
+
+@dataclass
+class BatchResult:
+    """What :func:`simulate` returns.
+
+    Attributes
+    ----------
+    metrics : dict of str -> ndarray (N,)
+        :data:`METRIC_KEYS`; NaN for a diverged member (its metrics are meaningless).
+    diverged : ndarray (N,) bool
+    diverged_step : ndarray (N,) int
+        First step whose values went non-finite (where the scalar loop raises), -1 if none.
+    signals : dict of str -> ndarray (N, steps), or None
+        samples.csv columns (``record=True``); a diverged member's rows from
+        ``diverged_step`` on repeat its frozen state and are not meaningful.
+    """
+
+    metrics: Dict[str, np.ndarray]
+    diverged: np.ndarray
+    diverged_step: np.ndarray
+    signals: Optional[Dict[str, np.ndarray]] = None
+
+
+def _where_tree(mask, a, b):
+    """Element-wise select mask ? a : b over dicts of arrays (batch axis last)."""
+    return {key: np.where(mask, a[key], b[key]) for key in a}
+
+
+def simulate(p: Members, duration: float, *, record: bool = False,
+             progress=None) -> BatchResult:
+    """Run the batch for round(duration / dt) steps: ``loop.ClosedLoop.run`` per member.
+
+    Parameters
+    ----------
+    p : Members
+    duration : float
+        Seconds.
+    record : bool
+        Also return every samples.csv column (memory N x steps x 27 floats).
+    progress : callable, optional
+        Called as ``progress(steps_done, steps)`` every 50 steps.
+    """
+    dt = p.dt
+    n_steps = int(round(duration / dt))
+    t_arr = np.array([k * dt for k in range(n_steps)])
+    acc = MetricsAccumulator(p, t_arr, duration)
+    x1, x2 = p.x0[:, 0].copy(), p.x0[:, 1].copy()
+    zo, zc = observer_init(p), controller_init(p)
+    vp = np.zeros(p.n)
+    alive = np.ones(p.n, dtype=bool)
+    dstep = np.full(p.n, -1)
+    cols = columns_for(p.mode)
+    rec = {c: np.empty((p.n, n_steps)) for c in cols} if record else None
+    with np.errstate(all='ignore'):
+        for k in range(n_steps):
+            t = t_arr[k]
+            h = None if k == 0 else t - t_arr[k - 1]
+            g1, g2 = _g(t, x1, x2, p)
+            zo_new, est = observer_update(k, t, h, zo, x1, x2, vp, p)
+            zc_new, out = controller_update(t, h, zc, x1, x2, est, p)
+            v = out['v']
+            n1, n2 = plant_step(t, x1, x2, v, dt, p)
+            ok = (np.isfinite(n1) & np.isfinite(n2) & np.isfinite(v)
+                  & np.isfinite(est['W']).all(axis=0))
+            for key in ('xh1', 'xh2', 'g1', 'g2', 'g1d', 'g2d', 'g1dd', 'g2dd'):
+                ok &= np.isfinite(est[key])
+            for val in out.values():
+                ok &= np.isfinite(val)
+            fresh = alive & ~ok
+            dstep[fresh] = k
+            alive &= ok
+            row = {'t': np.full(p.n, t), 'x1': x1, 'x2': x2, 'x1hat': est['xh1'],
+                   'x2hat': est['xh2'], 'g1': g1, 'g2': g2, 'g1hat': est['g1'],
+                   'g2hat': est['g2'], 'g1hat_dot': est['g1d'], 'g2hat_dot': est['g2d'],
+                   'g1hat_ddot': est['g1dd'], 'g2hat_ddot': est['g2dd']}
+            for i, c in enumerate(('W11', 'W12', 'W13', 'W21', 'W22', 'W23')):
+                row[c] = est['W'][i]
+            row.update(out)
+            acc.add(k, row)
+            if rec is not None:
+                for c in cols:
+                    rec[c][:, k] = row[c]
+            if alive.all():
+                zo, zc, x1, x2, vp = zo_new, zc_new, n1, n2, v
+            else:
+                zo = _where_tree(alive, zo_new, zo)
+                zc = _where_tree(alive, zc_new, zc)
+                x1 = np.where(alive, n1, x1)
+                x2 = np.where(alive, n2, x2)
+                vp = np.where(alive, v, vp)
+            if progress is not None and (k % 50 == 49 or k == n_steps - 1):
+                progress(k + 1, n_steps)
+        m = acc.result()
+    diverged = dstep >= 0
+    for key in m:
+        m[key] = np.where(diverged, np.nan, m[key])
+    return BatchResult(m, diverged, dstep, rec)
+
+
+def replace_all(seq, **changes):
+    """[dataclasses.replace(s, **changes) for s in seq] (a helper for building batches)."""
+    return [dataclasses.replace(s, **changes) for s in seq]
