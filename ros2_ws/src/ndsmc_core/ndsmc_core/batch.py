@@ -22,6 +22,7 @@ samples.csv column as an (N, steps) array.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Dict, Optional, Sequence, Tuple
@@ -71,6 +72,15 @@ class Members:
     v_max: np.ndarray
     L1: np.ndarray          # (N, 3) LTRO gains
     L2: np.ndarray          # (N, 2)
+
+    @functools.cached_property
+    def g1_on_all(self):
+        """True / False if every member has g1 on / off, else None."""
+        return bool(self.g1_on[0]) if (self.g1_on == self.g1_on[0]).all() else None
+
+    @functools.cached_property
+    def g2_on_all(self):
+        return bool(self.g2_on[0]) if (self.g2_on == self.g2_on[0]).all() else None
 
 
 def _observer_K(o: ObserverParams, c: CommonParams) -> Tuple[float, ...]:
@@ -163,8 +173,16 @@ def _tanh(a: np.ndarray) -> np.ndarray:
 
 
 def _g(t, x1, x2, p: Members):
-    g1 = np.where(p.g1_on, x1 * np.sin(x2), 0.0)
-    g2 = np.where(p.g2_on, (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * np.cos(t)), 0.0)
+    # the common cases (a switch on or off for every member) without np.where
+    on1, on2 = p.g1_on_all, p.g2_on_all
+    if on1 is None:
+        g1 = np.where(p.g1_on, x1 * np.sin(x2), 0.0)
+    else:
+        g1 = x1 * np.sin(x2) if on1 else np.zeros_like(x1)
+    if on2 is None:
+        g2 = np.where(p.g2_on, (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)), 0.0)
+    else:
+        g2 = (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if on2 else np.zeros_like(x1)
     return g1, g2
 
 
@@ -238,8 +256,11 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     rho = p.rho
     m1, m2 = K[:, 0] * e1 + K[:, 1] * e2, K[:, 2] * e1 + K[:, 3] * e2
     rn = rho * nrm
-    Wd = np.stack([m1 * s0 - rn * W[0], m1 * s1 - rn * W[1], m1 * s2 - rn * W[2],
-                   m2 * s0 - rn * W[3], m2 * s1 - rn * W[4], m2 * s2 - rn * W[5]])
+    S = np.stack([s0, s1, s2])
+    Wd = np.empty_like(W)
+    # row by row the scalar's m_i sigma_j - rho |xtil| W_ij, in two (3, N) blocks
+    np.subtract(m1 * S, rn * W[:3], out=Wd[:3])
+    np.subtract(m2 * S, rn * W[3:], out=Wd[3:])
     if h is not None:
         W = W + h * Wd
         Wdd = (Wd - z['Wd']) / h
