@@ -242,7 +242,7 @@ if [ "$record" = 1 ] && [ -f "$bag_dir/metadata.yaml" ]; then
 import json, sys
 m = json.load(open(sys.argv[1]))
 width = max(len(k) for k in m)
-print('metrics (../shared/metrics.md):')
+print('metrics (definitions: docs/metrics.md):')
 for k, v in m.items():
     v = 'null' if v is None else f'{v:.6g}' if isinstance(v, float) else v
     print(f'  {k:<{width}}  {v}')

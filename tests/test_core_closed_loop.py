@@ -1,4 +1,4 @@
-"""The paper's claims on its own settings: the thresholds of shared/metrics.md per mode.
+"""The paper's claims on its own settings: the thresholds of docs/metrics.md per mode.
 
 Runs the real simulator (``ndsmc-sim --mode all`` on config/, the paper settings, 10 s)
 and reads back the metrics.json files it wrote.

@@ -1,4 +1,4 @@
-"""compute_metrics against the definitions of shared/metrics.md on hand-made signals."""
+"""compute_metrics against the definitions of docs/metrics.md on hand-made signals."""
 
 import json
 import math
@@ -24,10 +24,8 @@ def signals(n=1000, dt=0.01):
 
 
 def test_keys_are_exactly_the_contract():
-    text = (ROOT.parent / 'shared' / 'metrics.md')
-    if not text.exists():
-        text = pathlib.Path('/work/shared/metrics.md')
-    table = text.read_text().split('Paper settings')[0]
+    text = ROOT / 'docs' / 'metrics.md'
+    table = text.read_text().split('## Thresholds')[0]
     keys = []
     for cell in re.findall(r'^\| (`[^|]+`) \|', table, flags=re.M):
         keys += re.findall(r'`([a-z0-9_]+)`', cell)

@@ -1,7 +1,7 @@
 """The closed loop on the real node graph: plant_sim, neural_observer and controller in
 separate processes over DDS, started by scripts/run_loop.sh, recorded into a bag.
 
-- For each mode a 10 s lockstep run meets the thresholds of ../shared/metrics.md, and
+- For each mode a 10 s lockstep run meets the thresholds of docs/metrics.md, and
   its recorded signals equal ndsmc-sim's for the same parameter files to 1e-9.
 - A real-time run (the `make run` default: dsmc, 10 s) converges too.
 """

@@ -3,7 +3,7 @@ from the rosbag2 bag(s) of ndsmc runs.
 
 Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
 
-- ``metrics.json``: exactly the keys of shared/metrics.md, by
+- ``metrics.json``: exactly the keys of docs/metrics.md, by
   ``ndsmc_core.metrics.compute_metrics`` (timing keys from /plant/timing, or from the
   receive times of state and command for a bag without it);
 - ``figures/figNN_<what>.png``: the paper's Figs. 2-22 that apply to the run's mode,

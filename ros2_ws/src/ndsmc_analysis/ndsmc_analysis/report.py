@@ -16,7 +16,7 @@ from .figures.common import MODE_NAMES
 
 __all__ = ['METRIC_INFO', 'PAPER_THRESHOLDS', 'run_report', 'comparison_report', 'fmt']
 
-#: Unit and one-line definition of each key (../shared/metrics.md is the definition).
+#: Unit and one-line definition of each key (docs/metrics.md is the definition).
 METRIC_INFO: Dict[str, tuple] = {
     'mode': ('', 'controller mode'),
     'duration_s': ('s', 'run duration T'),
@@ -116,7 +116,7 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
         lines += ['## Warnings', ''] + [f'- {w}' for w in run.warnings] + ['']
     lines += ['## Metrics', '',
               'Computed by `ndsmc_core.metrics.compute_metrics` (definitions: '
-              '`shared/metrics.md`); also in [metrics.json](metrics.json). The threshold '
+              '`docs/metrics.md` of the ndsmc repository); also in [metrics.json](metrics.json). The threshold '
               'column applies to the paper settings (10 s, paper gains) only.', '',
               '| key | value | unit | definition | paper threshold |',
               '| --- | ---: | --- | --- | --- |']

@@ -65,7 +65,7 @@ LTRO_MATRICES = {
 def ltro_gains(phi: float, mu: float) -> Dict[str, np.ndarray]:
     """LTRO gains of Eq. 66-67 from python-control's Riccati solver.
 
-    Solves the filter Riccati equation (method.md resolves the printed Eq. 66)
+    Solves the filter Riccati equation (docs/method.md resolves the printed Eq. 66)
     (E + I) P + P (E + I)^T - P G^T G P / mu + phi H H^T = 0 as
     ``care((E + I)^T, G^T, phi H H^T, mu)`` and returns L = P G^T / mu.
 

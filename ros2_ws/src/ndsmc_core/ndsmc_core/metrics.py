@@ -1,4 +1,4 @@
-"""Run metrics: the one implementation of ../shared/metrics.md.
+"""Run metrics: the one implementation of docs/metrics.md.
 
 :func:`compute_metrics` returns exactly the keys of the contract (:data:`KEYS`), JSON
 safe: plain floats and ints, ``None`` where a number cannot be computed (never NaN).

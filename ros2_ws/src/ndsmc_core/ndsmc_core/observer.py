@@ -1,6 +1,6 @@
 """Neural observer (Eq. 8-17) and an oracle that reports the true uncertainty.
 
-Continuous model (method.md)::
+Continuous model (docs/method.md)::
 
     sigma(xbar) = tanh(xbar),  xbar = [x1, x2, t]                          (Eq. 10)
     xhat' = A xhat + B u + W sigma(xbar),  W in R^{2x3}, xhat(0) = xhat0, W(0) = 0
@@ -22,7 +22,7 @@ forward Euler) takes one step of delay out of the adaptation loop. Measured on t
 paper loop (see config/neural_observer.yaml): both schemes meet the thresholds at the
 chosen eta, rho, the semi-implicit one over a wider range of eta and rho.
 
-Derivatives of ghat for the controllers (method.md, "Estimated uncertainty"):
+Derivatives of ghat for the controllers (docs/method.md, "Estimated uncertainty"):
 
 - x' is not measured. It is taken from the model with the measured state,
   x' ~ A x + B u + ghat = [x2 + ghat1, v + ghat2] with v the command still held at t_k

@@ -5,7 +5,7 @@
 
 ``improved`` is Eq. 79 as above. ``original`` (Eq. 78) is read as the classical forced
 Duffing-Holmes oscillator x1'' = x1 - x1^3 - 0.5 x1' + 1.3 cos t + v, that is Eq. 79
-without the mismatched g1: method.md gives only Eq. 79 explicitly, and Eq. 79 is
+without the mismatched g1: docs/method.md gives only Eq. 79 explicitly, and Eq. 79 is
 described as Eq. 78 "improved" by adding the mismatched term. The switches
 ``mismatched`` / ``matched`` remove g1 / g2 independently.
 
