@@ -1,6 +1,6 @@
 """Benchmark (not a test): ndsmc-analyze on a 10 s and on a 10 min bag.
 
-Each bag is written by ``ndsmc_analysis.synth`` from an offline closed-loop run (dsmc,
+Each bag is written by ``tests/synth.py`` from an offline closed-loop run (dsmc,
 paper defaults; 7 ndsmc topics plus /clock per step, as the lockstep graph records).
 Measured in the same process, per bag:
 
@@ -36,12 +36,15 @@ import rosbags
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from ndsmc_analysis import analyze, export, signals, synth
+from ndsmc_analysis import analyze, export, signals
 from ndsmc_analysis.figures import figures_for
 from ndsmc_analysis.figures.common import save
 from ndsmc_core import loop, params
 
 ROOT = Path(__file__).resolve().parent
+# the synthetic bag writer is a test helper, not part of the installed packages
+sys.path.insert(0, str(ROOT.parent / 'tests'))
+import synth  # noqa: E402
 MSGTYPE = 'std_msgs/msg/Float64MultiArray'
 
 

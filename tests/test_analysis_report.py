@@ -1,7 +1,7 @@
 """ndsmc-analyze on bags of known content: every figure and metric, with the values the
 bag implies.
 
-The bags are written by ``ndsmc_analysis.synth`` from the offline closed loop's samples
+The bags are written by ``tests/synth.py`` from the offline closed loop's samples
 (``ndsmc_core.loop``), topic by topic and stamp by stamp as the graph publishes them,
 with a known wall-clock model, so the expected metrics are ``compute_metrics`` of those
 samples and that timing.
@@ -16,7 +16,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from ndsmc_analysis import analyze, synth
+from ndsmc_analysis import analyze
+
+import synth
 from ndsmc_analysis.figures import PAPER_FIGURE_MAP, figures_for
 from ndsmc_core import loop, metrics, params, topics
 

@@ -9,7 +9,9 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ndsmc_analysis import analyze, synth
+from ndsmc_analysis import analyze
+
+import synth
 from ndsmc_analysis.signals import BagError, read_run
 from ndsmc_core import loop, params, topics
 

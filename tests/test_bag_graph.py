@@ -15,7 +15,7 @@ import pytest
 
 import bag_helpers as bh
 import rosgraph
-from ndsmc_analysis import bag_cli, bagmeta
+from ndsmc_bag import bag_cli, bagmeta
 from ndsmc_core import topics
 
 CONFIG = bh.ROOT / 'config'

@@ -1,10 +1,10 @@
-"""ndsmc_analysis.bagmeta without ROS: CDR stamps, gap report, parts, reindex, verify."""
+"""ndsmc_bag.bagmeta without ROS: CDR stamps, gap report, parts, reindex, verify."""
 
 import pytest
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
-from ndsmc_analysis import bag_cli, bagmeta
+from ndsmc_bag import bag_cli, bagmeta
 from ndsmc_core import topics
 
 STORE = get_typestore(Stores.ROS2_JAZZY)

@@ -3,6 +3,7 @@
 import pathlib
 import re
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -47,3 +48,78 @@ def test_installed_executables_are_where_ros2_run_looks():
         assert (lib / exe).is_file(), f'{exe} missing from {lib}'
     marker = ROOT / 'ros2_ws/install/ndsmc/share/ament_index/resource_index/packages/ndsmc'
     assert marker.is_file()
+
+
+# -- What an installed package needs, declared (ROS 2 packaging) -----------------------
+
+#: Import name -> package.xml key, for every third-party module the packages import.
+#: ROS packages (rclpy, std_msgs, ...) are declared under their own names.
+PIP_KEYS = {
+    'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'control': 'python3-control',
+    'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags', 'mcap': 'python3-mcap',
+    'mcap_ros2': 'python3-mcap-ros2-support', 'matplotlib': 'python3-matplotlib',
+    'ruamel': 'python3-ruamel.yaml',
+}
+ROS_MODULES = {'rclpy', 'std_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'std_srvs',
+               'rcl_interfaces', 'lifecycle_msgs', 'builtin_interfaces',
+               'ament_index_python'}
+
+
+def _imports(pkg):
+    import ast
+    import sys
+    names = set()
+    for path in (pkg / pkg.name).rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split('.')[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split('.')[0])
+    return {n for n in names if n not in sys.stdlib_module_names and n != pkg.name}
+
+
+@pytest.mark.parametrize('pkg', PACKAGES, ids=lambda p: p.name)
+def test_every_runtime_import_is_declared_in_package_xml(pkg):
+    root = ET.parse(pkg / 'package.xml').getroot()
+    declared = {e.text for tag in ('exec_depend', 'depend') for e in root.iter(tag)}
+    ours = {p.name for p in PACKAGES}
+    missing = []
+    for mod in sorted(_imports(pkg)):
+        if mod in ours or mod in ROS_MODULES:
+            key = mod
+        elif mod in PIP_KEYS:
+            key = PIP_KEYS[mod]
+        else:
+            missing.append(f'{mod}: not in PIP_KEYS of this test (add its package.xml key)')
+            continue
+        if key not in declared:
+            missing.append(f'{mod}: imported but <exec_depend>{key}</exec_depend> missing')
+    assert not missing, f'{pkg.name}/package.xml: ' + '; '.join(missing)
+
+
+@pytest.mark.parametrize('node', ['recorder_node', 'replay_node', 'plant_sim_node',
+                                  'observer_node', 'controller_node'])
+def test_nodes_do_not_pull_in_the_analysis_or_matplotlib(node):
+    # The nodes run on a robot; matplotlib and the analysis belong to the desk.
+    code = (f'import sys, ndsmc.{node}; '
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('matplotlib', 'ndsmc_analysis')); "
+            'print(bad); sys.exit(1 if bad else 0)')
+    res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert res.returncode == 0, f'ndsmc.{node} imports {res.stdout.strip()} {res.stderr}'
+
+
+def test_no_test_helpers_in_the_runtime_packages():
+    # synthetic bags and stand-ins live in tests/, not in what gets installed
+    for pkg in PACKAGES:
+        names = {p.stem for p in (pkg / pkg.name).rglob('*.py')}
+        assert not names & {'synth', 'hardware_standin', 'conftest'}, pkg.name
+
+
+def test_installed_ndsmc_finds_its_parameter_files_in_share():
+    from ament_index_python.packages import get_package_share_directory
+    share = pathlib.Path(get_package_share_directory('ndsmc')) / 'config'
+    files = sorted(p.name for p in (ROOT / 'config').glob('*.yaml'))
+    assert files and sorted(p.name for p in share.glob('*.yaml')) == files
+    for name in files:
+        assert (share / name).read_bytes() == (ROOT / 'config' / name).read_bytes(), name

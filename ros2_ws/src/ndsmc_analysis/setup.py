@@ -19,7 +19,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'ndsmc-bag = ndsmc_analysis.bag_cli:main',
             'ndsmc-analyze = ndsmc_analysis.analyze:main',
         ],
     },

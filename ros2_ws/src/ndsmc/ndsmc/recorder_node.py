@@ -2,7 +2,7 @@
 
 Raw (serialized CDR) subscriptions, no deserialization. Bag layout, rotation, timestamps
 and the per-topic count/gap report are described in docs/bags.md; the file writing is
-``ndsmc_analysis.bagmeta`` (no ROS there).
+``ndsmc_bag.bagmeta`` (no ROS there).
 
 Parameters
 ----------
@@ -66,7 +66,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
 
-from ndsmc_analysis import bagmeta
+from ndsmc_bag import bagmeta
 from ndsmc_core import __version__ as NDSMC_VERSION
 from ndsmc_core import topics as topic_contract
 

@@ -264,7 +264,7 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
         log_ns['/clock'] = state_ns - 1
 
     cdata = {'mode': mode} if record_mode else {}
-    cdata.update({'dt': repr(float(dt)), 'source': 'ndsmc_analysis.synth'})
+    cdata.update({'dt': repr(float(dt)), 'source': 'tests/synth.py'})
     cdata.update({k: str(v) for k, v in (custom_data or {}).items()})
 
     if not split_steps or split_steps >= n:

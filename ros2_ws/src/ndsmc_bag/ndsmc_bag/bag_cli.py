@@ -24,7 +24,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from ndsmc_analysis import bagmeta
+from ndsmc_bag import bagmeta
 
 REQUIRED_QOS_KEYS = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
                      'liveliness', 'liveliness_lease_duration',
