@@ -44,7 +44,9 @@ def _expected_metrics(bag: synth.SynthBag, n_topics: int):
     n = bag.signals['t'].size
     return metrics.compute_metrics(bag.signals, bag.mode, timing=timing,
                                    messages_expected=n * n_topics,
-                                   messages_recorded=n * n_topics)
+                                   messages_recorded=n * n_topics,
+                                   gains=metrics.surface_gains(
+                                       params.ControllerParams(mode=bag.mode)))
 
 
 @pytest.mark.parametrize('mode', MODES)
@@ -113,7 +115,9 @@ def test_hardware_bag_gives_null_ghat_error_and_numbers_for_the_rest(tmp_path, s
     got = json.loads((bag.path / 'metrics.json').read_text())
     assert list(got) == list(metrics.KEYS)
     assert got['ghat_err_tail_rms'] is None
-    assert [k for k, v in got.items() if v is None] == ['ghat_err_tail_rms']
+    # no ground truth on hardware: the true-surface metrics cannot be computed either
+    assert [k for k, v in got.items() if v is None] == [
+        's1_true_tail_max', 's2_true_tail_max', 'ghat_err_tail_rms']
     # Latency from the log times of state and command with equal stamps.
     lat_ms = (bag.log_ns[topics.COMMAND.topic] - bag.log_ns[topics.STATE.topic]) * 1e-6
     assert got['loop_latency_ms_max'] == pytest.approx(lat_ms.max(), rel=1e-6)

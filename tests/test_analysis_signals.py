@@ -195,7 +195,8 @@ def test_state_and_command_only_gives_what_it_can(tmp_path, run_samples):
     assert list(got) == list(metrics.KEYS)
     nulls = {k for k, v in got.items() if v is None}
     assert nulls == {'s1_tail_max', 's2_tail_max', 'reach_time_s1', 'reach_time_s2',
-                     'u_tail_tv', 'obs_err_tail_max', 'ghat_err_tail_rms'}
+                     'u_tail_tv', 'obs_err_tail_max', 'ghat_err_tail_rms',
+                     's1_true_tail_max', 's2_true_tail_max'}
     assert got['y_tail_max'] == float(np.max(np.abs(run_samples['x1'][150:])))
     figs = {p.name for p in (bag.path / 'figures').glob('*.png')}
     assert {'fig07_output_y.png', 'fig19_input_v.png', 'fig02_phase_portrait.png'} <= figs

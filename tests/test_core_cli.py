@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from ndsmc_core import cli, loop, metrics
+from ndsmc_core import cli, loop, metrics, params
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -33,7 +33,9 @@ def test_writes_metrics_and_exact_samples(tmp_path, capsys):
     ref = loop.build(*cli.load_all([])).run(2.0)
     for k in ref:
         np.testing.assert_array_equal(s[k], ref[k])   # full precision round trip
-    assert metrics.compute_metrics(s, 'dsmc', duration=2.0) == m
+    gains = metrics.surface_gains(params.ControllerParams(mode='dsmc'))
+    assert metrics.compute_metrics(s, 'dsmc', duration=2.0, gains=gains) == m
+    assert m['s1_true_tail_max'] is not None and m['s2_true_tail_max'] is not None
     assert not [p for p in out.iterdir() if p.name.startswith('.')]
 
 

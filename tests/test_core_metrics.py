@@ -105,3 +105,52 @@ def test_timing_metrics():
     assert m['deadline_misses'] == 2
     assert m['period_jitter_ms_p99'] == pytest.approx(4.0, abs=0.1)
     json.dumps(m, allow_nan=False)
+
+
+# --------------------------------------------------------------- true surfaces (issue 9)
+
+def _paper_run(mode):
+    from ndsmc_core import loop, params
+    ctrl = params.ControllerParams(mode=mode)
+    sig = loop.build(params.CommonParams(), params.PlantParams(), params.ObserverParams(),
+                     ctrl).run(10.0)
+    return sig, metrics.compute_metrics(sig, mode, duration=10.0,
+                                        gains=metrics.surface_gains(ctrl))
+
+
+@pytest.mark.parametrize('mode,s1,s2', [('smc', 0.0098, 0.086), ('dsmc', 0.061, 0.89),
+                                        ('dsmc_ltro', 0.016, 0.66)])
+def test_true_surfaces_reproduce_the_measured_values(mode, s1, s2):
+    """Issue 9's measured tail maxima of the true surfaces on the defaults."""
+    _, m = _paper_run(mode)
+    assert m['s1_true_tail_max'] == pytest.approx(s1, rel=0.05)
+    assert m['s2_true_tail_max'] == pytest.approx(s2, rel=0.05)
+
+
+def test_true_surfaces_fail_where_the_controller_surfaces_cannot():
+    """SMC's own s2 follows the reaching law exactly; the true s2 sees the plant."""
+    _, m = _paper_run('smc')
+    assert m['s2_tail_max'] <= 0.0026          # ~ h2 dt, whatever the plant does
+    assert m['s2_true_tail_max'] > 0.02        # the paper's band is exceeded
+
+
+def test_true_surfaces_follow_the_definition():
+    """By hand on a synthetic record: s1 = k1 x1 + k2 x1' + k3 x1'', s2 = lam (x2 - xd2, ..)."""
+    t = np.arange(0, 2.0, 0.01)
+    x1, x2 = 0.1 * np.sin(t), 0.1 * np.cos(t)
+    g1, g2 = 0.2 * t, np.zeros_like(t)
+    v = np.ones_like(t)
+    xd2, xd2d = 0.5 * x2, np.zeros_like(t)
+    sig = dict(t=t, x1=x1, x2=x2, g1=g1, g2=g2, v=v, xd2=xd2, xd2_dot=xd2d, s1=t * 0,
+               s2=t * 0, u=v)
+    m = metrics.compute_metrics(sig, 'dsmc', gains={'k': (10.0, 1.0, 0.1), 'lam': (10, 1)})
+    tail = t >= 1.0
+    s1 = 10 * x1 + (x2 + g1) + 0.1 * (v + g2 + 0.2)
+    s2 = 10 * (x2 - xd2) + (v + g2 - xd2d)
+    assert m['s1_true_tail_max'] == pytest.approx(np.max(np.abs(s1[tail])), rel=1e-9)
+    assert m['s2_true_tail_max'] == pytest.approx(np.max(np.abs(s2[tail])), rel=1e-9)
+    # without the gains or the ground truth: null
+    assert metrics.compute_metrics(sig, 'dsmc')['s1_true_tail_max'] is None
+    no_truth = {k: v for k, v in sig.items() if k != 'g1'}
+    assert metrics.compute_metrics(no_truth, 'dsmc', gains={'k': (10, 1, .1), 'lam': (10, 1)}
+                                   )['s2_true_tail_max'] is None

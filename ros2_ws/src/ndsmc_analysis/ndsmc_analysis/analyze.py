@@ -45,6 +45,39 @@ CSV_NAME = 'signals.csv'
 LAYOUT_NAME = 'plotjuggler_layout.xml'
 
 
+def surface_gains(run: Run) -> Dict:
+    """The surface gains of the run's controller, for the true-surface metrics.
+
+    From the parameter files the recorder stored in ``custom_data`` (``params:<path>``,
+    merged in their order as ROS does), else the paper defaults (what the nodes declare
+    without a file). A file that does not validate falls back to the defaults.
+    """
+    import yaml
+    from ndsmc_core import params as core_params
+    values: Dict = {}
+    for key, text in run.custom_data.items():
+        if not key.startswith('params:'):
+            continue
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError:
+            continue
+        if not isinstance(doc, dict):
+            continue
+        for section in ('/**', 'controller', '/controller'):
+            node = doc.get(section)
+            if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
+                flat: Dict = {}
+                core_params._flatten(node['ros__parameters'], '', flat)
+                values.update(flat)
+    values['mode'] = run.mode
+    try:
+        ctrl = core_params.controller_params(values, 'bag custom_data', strict=False)
+    except core_params.ParameterError:
+        ctrl = core_params.ControllerParams(mode=run.mode)
+    return core_metrics.surface_gains(ctrl)
+
+
 def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
     """The metrics.json of a run: compute_metrics on its signals, timing and counts."""
     timing = None
@@ -53,7 +86,8 @@ def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
                   'command_arrival_wall': run.timing['command_arrival_wall'], 'dt': run.dt}
     m = core_metrics.compute_metrics(
         run.signals, run.mode, t_tail=t_tail, timing=timing,
-        messages_expected=run.counts['expected'], messages_recorded=run.counts['recorded'])
+        messages_expected=run.counts['expected'], messages_recorded=run.counts['recorded'],
+        gains=surface_gains(run))
     if tuple(m) != tuple(core_metrics.KEYS) and set(m) != set(core_metrics.KEYS):
         raise AssertionError(f'compute_metrics returned keys {sorted(m)}; expected '
                              f'{list(core_metrics.KEYS)}')

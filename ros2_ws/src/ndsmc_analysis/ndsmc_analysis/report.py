@@ -27,6 +27,10 @@ METRIC_INFO: Dict[str, tuple] = {
     's2_tail_max': ('', 'max |s2| over the tail'),
     'reach_time_s1': ('s', 'first t after which |s1| <= 0.05 to the end'),
     'reach_time_s2': ('s', 'first t after which |s2| <= 0.05 to the end'),
+    's1_true_tail_max': ('', 'max |s1| over the tail on the true state and derivatives '
+                             '(needs the true g)'),
+    's2_true_tail_max': ('', 'max |s2| over the tail on the true state and derivatives '
+                             '(needs the true g)'),
     'v_tail_tv': ('', 'total variation of v over the tail (chattering index)'),
     'u_tail_tv': ('', 'total variation of u over the tail'),
     'v_max_abs': ('', 'max |v| over the run (control effort)'),

@@ -16,10 +16,10 @@ __all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'true_surfaces
 
 KEYS = (
     'mode', 'duration_s', 'samples', 'y_tail_max', 'y_iae', 's1_tail_max', 's2_tail_max',
-    'reach_time_s1', 'reach_time_s2', 'v_tail_tv', 'u_tail_tv', 'v_max_abs',
-    'obs_err_tail_max', 'ghat_err_tail_rms', 'loop_latency_ms_p50', 'loop_latency_ms_p99',
-    'loop_latency_ms_max', 'period_jitter_ms_p99', 'deadline_misses', 'messages_expected',
-    'messages_recorded', 's1_true_tail_max', 's2_true_tail_max',
+    'reach_time_s1', 'reach_time_s2', 's1_true_tail_max', 's2_true_tail_max', 'v_tail_tv',
+    'u_tail_tv', 'v_max_abs', 'obs_err_tail_max', 'ghat_err_tail_rms', 'loop_latency_ms_p50',
+    'loop_latency_ms_p99', 'loop_latency_ms_max', 'period_jitter_ms_p99', 'deadline_misses',
+    'messages_expected', 'messages_recorded',
 )
 
 #: |s| band of reach_time_s1/s2.
