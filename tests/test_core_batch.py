@@ -23,8 +23,13 @@ def _member(mode, i):
     x0 = X0S[i % len(X0S)]
     plant = params.PlantParams(model=('improved', 'original')[i % 2], x0=x0,
                                matched=(i % 5 != 4), mismatched=(i % 3 != 2))
+    # the options beyond the paper (start, injection, W projection, derivative bounds)
+    # on some members, the paper observer on the others
+    extra = ({}, {'start': 'measured', 'eta': 15.0, 'rho': 10.0}, {'injection': 3.0},
+             {'w_max': 2.0, 'ghat_dot_max': 5.0, 'ghat_ddot_max': 20.0})[(i // 3) % 4]
     obs = params.ObserverParams(law=('lyapunov', 'paper')[(i // 2) % 2],
-                                eta=(2.0, 1.0, 4.0)[i % 3], rho=(3.0, 1.0)[i % 2])
+                                **dict({'eta': (2.0, 1.0, 4.0)[i % 3],
+                                        'rho': (3.0, 1.0)[i % 2]}, **extra))
     ctrl = params.ControllerParams(mode=mode, h1=(2.0, 0.5)[(i // 3) % 2],
                                    h2=(0.5, 2.0)[(i // 3) % 2],
                                    v_max=(0.0, 0.0, 50.0)[i % 3])
@@ -39,7 +44,7 @@ def _scalar(plant, obs, ctrl, duration):
 @pytest.fixture(scope='module', params=params.MODES)
 def case(request):
     mode = request.param
-    mem = [_member(mode, i) for i in range(12)]
+    mem = [_member(mode, i) for i in range(14)]
     p = batch.members(*zip(*mem))
     res = batch.simulate(p, DURATION, record=True)
     return mode, mem, res

@@ -110,10 +110,11 @@ def test_timing_metrics():
 # --------------------------------------------------------------- true surfaces (issue 9)
 
 def _paper_run(mode):
+    """The paper configuration (config/variants/paper_observer.yaml: xhat(0) = 0)."""
     from ndsmc_core import loop, params
     ctrl = params.ControllerParams(mode=mode)
-    sig = loop.build(params.CommonParams(), params.PlantParams(), params.ObserverParams(),
-                     ctrl).run(10.0)
+    obs = params.ObserverParams(start='fixed', eta=2.0, rho=3.0)
+    sig = loop.build(params.CommonParams(), params.PlantParams(), obs, ctrl).run(10.0)
     return sig, metrics.compute_metrics(sig, mode, duration=10.0,
                                         gains=metrics.surface_gains(ctrl))
 
@@ -121,7 +122,7 @@ def _paper_run(mode):
 @pytest.mark.parametrize('mode,s1,s2', [('smc', 0.0098, 0.086), ('dsmc', 0.061, 0.89),
                                         ('dsmc_ltro', 0.016, 0.66)])
 def test_true_surfaces_reproduce_the_measured_values(mode, s1, s2):
-    """Issue 9's measured tail maxima of the true surfaces on the defaults."""
+    """Issue 9's measured tail maxima of the true surfaces (paper observer configuration)."""
     _, m = _paper_run(mode)
     assert m['s1_true_tail_max'] == pytest.approx(s1, rel=0.05)
     assert m['s2_true_tail_max'] == pytest.approx(s2, rel=0.05)

@@ -148,9 +148,14 @@ def test_update_law_reduces_observer_error_open_loop(law, eta, rho, factor):
 
 
 def test_observer_first_step_and_message_layouts():
+    # the paper start: xhat(0) = xhat0 = 0; the default: the first measured state
+    paper = observer.NeuralObserver(params.ObserverParams(start='fixed'), COMMON)
+    est = paper.step(0.0, [-1.0, 3.0], None)
+    np.testing.assert_array_equal(est.xhat, [0.0, 0.0])
+    np.testing.assert_array_equal(est.W, np.zeros((2, 3)))
     obs = observer.NeuralObserver(params.ObserverParams(), COMMON)
     est = obs.step(0.0, [-1.0, 3.0], None)
-    np.testing.assert_array_equal(est.xhat, [0.0, 0.0])
+    np.testing.assert_array_equal(est.xhat, [-1.0, 3.0])
     np.testing.assert_array_equal(est.W, np.zeros((2, 3)))
     est = obs.step(0.01, [-0.98, 2.99], -1.0)
     msg = est.to_message(0.01)
@@ -165,7 +170,7 @@ def test_observer_first_step_and_message_layouts():
 
 def test_observer_predicts_with_u_from_v_and_previous_state():
     """u = v + a1 x1 + a2 x2 with the previous state lives in the observer (Euler step)."""
-    obs = observer.NeuralObserver(params.ObserverParams(xhat0=(0.2, -0.1)), COMMON)
+    obs = observer.NeuralObserver(params.ObserverParams(xhat0=(0.2, -0.1), start='fixed'), COMMON)
     x0, v0, h = np.array([0.5, 1.5]), 0.3, 0.01
     obs.step(0.0, x0, None)
     est = obs.step(h, [0.51, 1.49], v0)

@@ -32,7 +32,7 @@ import numpy as np
 from .controllers import ltro_gains
 from .loop import columns_for
 from .metrics import KEYS, REACH_BAND, true_surfaces
-from .observer import lyapunov_P
+from .observer import law_gain
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 
 __all__ = ['Members', 'members', 'plant_rhs', 'plant_step', 'observer_init',
@@ -72,6 +72,11 @@ class Members:
     v_max: np.ndarray
     L1: np.ndarray          # (N, 3) LTRO gains
     L2: np.ndarray          # (N, 2)
+    inj: np.ndarray = None      # (N,) output injection gain l (L = l I), 0 = off
+    w_max: np.ndarray = None    # (N,) bound on the Frobenius norm of W, 0 = off
+    gd_max: np.ndarray = None   # (N,) bound on |ghat'| fed to the controller, 0 = off
+    gdd_max: np.ndarray = None  # (N,) bound on |ghat''|, 0 = off
+    init_meas: np.ndarray = None  # (N,) bool: xhat starts at the first measured x
 
     @functools.cached_property
     def g1_on_all(self):
@@ -84,12 +89,7 @@ class Members:
 
 
 def _observer_K(o: ObserverParams, c: CommonParams) -> Tuple[float, ...]:
-    A = np.array(c.A)
-    if o.law == 'lyapunov':
-        K = o.eta * lyapunov_P(c, o.Q)
-    else:
-        K = -o.eta * np.linalg.inv(A).T
-    return tuple(float(v) for v in K.reshape(-1))
+    return tuple(float(v) for v in law_gain(o, c).reshape(-1))
 
 
 def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
@@ -124,7 +124,7 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
     gcache: Dict[tuple, tuple] = {}
     K, L1, L2 = [], [], []
     for o, c, ct in zip(observers, commons, controllers):
-        key = (o.law, o.eta, tuple(o.Q), c.a1, c.a2)
+        key = (o.law, o.eta, tuple(o.Q), c.a1, c.a2, _opt(o, 'injection'))
         if key not in kcache:
             kcache[key] = _observer_K(o, c)
         K.append(kcache[key])
@@ -157,7 +157,18 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
             n, 1 if smc else 2),
         width=arr([c.boundary_layer for c in controllers]),
         v_max=arr([c.v_max for c in controllers]),
-        L1=arr(L1).reshape(n, 3), L2=arr(L2).reshape(n, 2))
+        L1=arr(L1).reshape(n, 3), L2=arr(L2).reshape(n, 2),
+        inj=arr([_opt(o, 'injection') for o in observers]),
+        w_max=arr([_opt(o, 'w_max') for o in observers]),
+        gd_max=arr([_opt(o, 'ghat_dot_max') for o in observers]),
+        gdd_max=arr([_opt(o, 'ghat_ddot_max') for o in observers]),
+        init_meas=np.array([_opt(o, 'start', 'fixed') == 'measured'
+                            for o in observers]))
+
+
+def _opt(o, name, default=0.0):
+    # getattr: also takes an ObserverParams-like object of a study script
+    return getattr(o, name, default)
 
 
 # ------------------------------------------------------------------------------ plant
@@ -241,12 +252,20 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     W = z['W']
     xh1, xh2 = z['xh1'], z['xh2']
     vdot = 0.0
+    if h is None and p.init_meas.any():
+        xh1 = np.where(p.init_meas, x1, xh1)
+        xh2 = np.where(p.init_meas, x2, xh2)
     if h is not None:
         u = vp + a1 * z['xp1'] + a2 * z['xp2']
         s = (z['s0'], z['s1'], z['s2'])
         g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
         g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
-        xh1, xh2 = xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)
+        if p.inj.any():
+            li = p.inj
+            xh1, xh2 = (xh1 + h * (xh2 + g1 + li * (z['xp1'] - xh1)),
+                        xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + li * (z['xp2'] - xh2)))
+        else:
+            xh1, xh2 = xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)
         if k >= 2:
             vdot = (vp - z['vprev']) / z['hprev']
     s0, s1, s2 = _tanh(x1), _tanh(x2), np.full(p.n, math.tanh(t))
@@ -263,6 +282,10 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     np.subtract(m2 * S, rn * W[3:], out=Wd[3:])
     if h is not None:
         W = W + h * Wd
+        if p.w_max.any():
+            wn = np.sqrt((W * W).sum(axis=0))
+            on = (p.w_max > 0.0) & (wn > p.w_max)
+            W = np.where(on, W * (p.w_max / np.where(on, wn, 1.0)), W)
         Wdd = (Wd - z['Wd']) / h
     else:
         Wdd = np.zeros_like(Wd)
@@ -283,6 +306,14 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
             + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
             + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+    if p.gd_max.any():
+        on = p.gd_max > 0.0
+        g1d = np.where(on, np.clip(g1d, -p.gd_max, p.gd_max), g1d)
+        g2d = np.where(on, np.clip(g2d, -p.gd_max, p.gd_max), g2d)
+    if p.gdd_max.any():
+        on = p.gdd_max > 0.0
+        g1dd = np.where(on, np.clip(g1dd, -p.gdd_max, p.gdd_max), g1dd)
+        g2dd = np.where(on, np.clip(g2dd, -p.gdd_max, p.gdd_max), g2dd)
     new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': s0, 's1': s1, 's2': s2,
            'xp1': x1, 'xp2': x2,
            'vprev': vp if h is not None else z['vprev'],

@@ -72,6 +72,26 @@ def lyapunov_P(common: CommonParams, Q_diag: Sequence[float]) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
+def law_gain(observer_params: ObserverParams, common: CommonParams) -> np.ndarray:
+    """K (2x2) of the weight law's gradient term m sigma^T with m = K xtil (Eq. 7, 17).
+
+    ``lyapunov``: K = eta P with P from A_L^T P + P A_L = -Q, A_L = A - l I the error
+    dynamics under the output injection l (``injection``; l = 0 is the paper's A).
+    ``paper``: K = -eta A^-T (Eq. 17).
+    """
+    A = np.array(common.A)
+    eta = observer_params.eta
+    if observer_params.law == 'lyapunov':
+        inj = float(getattr(observer_params, 'injection', 0.0))
+        if inj > 0.0:
+            import control
+            AL = A - inj * np.eye(2)
+            P = np.asarray(control.lyap(AL.T, np.diag(np.asarray(observer_params.Q, float))))
+            return eta * 0.5 * (P + P.T)
+        return eta * lyapunov_P(common, observer_params.Q)
+    return -eta * np.linalg.inv(A).T
+
+
 @dataclass
 class Estimate:
     """What the observer gives the controller at one stamp.
@@ -126,13 +146,14 @@ class NeuralObserver:
         a1, a2 = common_params.a1, common_params.a2
         self.A = np.array(common_params.A)
         self.P = lyapunov_P(common_params, observer_params.Q)
-        eta = observer_params.eta
-        if observer_params.law == 'lyapunov':
-            K = eta * self.P
-        else:
-            K = -eta * np.linalg.inv(self.A).T
+        K = law_gain(observer_params, common_params)
         # m = K xtil is the column factor of the law's gradient term m sigma^T.
         self._K = tuple(float(v) for v in K.reshape(-1))
+        self._inj = observer_params.injection
+        self._wmax = observer_params.w_max
+        self._gdmax = observer_params.ghat_dot_max
+        self._gddmax = observer_params.ghat_ddot_max
+        self._measured_start = observer_params.start == 'measured'
         self._a1, self._a2 = a1, a2
         self._rho = observer_params.rho
         self.reset()
@@ -193,13 +214,20 @@ class NeuralObserver:
             g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
             g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
             xh1, xh2 = self._xh
-            self._xh = [xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)]
+            if self._inj > 0.0:
+                li, xp1, xp2 = self._inj, self._xprev[0], self._xprev[1]
+                self._xh = [xh1 + h * (xh2 + g1 + li * (xp1 - xh1)),
+                            xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + li * (xp2 - xh2))]
+            else:
+                self._xh = [xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)]
             if self._vprev is not None and self._hprev is not None:
                 vdot = (vp - self._vprev) / self._hprev
             self._vprev = vp
             self._hprev = h
         else:
             vp = 0.0 if v_prev is None else float(v_prev)
+            if self._measured_start:
+                self._xh = [x1, x2]
         self._t = t
         self._xprev = (x1, x2)
 
@@ -216,6 +244,13 @@ class NeuralObserver:
               m2 * s0 - rho * n * W[3], m2 * s1 - rho * n * W[4], m2 * s2 - rho * n * W[5]]
         if h is not None:
             W = [W[i] + h * Wd[i] for i in range(6)]
+            if self._wmax > 0.0:
+                # projection onto ||W||_F <= w_max (sum in the batch engine's order)
+                wn = math.sqrt(((((W[0] * W[0] + W[1] * W[1]) + W[2] * W[2]) + W[3] * W[3])
+                                + W[4] * W[4]) + W[5] * W[5])
+                if wn > self._wmax:
+                    c = self._wmax / wn
+                    W = [w * c for w in W]
             self._W = W
             Wdd = [(Wd[i] - self._Wd[i]) / h for i in range(6)]
         else:
@@ -242,6 +277,12 @@ class NeuralObserver:
         g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
                 + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
                 + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+        if self._gdmax > 0.0:
+            m = self._gdmax
+            g1d, g2d = min(max(g1d, -m), m), min(max(g2d, -m), m)
+        if self._gddmax > 0.0:
+            m = self._gddmax
+            g1dd, g2dd = min(max(g1dd, -m), m), min(max(g2dd, -m), m)
         vals = (xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd)
         if not all(map(math.isfinite, vals)) or not all(map(math.isfinite, W)):
             check_finite(where, ('x1hat', 'x2hat', 'g1hat', 'g2hat', 'g1hat_dot', 'g2hat_dot',

@@ -35,7 +35,7 @@ __all__ = [
     'DT', 'ParameterError', 'ParamSpec', 'CommonParams', 'PlantParams', 'ObserverParams',
     'ControllerParams', 'SPECS', 'COMMON_SECTION', 'NODE_NAMES', 'ParamValues', 'load',
     'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults',
-    'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS',
+    'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS',
 ]
 
 #: The sampling and integration step of the paper, seconds (100 Hz).
@@ -44,6 +44,8 @@ DT = 0.01
 COMMON_SECTION = '/**'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
 LAWS = ('lyapunov', 'paper')
+#: Observer start-up: xhat(0) = xhat0 (the paper) or the first measured state.
+STARTS = ('fixed', 'measured')
 MODELS = ('improved', 'original')
 TIMINGS = ('real_time', 'lockstep')
 SWITCHINGS = ('sign', 'sat', 'tanh')
@@ -237,10 +239,10 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               "Weight update law: 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or "
               "'paper' W' = -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).",
               'one of lyapunov, paper', choices=LAWS, read_only=True),
-    ParamSpec('eta', 'float', 2.0,
+    ParamSpec('eta', 'float', 15.0,
               'Learning rate eta of the update law (Eq. 17; not given in the paper).',
               'finite and > 0', positive=True),
-    ParamSpec('rho', 'float', 3.0,
+    ParamSpec('rho', 'float', 10.0,
               'Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the '
               'paper).', 'finite and >= 0', nonnegative=True),
     ParamSpec('Q', 'float_array', [20.0, 30.0],
@@ -250,6 +252,25 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('xhat0', 'float_array', [0.0, 0.0],
               'Initial state estimate xhat(0) (W(0) = 0).', 'two finite numbers', length=2,
               read_only=True),
+    # Beyond the paper (docs/method.md, "A neural observer that converges everywhere").
+    ParamSpec('start', 'str', 'measured',
+              "Start-up of the estimate: 'fixed' xhat(0) = xhat0 (the paper) or 'measured' "
+              'xhat(0) = the first measured x, so the weight law starts without the '
+              'initial error x(0) - xhat0.', 'one of fixed, measured', choices=STARTS,
+              read_only=True),
+    ParamSpec('injection', 'float', 0.0,
+              'Output injection l of xhat\' = A xhat + B u + W sigma + l (x - xhat); 0 = off '
+              '(the paper). With it the lyapunov law uses P of A - l I.',
+              'finite and >= 0', nonnegative=True, read_only=True),
+    ParamSpec('w_max', 'float', 0.0,
+              'Projection of W onto the ball ||W||_F <= w_max after each update; 0 = off '
+              '(the paper).', 'finite and >= 0', nonnegative=True),
+    ParamSpec('ghat_dot_max', 'float', 0.0,
+              "Bound |ghat_i'| <= ghat_dot_max on the derivatives given to the controller; "
+              '0 = off (the paper).', 'finite and >= 0', nonnegative=True),
+    ParamSpec('ghat_ddot_max', 'float', 0.0,
+              "Bound |ghat_i''| <= ghat_ddot_max (DSMC divides it by k3, Eq. 49); 0 = off "
+              '(the paper).', 'finite and >= 0', nonnegative=True),
 )
 
 _K_RULE = '{n} finite numbers > 0 ({poly} is Hurwitz)'
@@ -352,10 +373,15 @@ class ObserverParams:
     """Neural observer (Eq. 8-17)."""
 
     law: str = 'lyapunov'
-    eta: float = 2.0
-    rho: float = 3.0
+    eta: float = 15.0
+    rho: float = 10.0
     Q: Tuple[float, ...] = (20.0, 30.0)
     xhat0: Tuple[float, ...] = (0.0, 0.0)
+    start: str = 'measured'
+    injection: float = 0.0
+    w_max: float = 0.0
+    ghat_dot_max: float = 0.0
+    ghat_ddot_max: float = 0.0
 
     def __post_init__(self):
         _post_init(self, OBSERVER_SPECS)
