@@ -62,8 +62,10 @@ def fmt(v):
 def row(label, s, mode):
     m = s['modes'][mode]
     return (f'| {label} | {m["converged"]}/{m["runs"]} | {m["diverged"]} | '
-            f'{fmt(q(s, mode, "y_tail_max", "p50"))} | {fmt(q(s, mode, "y_tail_max", "p100"))} | '
-            f'{fmt(q(s, mode, "v_tail_tv", "p50"))} | {fmt(q(s, mode, "s1_true_tail_max", "p50"))} '
+            f'{fmt(q(s, mode, "y_tail_max", "p50"))} | '
+            f'{fmt(q(s, mode, "y_tail_max", "p100"))} | '
+            f'{fmt(q(s, mode, "v_tail_tv", "p50"))} | '
+            f'{fmt(q(s, mode, "s1_true_tail_max", "p50"))} '
             f'/ {fmt(q(s, mode, "s2_true_tail_max", "p50"))} |')
 
 
@@ -106,8 +108,8 @@ def main(argv=None) -> int:
             md += [f'### {obs_name.replace("_", " ")}, {model} plant', '', f'    {cmd}', '',
                    HEAD]
             md += [row(mode, s, mode) for mode in s['modes']]
-            md += [''] + [' '.join(copy(out, name, [f'convergence_{m}.png'
-                                                     for m in s['modes']]))] + ['']
+            maps = [f'convergence_{m}.png' for m in s['modes']]
+            md += ['', ' '.join(copy(out, name, maps)), '']
     # 2. uncertainties on and off
     md += ['## 2. With and without each uncertainty (improved plant)', '',
            'matched = g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t, mismatched = g1 = x1 sin x2 '
@@ -172,8 +174,8 @@ def main(argv=None) -> int:
         ('+ output injection l = 2', ['--grid', 'injection=2']),
         ('+ output injection l = 2, eta = 20', ['--grid', 'injection=2', '--grid', 'eta=20']),
         ('+ W projection: Frobenius norm of W <= 5', ['--grid', 'w_max=5']),
-        ("+ bounds: abs(ghat') <= 20, abs(ghat'') <= 50", ['--grid', 'ghat_dot_max=20', '--grid',
-                                                   'ghat_ddot_max=50']),
+        ("+ bounds: abs(ghat') <= 20, abs(ghat'') <= 50",
+         ['--grid', 'ghat_dot_max=20', '--grid', 'ghat_ddot_max=50']),
         ('+ start = measured', ['--grid', 'start=measured']),
         ('+ start = measured, eta = 10, rho = 10', ['--grid', 'start=measured', '--grid',
                                                     'eta=10', '--grid', 'rho=10']),
