@@ -7,8 +7,10 @@ the next state and the outputs, without touching their arguments. They perform t
 same floating point operations in the same order as the scalar classes
 (:mod:`.plant`, :mod:`.observer`, :mod:`.controllers`), so member i of a batch equals
 ``loop.ClosedLoop`` run with member i's parameters to rounding (tests/test_core_batch.py
-pins it to 1e-9 for every mode). The scalar classes stay the nodes' implementation
-(they cost ~14 us per step against ~60 us for a batch of one; bench/bench_core.py).
+pins it to 1e-9 for every mode). The scalar classes stay the nodes' implementation:
+they cost ~14 us per step against ~160 us for a batch of one (numpy's per-call overhead
+on length-1 arrays; bench/bench_core.py, docs/sweep.md), so the equality test is what
+keeps the two one.
 
 Divergence: a member whose step gives a non-finite value (where the scalar loop raises
 NonFiniteError) is marked diverged at that step and frozen at its last finite state; the
