@@ -19,6 +19,14 @@ plant_sim:
     # Include the matched uncertainty g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t (Eq. 79).
     # rule: true or false
     matched: true
+    # Amplitude a1 of the mismatched uncertainty g1 = a1 x1 sin x2 (Eq. 79: 1; for
+    # robustness studies).
+    # rule: finite and >= 0
+    mismatched_scale: 1.0
+    # Amplitude a2 of the matched uncertainty g2 = a2 (x1 - x1^3 - 0.5 x2 + 1.3 cos t)
+    # (Eq. 79: 1; for robustness studies).
+    # rule: finite and >= 0
+    matched_scale: 1.0
     # Run length T [s] (Section 7: 10 s).
     # rule: finite and > 0
     duration: 10.0

@@ -17,7 +17,7 @@ import shutil
 import sys
 import time
 
-from ndsmc_core import sweep
+from ndsmc_analysis import sweep
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIG = ROOT / 'docs' / 'figures' / 'robustness'
@@ -137,6 +137,20 @@ def main(argv=None) -> int:
                     md.append(f'| {mt} | {mm} | {mode} | {conv}/{len(rs)} | {div} | '
                               f'{fmt(med)} | {fmt(worst)} |')
         md.append('')
+    # 2b. uncertainty amplitudes
+    md += ['## 2b. Uncertainty amplitudes (improved plant)', '',
+           'g1 and g2 scaled by `mismatched_scale` and `matched_scale` (1 in Eq. 79); each '
+           'cell: 25 initial states (5 x 5 grid of the square), the number the converged '
+           'share, the colour the median log10 y_tail_max.', '']
+    for obs_name, extra in (('defaults', []), ('paper_observer', ['--params', PAPER])):
+        name = f'amplitude_{obs_name}'
+        cmd, s = run(out, name, ['--mode', 'all', *extra, '--x0-grid', '-2.5:2.5:5',
+                                 '--grid', 'matched_scale=0,0.5,1,1.5,2,3', '--grid',
+                                 'mismatched_scale=0,0.5,1,1.5,2'])
+        md += [f'### {obs_name.replace("_", " ")}', '', f'    {cmd}', '']
+        maps = [f'heatmap_plant_sim.matched_scale__plant_sim.mismatched_scale_{m}.png'
+                for m in s['modes']]
+        md += [' '.join(copy(out, name, maps)), '']
     # 3. the eta / rho plane of the observer
     md += ['## 3. The eta / rho plane of the neural observer (dsmc, improved plant)', '',
            'Each cell: 25 initial states (5 x 5 grid of the square); the number is the '

@@ -22,7 +22,9 @@ X0S = [(-1.0, 3.0), (2.5, -2.5), (0.3, -0.7), (40.0, 40.0), (-2.5, 2.5), (1.0, 1
 def _member(mode, i):
     x0 = X0S[i % len(X0S)]
     plant = params.PlantParams(model=('improved', 'original')[i % 2], x0=x0,
-                               matched=(i % 5 != 4), mismatched=(i % 3 != 2))
+                               matched=(i % 5 != 4), mismatched=(i % 3 != 2),
+                               matched_scale=(1.0, 1.0, 1.5, 0.5)[i % 4],
+                               mismatched_scale=(1.0, 2.0)[(i // 4) % 2])
     # the options beyond the paper (start, injection, W projection, derivative bounds)
     # on some members, the paper observer on the others
     extra = ({}, {'start': 'measured', 'eta': 15.0, 'rho': 10.0}, {'injection': 3.0},

@@ -7,7 +7,8 @@ import pathlib
 
 import pytest
 
-from ndsmc_core import batch, params, sweep
+from ndsmc_analysis import sweep
+from ndsmc_core import batch, params
 
 
 #: The paper's observer configuration: the neural DSMC diverges from part of the square.

@@ -58,7 +58,7 @@ PIP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'control': 'python3-control',
     'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags', 'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support', 'matplotlib': 'python3-matplotlib',
-    'ruamel': 'python3-ruamel.yaml',
+    'ruamel': 'python3-ruamel.yaml', 'distributed': 'python3-distributed',
 }
 ROS_MODULES = {'rclpy', 'std_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'std_srvs',
                'rcl_interfaces', 'lifecycle_msgs', 'builtin_interfaces',

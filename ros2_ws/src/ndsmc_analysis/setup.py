@@ -11,7 +11,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'rosbags', 'matplotlib', 'PyYAML'],
-    extras_require={'test': ['pytest']},
+    # dask.distributed only for ndsmc-sweep --scheduler
+    extras_require={'test': ['pytest'], 'cluster': ['distributed']},
     zip_safe=True,
     maintainer='ndsmc maintainers',
     maintainer_email='maintainers@ndsmc.dev',
@@ -20,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'ndsmc-analyze = ndsmc_analysis.analyze:main',
+            'ndsmc-sweep = ndsmc_analysis.sweep:main',
         ],
     },
 )

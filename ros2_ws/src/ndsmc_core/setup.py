@@ -22,7 +22,6 @@ setup(
     entry_points={
         'console_scripts': [
             'ndsmc-sim = ndsmc_core.cli:main',
-            'ndsmc-sweep = ndsmc_core.sweep:main',
         ],
     },
 )

@@ -63,6 +63,8 @@ class Members:
     x0: np.ndarray          # (N, 2)
     g1_on: np.ndarray       # (N,) bool: mismatched g1 (improved model and switch on)
     g2_on: np.ndarray       # (N,) bool
+    g1_amp: np.ndarray      # (N,) amplitude of g1 (mismatched_scale)
+    g2_amp: np.ndarray      # (N,) amplitude of g2 (matched_scale)
     K: np.ndarray           # (N, 4) column factor of the weight law, row-major 2x2
     rho: np.ndarray
     xhat0: np.ndarray       # (N, 2)
@@ -151,6 +153,8 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
         x0=arr([p.x0 for p in plants]).reshape(n, 2),
         g1_on=np.array([p.mismatched and p.model == 'improved' for p in plants]),
         g2_on=np.array([p.matched for p in plants]),
+        g1_amp=arr([p.mismatched_scale for p in plants]),
+        g2_amp=arr([p.matched_scale for p in plants]),
         K=arr(K).reshape(n, 4), rho=arr([o.rho for o in observers]),
         xhat0=arr([o.xhat0 for o in observers]).reshape(n, 2),
         h1=arr([c.h1 for c in controllers]), h2=arr([c.h2 for c in controllers]),
@@ -189,13 +193,15 @@ def _g(t, x1, x2, p: Members):
     # the common cases (a switch on or off for every member) without np.where
     on1, on2 = p.g1_on_all, p.g2_on_all
     if on1 is None:
-        g1 = np.where(p.g1_on, x1 * np.sin(x2), 0.0)
+        g1 = np.where(p.g1_on, p.g1_amp * (x1 * np.sin(x2)), 0.0)
     else:
-        g1 = x1 * np.sin(x2) if on1 else np.zeros_like(x1)
+        g1 = p.g1_amp * (x1 * np.sin(x2)) if on1 else np.zeros_like(x1)
     if on2 is None:
-        g2 = np.where(p.g2_on, (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)), 0.0)
+        g2 = np.where(p.g2_on, p.g2_amp * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)),
+                      0.0)
     else:
-        g2 = (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if on2 else np.zeros_like(x1)
+        g2 = (p.g2_amp * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if on2
+              else np.zeros_like(x1))
     return g1, g2
 
 

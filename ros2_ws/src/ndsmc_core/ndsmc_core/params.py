@@ -226,6 +226,13 @@ PLANT_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('matched', 'bool', True,
               'Include the matched uncertainty g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t (Eq. 79).',
               'true or false', read_only=True),
+    ParamSpec('mismatched_scale', 'float', 1.0,
+              'Amplitude a1 of the mismatched uncertainty g1 = a1 x1 sin x2 (Eq. 79: 1; for '
+              'robustness studies).', 'finite and >= 0', nonnegative=True, read_only=True),
+    ParamSpec('matched_scale', 'float', 1.0,
+              'Amplitude a2 of the matched uncertainty g2 = a2 (x1 - x1^3 - 0.5 x2 + 1.3 cos t) '
+              '(Eq. 79: 1; for robustness studies).', 'finite and >= 0', nonnegative=True,
+              read_only=True),
     ParamSpec('duration', 'float', 10.0,
               'Run length T [s] (Section 7: 10 s).', 'finite and > 0', positive=True),
     ParamSpec('timing', 'str', 'real_time',
@@ -361,6 +368,8 @@ class PlantParams:
     x0: Tuple[float, ...] = (-1.0, 3.0)
     mismatched: bool = True
     matched: bool = True
+    mismatched_scale: float = 1.0
+    matched_scale: float = 1.0
     duration: float = 10.0
     timing: str = 'real_time'
 

@@ -7,7 +7,8 @@
 Duffing-Holmes oscillator x1'' = x1 - x1^3 - 0.5 x1' + 1.3 cos t + v, that is Eq. 79
 without the mismatched g1: docs/method.md gives only Eq. 79 explicitly, and Eq. 79 is
 described as Eq. 78 "improved" by adding the mismatched term. The switches
-``mismatched`` / ``matched`` remove g1 / g2 independently.
+``mismatched`` / ``matched`` remove g1 / g2 independently; ``mismatched_scale`` /
+``matched_scale`` multiply them (1 in Eq. 79; robustness studies, docs/robustness.md).
 
 The state feedback v = -a1 x1 - a2 x2 + u of Eq. 4 is not part of the plant: the plant
 input is v, and the controllers output v.
@@ -39,6 +40,10 @@ class DuffingHolmes:
         self.params = plant_params
         self._g1_on = plant_params.mismatched and plant_params.model == 'improved'
         self._g2_on = plant_params.matched
+        # amplitudes of g1, g2 (1 in Eq. 79; 1.0 * g is exact, so the paper plant is
+        # unchanged to the bit)
+        self._amp1 = plant_params.mismatched_scale
+        self._amp2 = plant_params.matched_scale
 
     @property
     def x0(self) -> np.ndarray:
@@ -46,8 +51,9 @@ class DuffingHolmes:
         return np.array(self.params.x0, dtype=float)
 
     def _g(self, t: float, x1: float, x2: float) -> Tuple[float, float]:
-        g1 = x1 * math.sin(x2) if self._g1_on else 0.0
-        g2 = (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if self._g2_on else 0.0
+        g1 = self._amp1 * (x1 * math.sin(x2)) if self._g1_on else 0.0
+        g2 = self._amp2 * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if self._g2_on \
+            else 0.0
         return g1, g2
 
     def uncertainty(self, t: float, x: Sequence[float]) -> np.ndarray:
@@ -65,13 +71,14 @@ class DuffingHolmes:
         dd1, dd2 = float(xddot[0]), float(xddot[1])
         s, c = math.sin(x2), math.cos(x2)
         if self._g1_on:
-            g1d = d1 * s + x1 * c * d2
-            g1dd = dd1 * s + 2.0 * d1 * c * d2 - x1 * s * d2 * d2 + x1 * c * dd2
+            g1d = self._amp1 * (d1 * s + x1 * c * d2)
+            g1dd = self._amp1 * (dd1 * s + 2.0 * d1 * c * d2 - x1 * s * d2 * d2 + x1 * c * dd2)
         else:
             g1d = g1dd = 0.0
         if self._g2_on:
-            g2d = d1 - 3.0 * x1 * x1 * d1 - 0.5 * d2 - 1.3 * math.sin(t)
-            g2dd = dd1 - 6.0 * x1 * d1 * d1 - 3.0 * x1 * x1 * dd1 - 0.5 * dd2 - 1.3 * math.cos(t)
+            g2d = self._amp2 * (d1 - 3.0 * x1 * x1 * d1 - 0.5 * d2 - 1.3 * math.sin(t))
+            g2dd = self._amp2 * (dd1 - 6.0 * x1 * d1 * d1 - 3.0 * x1 * x1 * dd1 - 0.5 * dd2
+                               - 1.3 * math.cos(t))
         else:
             g2d = g2dd = 0.0
         return np.array([g1d, g2d]), np.array([g1dd, g2dd])

@@ -29,7 +29,9 @@ parameters with ``x0_1, x0_2``, every metric of :data:`batch.METRIC_KEYS`),
 ``summary.json`` (per mode: runs, converged, converged_share, not_converged, diverged,
 quantiles of every metric over the runs that did not diverge, wall_s) and, unless
 ``--no-figures``, PNG figures from :mod:`ndsmc_analysis.sweep_plots` (imported only
-then, so ndsmc_core needs no matplotlib). A run is ``converged`` when it did not diverge
+then: a sweep without figures does not load matplotlib). The engine is
+:mod:`ndsmc_core.batch`; this CLI lives in ndsmc_analysis so that ndsmc_core depends on
+neither matplotlib nor dask. A run is ``converged`` when it did not diverge
 and y_tail_max <= --converged-y, ``diverged`` when it went non-finite (the scalar loop's
 NonFiniteError; the sweep goes on), else ``not_converged``.
 
@@ -51,9 +53,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import yaml
 
-from . import batch, loop, metrics, params
-from .cli import _atomic_write, load_all
-from .errors import NonFiniteError
+from ndsmc_core import batch, loop, metrics, params
+from ndsmc_core.cli import _atomic_write, load_all
+from ndsmc_core.errors import NonFiniteError
 
 __all__ = ['main', 'SweepError', 'resolve_name', 'build_runs', 'run_sweep', 'QUANTILES']
 
@@ -627,13 +629,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             'scheduler': args.scheduler, 'wall_s_total': time.perf_counter() - t0}
     summary = write_outputs(out, runs, names, results, wall, conv_y, meta)
     if not args.no_figures:
-        try:
-            from ndsmc_analysis import sweep_plots
-        except ImportError as exc:
-            print(f'ndsmc-sweep: no figures ({exc}); runs.csv and summary.json written',
-                  file=sys.stderr)
-        else:
-            sweep_plots.write_figures(out, converged_y=conv_y)
+        from . import sweep_plots
+        sweep_plots.write_figures(out, converged_y=conv_y)
     for mode, s in summary['modes'].items():
         q = s['quantiles']['y_tail_max']
         med = f"{q['p50']:.3g}" if q else 'n/a'
