@@ -9,22 +9,21 @@ neural_observer:
     # rule: one of lyapunov, paper
     law: lyapunov
     # Learning rate eta of the update law (Eq. 17; not given in the paper).
-    # Chosen by measurement with start = measured (ndsmc-sweep over the 11 x 11
-    # initial states x0 in [-2.5, 2.5]^2, both plant models, 10 s,
-    # docs/robustness.md): eta = 15, rho = 10 converges from every x0 in smc and dsmc
-    # with dsmc y_tail median 0.00054 / worst 0.00098, tighter than dsmc_ltro
-    # (0.00124); eta = 10 converges but is looser (worst 0.0039), eta >= 25 diverges
-    # from a few x0. The paper configuration (start = fixed, xhat(0) = 0) needs eta =
-    # 2, rho = 3 (eta 1.5-2.5 with rho 2-5 meets the thresholds on the paper x0; eta
-    # >= 5 diverges): config/variants/paper_observer.yaml.
+    # Chosen by measurement (ndsmc-sim, paper settings otherwise, 10 s, lyapunov law;
+    # y = y_tail_max, thresholds 0.01): eta 1.5-2.5 with rho 2-5 meets every threshold
+    # in smc and dsmc (y 0.0031-0.0063); eta = 3 fails dsmc for rho 2 (y 0.030) and 4
+    # (y 0.011); eta >= 5 diverges for small rho (the 100 Hz adaptation loop). eta =
+    # 2, rho = 3 is the middle of the safe region: smc y 0.0050, dsmc y 0.0060, peak
+    # |v| 126 / 97. With start = measured eta = 15, rho = 10 converge from every x0 of
+    # [-2.5, 2.5]^2 (config/variants/measured_start_observer.yaml, docs/method.md).
     # rule: finite and > 0
-    eta: 15.0
+    eta: 2.0
     # Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the
     # paper).
-    # Chosen with eta (see there): with start = measured rho = 5 or 20 lets a few x0
-    # diverge at eta = 20, rho = 10 none; rho = 0 drifts.
+    # Chosen with eta (see there): rho = 0 drifts (dsmc fails for eta >= 2), rho >= 1
+    # bounds W; 3 sits in the middle of the region where both loops pass.
     # rule: finite and >= 0
-    rho: 10.0
+    rho: 3.0
     # Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq. 80); P enters the lyapunov law.
     # rule: two finite numbers > 0 (Q positive definite)
     Q: [20.0, 30.0]
@@ -34,12 +33,13 @@ neural_observer:
     # Start-up of the estimate: 'fixed' xhat(0) = xhat0 (the paper) or 'measured'
     # xhat(0) = the first measured x, so the weight law starts without the initial
     # error x(0) - xhat0.
-    # measured removes the start-up transient: with xhat(0) = 0 the error x(0) - xhat0
-    # (up to 3.5 on the square) drives W far from any useful value in the first steps,
-    # which is what makes the neural dsmc diverge from a third of the square
-    # (docs/method.md).
+    # measured removes the start-up transient x(0) - xhat0 that makes the neural dsmc
+    # diverge from a third of the initial states of [-2.5, 2.5]^2
+    # (config/variants/measured_start_observer.yaml, docs/method.md,
+    # docs/robustness.md). Not the default: with eta = 15 it diverged in the real-time
+    # graph with the jittered hardware stand-in (tests/test_graph_hardware.py).
     # rule: one of fixed, measured
-    start: measured
+    start: fixed
     # Output injection l of xhat' = A xhat + B u + W sigma + l (x - xhat); 0 = off
     # (the paper). With it the lyapunov law uses P of A - l I.
     # rule: finite and >= 0

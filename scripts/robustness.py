@@ -21,7 +21,7 @@ from ndsmc_analysis import sweep
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIG = ROOT / 'docs' / 'figures' / 'robustness'
-PAPER = 'config/variants/paper_observer.yaml'
+DESIGN = 'config/variants/measured_start_observer.yaml'
 GRID = '-2.5:2.5:11'
 
 
@@ -89,9 +89,9 @@ def main(argv=None) -> int:
         '**Converged**: did not diverge and y_tail_max = max |x1| over t >= 5 s <= 0.01;',
         '**diverged**: the run went non-finite (the scalar loop would raise). The initial',
         f'states are the 11 x 11 grid of [-2.5, 2.5]^2 (`--x0-grid {GRID}`). "Defaults" is',
-        'the observer of `config/` (start = measured, eta = 15, rho = 10, docs/method.md);',
-        f'"paper observer" adds `{PAPER}`',
-        '(xhat(0) = 0, eta = 2, rho = 3). s1 / s2 true: the',
+        'the paper observer configuration of `config/` (xhat(0) = 0, eta = 2, rho = 3);',
+        f'"measured start" adds `{DESIGN}`',
+        '(start = measured, eta = 15, rho = 10; docs/method.md). s1 / s2 true: the',
         'surfaces on the plant\'s true state (docs/metrics.md). Worst y_tail is over the runs',
         'that did not diverge. Maps: filled square converged, ring not converged, cross',
         'diverged, colour log10 y_tail_max. DSMC-LTRO does not use the neural observer, so its',
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     ]
     # 1. the x0 square, both plant models, both observer configurations
     md += ['## 1. Initial states, both plant models', '']
-    for obs_name, extra in (('defaults', []), ('paper_observer', ['--params', PAPER])):
+    for obs_name, extra in (('defaults', []), ('measured_start', ['--params', DESIGN])):
         for model in ('improved', 'original'):
             name = f'x0_{obs_name}_{model}'
             cmd, s = run(out, name, ['--mode', 'all', *extra, '--x0-grid', GRID, '--grid',
@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     md += ['## 2. With and without each uncertainty (improved plant)', '',
            'matched = g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t, mismatched = g1 = x1 sin x2 '
            '(Eq. 79).', '']
-    for obs_name, extra in (('defaults', []), ('paper_observer', ['--params', PAPER])):
+    for obs_name, extra in (('defaults', []), ('measured_start', ['--params', DESIGN])):
         name = f'uncertainty_{obs_name}'
         cmd, s = run(out, name, ['--mode', 'all', *extra, '--x0-grid', GRID, '--grid',
                                  'matched=true,false', '--grid', 'mismatched=true,false'],
@@ -142,7 +142,7 @@ def main(argv=None) -> int:
            'g1 and g2 scaled by `mismatched_scale` and `matched_scale` (1 in Eq. 79); each '
            'cell: 25 initial states (5 x 5 grid of the square), the number the converged '
            'share, the colour the median log10 y_tail_max.', '']
-    for obs_name, extra in (('defaults', []), ('paper_observer', ['--params', PAPER])):
+    for obs_name, extra in (('defaults', []), ('measured_start', ['--params', DESIGN])):
         name = f'amplitude_{obs_name}'
         cmd, s = run(out, name, ['--mode', 'all', *extra, '--x0-grid', '-2.5:2.5:5',
                                  '--grid', 'matched_scale=0,0.5,1,1.5,2,3', '--grid',
@@ -167,7 +167,7 @@ def main(argv=None) -> int:
     md += ['## 4. The other h1 / h2 reading (improved plant)', '',
            'The laws put h1 on s and h2 on sign(s) (the project, h1 = 2, h2 = 0.5); the '
            "theorems' closed forms swap them (h1 = 0.5, h2 = 2 here). docs/method.md.", '']
-    for obs_name, extra in (('defaults', []), ('paper_observer', ['--params', PAPER])):
+    for obs_name, extra in (('defaults', []), ('measured_start', ['--params', DESIGN])):
         md += [f'### {obs_name.replace("_", " ")}', '']
         for h1, h2 in (('2.0', '0.5'), ('0.5', '2.0')):
             name = f'h1h2_{obs_name}_{h1}_{h2}'
@@ -178,13 +178,14 @@ def main(argv=None) -> int:
     # 5. observer directions
     md += ['## 5. Observer designs measured (dsmc, both plant models)', '',
            'The directions of issue 9, each on the 11 x 11 square and both plant models '
-           '(242 runs per line), from the paper observer configuration. The chosen design '
-           'is start = measured with eta = 15, rho = 10 (the defaults).', '',
+           '(242 runs per line), from the paper observer configuration (the defaults). The '
+           'chosen design is start = measured with eta = 15, rho = 10 (`' + DESIGN + '`).',
+           '',
            '| design | command | converged | diverged | y_tail median | y_tail worst | '
            'v_tail_tv median | v_max_abs worst |', '| --- | --- | --- | --- | --- | --- | '
            '--- | --- |']
     designs = [
-        ('paper observer', []),
+        ('paper observer (the defaults)', []),
         ('+ output injection l = 2', ['--grid', 'injection=2']),
         ('+ output injection l = 2, eta = 20', ['--grid', 'injection=2', '--grid', 'eta=20']),
         ('+ W projection: Frobenius norm of W <= 5', ['--grid', 'w_max=5']),
@@ -193,17 +194,17 @@ def main(argv=None) -> int:
         ('+ start = measured', ['--grid', 'start=measured']),
         ('+ start = measured, eta = 10, rho = 10', ['--grid', 'start=measured', '--grid',
                                                     'eta=10', '--grid', 'rho=10']),
-        ('+ start = measured, eta = 15, rho = 10 (the defaults)',
+        ('+ start = measured, eta = 15, rho = 10 (the design)',
          ['--grid', 'start=measured', '--grid', 'eta=15', '--grid', 'rho=10']),
         ('+ start = measured, eta = 25, rho = 10', ['--grid', 'start=measured', '--grid',
                                                     'eta=25', '--grid', 'rho=10']),
-        ("defaults + bounds: abs(ghat') <= 20, abs(ghat'') <= 100",
+        ("the design + bounds: abs(ghat') <= 20, abs(ghat'') <= 100",
          ['--grid', 'start=measured', '--grid', 'eta=15', '--grid', 'rho=10', '--grid',
           'ghat_dot_max=20', '--grid', 'ghat_ddot_max=100']),
     ]
     for i, (label, extra) in enumerate(designs):
         name = f'design_{i}'
-        cmd, s = run(out, name, ['--mode', 'dsmc', '--params', PAPER, '--x0-grid', GRID,
+        cmd, s = run(out, name, ['--mode', 'dsmc', '--x0-grid', GRID,
                                  '--grid', 'model=improved,original', *extra], figures=False)
         m = s['modes']['dsmc']
         md.append(f'| {label} | `{cmd}` | {m["converged"]}/{m["runs"]} | {m["diverged"]} | '

@@ -110,7 +110,7 @@ def test_timing_metrics():
 # --------------------------------------------------------------- true surfaces (issue 9)
 
 def _paper_run(mode):
-    """The paper configuration (config/variants/paper_observer.yaml: xhat(0) = 0)."""
+    """The paper observer configuration (the defaults: xhat(0) = 0, eta = 2, rho = 3)."""
     from ndsmc_core import loop, params
     ctrl = params.ControllerParams(mode=mode)
     obs = params.ObserverParams(start='fixed', eta=2.0, rho=3.0)

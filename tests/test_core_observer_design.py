@@ -1,11 +1,13 @@
 """The observer design beyond the paper (docs/method.md) and the paper's, side by side.
 
-The default neural observer starts from the first measured state (start = measured)
-with eta = 15, rho = 10. It must make the neural DSMC converge from every initial
-state of the 11 x 11 square [-2.5, 2.5]^2 on both plant models, and regulate at least
-as tightly as DSMC-LTRO (median and worst y_tail_max). The paper's configuration
-(config/variants/paper_observer.yaml: xhat(0) = 0, eta = 2, rho = 3) must still meet
-the paper thresholds of docs/metrics.md on the paper's initial state. Runs through the
+The design (config/variants/measured_start_observer.yaml) starts the neural observer
+from the first measured state (start = measured) with eta = 15, rho = 10. It must make
+the neural DSMC converge from every initial state of the 11 x 11 square [-2.5, 2.5]^2
+on both plant models, and regulate at least as tightly as DSMC-LTRO (median and worst
+y_tail_max). The paper's configuration (the defaults: xhat(0) = 0, eta = 2, rho = 3)
+must still meet the paper thresholds of docs/metrics.md on the paper's initial state.
+The design is not the default: it diverged in the real-time graph with the jittered
+hardware stand-in (tests/test_graph_hardware.py), see docs/method.md. Runs through the
 batch engine, which tests/test_core_batch.py pins to the scalar loop.
 """
 
@@ -19,7 +21,7 @@ from ndsmc_core import batch, cli, params
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CONFIG = sorted(str(p) for p in (ROOT / 'config').glob('*.yaml'))
-PAPER_OBSERVER = str(ROOT / 'config' / 'variants' / 'paper_observer.yaml')
+DESIGN = str(ROOT / 'config' / 'variants' / 'measured_start_observer.yaml')
 GRID = np.linspace(-2.5, 2.5, 11)
 X0 = [(float(a), float(b)) for a in GRID for b in GRID]
 
@@ -32,16 +34,23 @@ def _grid(mode, model, obs):
     return res
 
 
+def _design():
+    return params.observer_params(params.load(CONFIG + [DESIGN], 'neural_observer'))
+
+
 @pytest.fixture(scope='module', params=params.MODELS)
 def grids(request):
     model = request.param
-    return model, {mode: _grid(mode, model, params.ObserverParams()) for mode in params.MODES}
+    return model, {mode: _grid(mode, model, _design()) for mode in params.MODES}
 
 
-def test_defaults_are_the_design():
-    o = params.ObserverParams()
+def test_the_design_is_one_file_away_and_the_defaults_are_the_paper():
+    o = _design()
     assert (o.start, o.eta, o.rho) == ('measured', 15.0, 10.0)
-    assert params.observer_params(params.load(CONFIG, 'neural_observer')) == o
+    assert o.law == 'lyapunov' and o.Q == (20.0, 30.0)
+    d = params.ObserverParams()
+    assert (d.start, d.eta, d.rho, d.xhat0) == ('fixed', 2.0, 3.0, (0.0, 0.0))
+    assert params.observer_params(params.load(CONFIG, 'neural_observer')) == d
 
 
 def test_neural_dsmc_converges_on_the_whole_square(grids):
@@ -76,8 +85,7 @@ def test_dsmc_chattering_stays_within_the_paper_bound(grids):
 
 def test_the_paper_configuration_fails_on_the_square():
     """What the design fixes (issue 9): the paper observer diverges from part of it."""
-    paper = params.ObserverParams(start='fixed', eta=2.0, rho=3.0)
-    r = _grid('dsmc', 'improved', paper)
+    r = _grid('dsmc', 'improved', params.ObserverParams())
     assert r.diverged.sum() >= 20
     assert r.diverged[X0.index((2.5, -2.5))]
 
@@ -85,16 +93,9 @@ def test_the_paper_configuration_fails_on_the_square():
 @pytest.fixture(scope='module')
 def paper_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp('paper')
-    assert cli.main(['--mode', 'all', '--params', *CONFIG, PAPER_OBSERVER,
-                     '--out', str(out)]) == 0
+    assert cli.main(['--mode', 'all', '--params', *CONFIG, '--out', str(out)]) == 0
     return {mode: json.loads((out / mode / 'metrics.json').read_text())
             for mode in params.MODES}
-
-
-def test_paper_configuration_is_one_file_away():
-    o = params.observer_params(params.load(CONFIG + [PAPER_OBSERVER], 'neural_observer'))
-    assert (o.start, o.eta, o.rho) == ('fixed', 2.0, 3.0)
-    assert o.xhat0 == (0.0, 0.0) and o.law == 'lyapunov'
 
 
 @pytest.mark.parametrize('mode,y_max', [('smc', 0.01), ('dsmc', 0.01), ('dsmc_ltro', 0.005)])
@@ -109,3 +110,13 @@ def test_paper_configuration_meets_the_paper_thresholds(paper_runs, mode, y_max)
 def test_paper_configuration_chattering(paper_runs):
     smc, dsmc, ltro = (paper_runs[m]['v_tail_tv'] for m in params.MODES)
     assert dsmc <= 60 and ltro <= 60 and smc >= 50 * dsmc
+
+
+@pytest.mark.parametrize('mode,y_max', [('smc', 0.01), ('dsmc', 0.01)])
+def test_the_design_meets_the_paper_thresholds_too(tmp_path, mode, y_max):
+    assert cli.main(['--mode', mode, '--params', *CONFIG, DESIGN, '--out', str(tmp_path)]) == 0
+    m = json.loads((tmp_path / 'metrics.json').read_text())
+    assert m['y_tail_max'] <= y_max
+    assert m['s1_tail_max'] <= 0.02 and m['s2_tail_max'] <= 0.02
+    if mode == 'dsmc':
+        assert m['v_tail_tv'] <= 60

@@ -148,14 +148,15 @@ def test_update_law_reduces_observer_error_open_loop(law, eta, rho, factor):
 
 
 def test_observer_first_step_and_message_layouts():
-    # the paper start: xhat(0) = xhat0 = 0; the default: the first measured state
-    paper = observer.NeuralObserver(params.ObserverParams(start='fixed'), COMMON)
-    est = paper.step(0.0, [-1.0, 3.0], None)
-    np.testing.assert_array_equal(est.xhat, [0.0, 0.0])
+    # start = measured: xhat(0) is the first measured state
+    measured = observer.NeuralObserver(params.ObserverParams(start='measured'), COMMON)
+    est = measured.step(0.0, [-1.0, 3.0], None)
+    np.testing.assert_array_equal(est.xhat, [-1.0, 3.0])
     np.testing.assert_array_equal(est.W, np.zeros((2, 3)))
+    # the paper (the default): xhat(0) = xhat0 = 0
     obs = observer.NeuralObserver(params.ObserverParams(), COMMON)
     est = obs.step(0.0, [-1.0, 3.0], None)
-    np.testing.assert_array_equal(est.xhat, [-1.0, 3.0])
+    np.testing.assert_array_equal(est.xhat, [0.0, 0.0])
     np.testing.assert_array_equal(est.W, np.zeros((2, 3)))
     est = obs.step(0.01, [-0.98, 2.99], -1.0)
     msg = est.to_message(0.01)

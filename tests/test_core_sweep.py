@@ -3,17 +3,11 @@
 import csv
 import json
 import math
-import pathlib
 
 import pytest
 
 from ndsmc_analysis import sweep
 from ndsmc_core import batch, params
-
-
-#: The paper's observer configuration: the neural DSMC diverges from part of the square.
-PAPER = str(pathlib.Path(__file__).resolve().parent.parent / 'config' / 'variants'
-            / 'paper_observer.yaml')
 
 
 def _rows(out):
@@ -28,7 +22,7 @@ def _summary(out):
 @pytest.fixture(scope='module')
 def x0_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('sweep')
-    rc = sweep.main(['--mode', 'dsmc', '--params', PAPER, '--x0-grid', '-2.5:2.5:5',
+    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5',
                      '--duration', '6', '--out', str(out)])
     assert rc == 0
     return out
@@ -48,7 +42,7 @@ def test_runs_csv_has_one_row_per_x0_and_every_metric(x0_sweep):
 def test_diverging_runs_are_recorded_not_fatal(x0_sweep):
     rows = _rows(x0_sweep)
     div = [r for r in rows if r['status'] == 'diverged']
-    # x0 = [2.5, -2.5] diverges under the neural DSMC with the paper observer (issue 9)
+    # x0 = [2.5, -2.5] diverges under the neural DSMC (paper observer, issue 9)
     assert any(float(r['x0_1']) == 2.5 and float(r['x0_2']) == -2.5 for r in div)
     for r in div:
         assert r['y_tail_max'] == '' and float(r['diverged_t']) >= 0.0
@@ -79,7 +73,7 @@ def test_figures_are_written(x0_sweep):
 
 
 def test_scalar_engine_gives_the_same_rows(tmp_path, x0_sweep):
-    rc = sweep.main(['--mode', 'dsmc', '--params', PAPER, '--x0-grid', '-2.5:2.5:5',
+    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5',
                      '--duration', '6', '--engine', 'scalar', '--no-figures',
                      '--out', str(tmp_path)])
     assert rc == 0

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 9990000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 8062
+  message_count: 8052
   topics_with_message_count:
   - topic_metadata:
       name: /clock
@@ -93,8 +93,38 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 25
+    message_count: 16
   - topic_metadata:
       name: /observer/estimate
       type: std_msgs/msg/Float64MultiArray
@@ -293,39 +323,32 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e28ce254ca8abc06abf92773b74602cdbf116ed34fbaf294fb9f81da9f318eac
-    message_count: 37
+    message_count: 36
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
   - dsmc_ltro_0.mcap
   - dsmc_ltro_1.mcap
-  - dsmc_ltro_2.mcap
   files:
   - path: dsmc_ltro_0.mcap
     starting_time:
       nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 1600000000
-    message_count: 1313
+      nanoseconds: 9640000000
+    message_count: 7752
   - path: dsmc_ltro_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 1600000000
+      nanoseconds_since_epoch: 9650000000
     duration:
-      nanoseconds: 8390000000
-    message_count: 6733
-  - path: dsmc_ltro_2.mcap
-    starting_time:
-      nanoseconds_since_epoch: 9990000000
-    duration:
-      nanoseconds: 0
-    message_count: 16
+      nanoseconds: 340000000
+    message_count: 300
   custom_data:
     mode: dsmc_ltro
     timing: lockstep
     duration: '10.000000'
     sim: 'true'
-    domain_id: '4'
-    params:/work/wt/sweep/config/common.yaml: "# ndsmc parameters (ROS 2 --params-file\
+    domain_id: '150'
+    params:/work/main/config/common.yaml: "# ndsmc parameters (ROS 2 --params-file\
       \ layout). Values are the paper defaults of\n# ndsmc_core.params (the single\
       \ source of truth); units and equations in the\n# comments. Regenerate with\
       \ `python -m ndsmc_core.configgen config`.\n# Shared by every node (dt, state\
@@ -337,7 +360,7 @@ rosbag2_bagfile_information:
       \    # State feedback gain a2 of v = -a1 x1 - a2 x2 + u [1/s] (Eq. 4, Section\
       \ 7).\n    # rule: finite and > 0 (A = [[0, 1], [-a1, -a2]] is Hurwitz iff a1\
       \ > 0 and a2 > 0;\n    # Eq. 4)\n    a2: 2.0\n"
-    params:/work/wt/sweep/config/plant_sim.yaml: "# ndsmc parameters (ROS 2 --params-file\
+    params:/work/main/config/plant_sim.yaml: "# ndsmc parameters (ROS 2 --params-file\
       \ layout). Values are the paper defaults of\n# ndsmc_core.params (the single\
       \ source of truth); units and equations in the\n# comments. Regenerate with\
       \ `python -m ndsmc_core.configgen config`.\n# plant_sim: Duffing-Holmes plant\
@@ -354,48 +377,30 @@ rosbag2_bagfile_information:
       \ duration: 10.0\n    # Graph stepping of plant_sim: 'real_time' (wall-clock\
       \ timer at 1/dt) or\n    # 'lockstep' (next step once the command of this one\
       \ is in).\n    # rule: one of real_time, lockstep\n    timing: real_time\n"
-    params:/work/wt/sweep/config/neural_observer.yaml: "# ndsmc parameters (ROS 2\
-      \ --params-file layout). Values are the paper defaults of\n# ndsmc_core.params\
-      \ (the single source of truth); units and equations in the\n# comments. Regenerate\
-      \ with `python -m ndsmc_core.configgen config`.\n# neural_observer: the neural\
-      \ observer (Eq. 8-17).\nneural_observer:\n  ros__parameters:\n    # Weight update\
-      \ law: 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or 'paper'\n    #\
-      \ W' = -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).\n    #\
-      \ rule: one of lyapunov, paper\n    law: lyapunov\n    # Learning rate eta of\
-      \ the update law (Eq. 17; not given in the paper).\n    # Chosen by measurement\
-      \ with start = measured (ndsmc-sweep over the 11 x 11\n    # initial states\
-      \ x0 in [-2.5, 2.5]^2, both plant models, 10 s,\n    # docs/robustness.md):\
-      \ eta = 15, rho = 10 converges from every x0 in smc and dsmc\n    # with dsmc\
-      \ y_tail median 0.00054 / worst 0.00098, tighter than dsmc_ltro\n    # (0.00124);\
-      \ eta = 10 converges but is looser (worst 0.0039), eta >= 25 diverges\n    #\
-      \ from a few x0. The paper configuration (start = fixed, xhat(0) = 0) needs\
-      \ eta =\n    # 2, rho = 3 (eta 1.5-2.5 with rho 2-5 meets the thresholds on\
-      \ the paper x0; eta\n    # >= 5 diverges): config/variants/paper_observer.yaml.\n\
-      \    # rule: finite and > 0\n    eta: 15.0\n    # Leakage (e-modification) gain\
-      \ rho of the update law (Eq. 17; not given in the\n    # paper).\n    # Chosen\
-      \ with eta (see there): with start = measured rho = 5 or 20 lets a few x0\n\
-      \    # diverge at eta = 20, rho = 10 none; rho = 0 drifts.\n    # rule: finite\
-      \ and >= 0\n    rho: 10.0\n    # Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq.\
-      \ 80); P enters the lyapunov law.\n    # rule: two finite numbers > 0 (Q positive\
-      \ definite)\n    Q: [20.0, 30.0]\n    # Initial state estimate xhat(0) (W(0)\
-      \ = 0).\n    # rule: two finite numbers\n    xhat0: [0.0, 0.0]\n    # Start-up\
-      \ of the estimate: 'fixed' xhat(0) = xhat0 (the paper) or 'measured'\n    #\
-      \ xhat(0) = the first measured x, so the weight law starts without the initial\n\
-      \    # error x(0) - xhat0.\n    # measured removes the start-up transient: with\
-      \ xhat(0) = 0 the error x(0) - xhat0\n    # (up to 3.5 on the square) drives\
-      \ W far from any useful value in the first steps,\n    # which is what makes\
-      \ the neural dsmc diverge from a third of the square\n    # (docs/method.md).\n\
-      \    # rule: one of fixed, measured\n    start: measured\n    # Output injection\
-      \ l of xhat' = A xhat + B u + W sigma + l (x - xhat); 0 = off\n    # (the paper).\
-      \ With it the lyapunov law uses P of A - l I.\n    # rule: finite and >= 0\n\
-      \    injection: 0.0\n    # Projection of W onto the ball ||W||_F <= w_max after\
-      \ each update; 0 = off (the\n    # paper).\n    # rule: finite and >= 0\n  \
-      \  w_max: 0.0\n    # Bound |ghat_i'| <= ghat_dot_max on the derivatives given\
-      \ to the controller; 0 =\n    # off (the paper).\n    # rule: finite and >=\
-      \ 0\n    ghat_dot_max: 0.0\n    # Bound |ghat_i''| <= ghat_ddot_max (DSMC divides\
-      \ it by k3, Eq. 49); 0 = off (the\n    # paper).\n    # rule: finite and >=\
-      \ 0\n    ghat_ddot_max: 0.0\n"
-    params:/work/wt/sweep/config/controller.yaml: "# ndsmc parameters (ROS 2 --params-file\
+    params:/work/main/config/neural_observer.yaml: "# ndsmc parameters (ROS 2 --params-file\
+      \ layout). Values are the paper defaults of\n# ndsmc_core.params (the single\
+      \ source of truth); units and equations in the\n# comments. Regenerate with\
+      \ `python -m ndsmc_core.configgen config`.\n# neural_observer: the neural observer\
+      \ (Eq. 8-17).\nneural_observer:\n  ros__parameters:\n    # Weight update law:\
+      \ 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or 'paper'\n    # W' =\
+      \ -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).\n    # rule:\
+      \ one of lyapunov, paper\n    law: lyapunov\n    # Learning rate eta of the\
+      \ update law (Eq. 17; not given in the paper).\n    # Chosen by measurement\
+      \ (ndsmc-sim, paper settings otherwise, 10 s, lyapunov law;\n    # y = y_tail_max,\
+      \ thresholds 0.01): eta 1.5-2.5 with rho 2-5 meets every threshold\n    # in\
+      \ smc and dsmc (y 0.0031-0.0063); eta = 3 fails dsmc for rho 2 (y 0.030) and\
+      \ 4\n    # (y 0.011); eta >= 5 diverges for small rho (the 100 Hz adaptation\
+      \ loop). eta =\n    # 2, rho = 3 is the middle of the safe region: smc y 0.0050,\
+      \ dsmc y 0.0060, peak\n    # |v| 126 / 97.\n    # rule: finite and > 0\n   \
+      \ eta: 2.0\n    # Leakage (e-modification) gain rho of the update law (Eq. 17;\
+      \ not given in the\n    # paper).\n    # Chosen with eta (see there): rho =\
+      \ 0 drifts (dsmc fails for eta >= 2), rho >= 1\n    # bounds W; 3 sits in the\
+      \ middle of the region where both loops pass.\n    # rule: finite and >= 0\n\
+      \    rho: 3.0\n    # Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq. 80); P enters\
+      \ the lyapunov law.\n    # rule: two finite numbers > 0 (Q positive definite)\n\
+      \    Q: [20.0, 30.0]\n    # Initial state estimate xhat(0) (W(0) = 0).\n   \
+      \ # rule: two finite numbers\n    xhat0: [0.0, 0.0]\n"
+    params:/work/main/config/controller.yaml: "# ndsmc parameters (ROS 2 --params-file\
       \ layout). Values are the paper defaults of\n# ndsmc_core.params (the single\
       \ source of truth); units and equations in the\n# comments. Regenerate with\
       \ `python -m ndsmc_core.configgen config`.\n# controller: SMC (Eq. 31-39), DSMC\
@@ -425,13 +430,13 @@ rosbag2_bagfile_information:
       \      # rule: finite and > 0\n      phi: 10000.0\n      # LTRO Riccati weight\
       \ mu; L = P G^T / mu (Eq. 66-67, Section 7).\n      # rule: finite and > 0\n\
       \      mu: 1.0\n"
-    params_files: '["/work/wt/sweep/config/common.yaml", "/work/wt/sweep/config/plant_sim.yaml",
-      "/work/wt/sweep/config/neural_observer.yaml", "/work/wt/sweep/config/controller.yaml"]'
+    params_files: '["/work/main/config/common.yaml", "/work/main/config/plant_sim.yaml",
+      "/work/main/config/neural_observer.yaml", "/work/main/config/controller.yaml"]'
     ndsmc_version: 0.1.0
-    git_sha: 41e657a948d61574bd13885c9ff98c5af13824ff+dirty
-    recorder.start_utc: '2026-12-14T04:34:19.356082+00:00'
+    git_sha: b60ac1d0a410dcc901181ca2ee0826a9cce0ac19
+    recorder.start_utc: '2026-12-13T02:36:18.834010+00:00'
     recorder.host: vm
-    recorder.ros_domain_id: '4'
+    recorder.ros_domain_id: '150'
     recorder.use_sim_time: 'True'
     recorder.rotate_s: '5.0'
     recorder.log_time: node clock at receipt (sim time from /clock)
@@ -444,9 +449,9 @@ rosbag2_bagfile_information:
       "stamp"}, "/controller/internals": {"count": 1000, "first": 0.0, "gap_list":
       [], "gaps": 0, "last": 9.99, "late": 0, "max_interval_s": 0.010000000000001563,
       "missing": 0, "non_increasing": 0, "periodic": true, "rate_hz": 100.0, "time_source":
-      "stamp"}, "/diagnostics": {"count": 25, "first": 0.0, "gap_list": [], "gaps":
-      null, "last": 9.99, "late": 0, "max_interval_s": 1.5099999999999998, "missing":
-      null, "non_increasing": 10, "periodic": false, "rate_hz": 2.4024024024024024,
+      "stamp"}, "/diagnostics": {"count": 16, "first": 0.0, "gap_list": [], "gaps":
+      null, "last": 9.99, "late": 0, "max_interval_s": 3.4400000000000004, "missing":
+      null, "non_increasing": 5, "periodic": false, "rate_hz": 1.5015015015015014,
       "time_source": "receive"}, "/observer/estimate": {"count": 1000, "first": 0.0,
       "gap_list": [], "gaps": 0, "last": 9.99, "late": 0, "max_interval_s": 0.010000000000001563,
       "missing": 0, "non_increasing": 0, "periodic": true, "rate_hz": 100.0, "time_source":
@@ -465,7 +470,7 @@ rosbag2_bagfile_information:
       {"count": 1000, "first": 0.0, "gap_list": [], "gaps": 0, "last": 9.99, "late":
       0, "max_interval_s": 0.010000000000001563, "missing": 0, "non_increasing": 0,
       "periodic": true, "rate_hz": 100.0, "time_source": "stamp"}, "/rosout": {"count":
-      37, "first": 0.0, "gap_list": [], "gaps": null, "last": 9.99, "late": 0, "max_interval_s":
-      2.46, "missing": null, "non_increasing": 31, "periodic": false, "rate_hz": 3.6036036036036037,
-      "time_source": "receive"}}'
+      36, "first": 0.0, "gap_list": [], "gaps": null, "last": 9.99, "late": 0, "max_interval_s":
+      3.9400000000000004, "missing": null, "non_increasing": 31, "periodic": false,
+      "rate_hz": 3.5035035035035036, "time_source": "receive"}}'
   ros_distro: jazzy

@@ -31,22 +31,23 @@ INTRO = {
 #: Extra comment lines per parameter: the reasons behind values the paper does not give.
 NOTES: Dict[str, str] = {
     'eta': (
-        'Chosen by measurement with start = measured (ndsmc-sweep over the 11 x 11 '
-        'initial states x0 in [-2.5, 2.5]^2, both plant models, 10 s, docs/robustness.md): '
-        'eta = 15, rho = 10 converges from every x0 in smc and dsmc with dsmc y_tail '
-        'median 0.00054 / worst 0.00098, tighter than dsmc_ltro (0.00124); eta = 10 '
-        'converges but is looser (worst 0.0039), eta >= 25 diverges from a few x0. '
-        'The paper configuration (start = fixed, xhat(0) = 0) needs eta = 2, rho = 3 '
-        '(eta 1.5-2.5 with rho 2-5 meets the thresholds on the paper x0; eta >= 5 '
-        'diverges): config/variants/paper_observer.yaml.'),
+        'Chosen by measurement (ndsmc-sim, paper settings otherwise, 10 s, lyapunov law; '
+        'y = y_tail_max, thresholds 0.01): eta 1.5-2.5 with rho 2-5 meets every '
+        'threshold in smc and dsmc (y 0.0031-0.0063); eta = 3 fails dsmc for rho 2 '
+        '(y 0.030) and 4 (y 0.011); eta >= 5 diverges for small rho (the 100 Hz '
+        'adaptation loop). eta = 2, rho = 3 is the middle of the safe region: '
+        'smc y 0.0050, dsmc y 0.0060, peak |v| 126 / 97. With start = measured eta = 15, '
+        'rho = 10 converge from every x0 of [-2.5, 2.5]^2 (config/variants/'
+        'measured_start_observer.yaml, docs/method.md).'),
     'rho': (
-        'Chosen with eta (see there): with start = measured rho = 5 or 20 lets a few x0 '
-        'diverge at eta = 20, rho = 10 none; rho = 0 drifts.'),
+        'Chosen with eta (see there): rho = 0 drifts (dsmc fails for eta >= 2), '
+        'rho >= 1 bounds W; 3 sits in the middle of the region where both loops pass.'),
     'start': (
-        'measured removes the start-up transient: with xhat(0) = 0 the error x(0) - xhat0 '
-        '(up to 3.5 on the square) drives W far from any useful value in the first '
-        'steps, which is what makes the neural dsmc diverge from a third of the square '
-        '(docs/method.md).'),
+        'measured removes the start-up transient x(0) - xhat0 that makes the neural dsmc '
+        'diverge from a third of the initial states of [-2.5, 2.5]^2 '
+        '(config/variants/measured_start_observer.yaml, docs/method.md, '
+        'docs/robustness.md). Not the default: with eta = 15 it diverged in the '
+        'real-time graph with the jittered hardware stand-in (tests/test_graph_hardware.py).'),
 }
 
 

@@ -246,10 +246,10 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               "Weight update law: 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or "
               "'paper' W' = -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).",
               'one of lyapunov, paper', choices=LAWS, read_only=True),
-    ParamSpec('eta', 'float', 15.0,
+    ParamSpec('eta', 'float', 2.0,
               'Learning rate eta of the update law (Eq. 17; not given in the paper).',
               'finite and > 0', positive=True),
-    ParamSpec('rho', 'float', 10.0,
+    ParamSpec('rho', 'float', 3.0,
               'Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the '
               'paper).', 'finite and >= 0', nonnegative=True),
     ParamSpec('Q', 'float_array', [20.0, 30.0],
@@ -260,7 +260,7 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               'Initial state estimate xhat(0) (W(0) = 0).', 'two finite numbers', length=2,
               read_only=True),
     # Beyond the paper (docs/method.md, "A neural observer that converges everywhere").
-    ParamSpec('start', 'str', 'measured',
+    ParamSpec('start', 'str', 'fixed',
               "Start-up of the estimate: 'fixed' xhat(0) = xhat0 (the paper) or 'measured' "
               'xhat(0) = the first measured x, so the weight law starts without the '
               'initial error x(0) - xhat0.', 'one of fixed, measured', choices=STARTS,
@@ -382,11 +382,11 @@ class ObserverParams:
     """Neural observer (Eq. 8-17)."""
 
     law: str = 'lyapunov'
-    eta: float = 15.0
-    rho: float = 10.0
+    eta: float = 2.0
+    rho: float = 3.0
     Q: Tuple[float, ...] = (20.0, 30.0)
     xhat0: Tuple[float, ...] = (0.0, 0.0)
-    start: str = 'measured'
+    start: str = 'fixed'
     injection: float = 0.0
     w_max: float = 0.0
     ghat_dot_max: float = 0.0

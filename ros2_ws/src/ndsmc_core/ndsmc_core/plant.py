@@ -77,8 +77,8 @@ class DuffingHolmes:
             g1d = g1dd = 0.0
         if self._g2_on:
             g2d = self._amp2 * (d1 - 3.0 * x1 * x1 * d1 - 0.5 * d2 - 1.3 * math.sin(t))
-            g2dd = self._amp2 * (dd1 - 6.0 * x1 * d1 * d1 - 3.0 * x1 * x1 * dd1 - 0.5 * dd2
-                               - 1.3 * math.cos(t))
+            g2dd = self._amp2 * (dd1 - 6.0 * x1 * d1 * d1 - 3.0 * x1 * x1 * dd1
+                                 - 0.5 * dd2 - 1.3 * math.cos(t))
         else:
             g2d = g2dd = 0.0
         return np.array([g1d, g2d]), np.array([g1dd, g2dd])
