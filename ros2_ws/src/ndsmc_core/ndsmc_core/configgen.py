@@ -46,8 +46,9 @@ NOTES: Dict[str, str] = {
         'measured removes the start-up transient x(0) - xhat0 that makes the neural dsmc '
         'diverge from a third of the initial states of [-2.5, 2.5]^2 '
         '(config/variants/measured_start_observer.yaml, docs/method.md, '
-        'docs/robustness.md). Not the default: with eta = 15 it diverged in the '
-        'real-time graph with the jittered hardware stand-in (tests/test_graph_hardware.py).'),
+        'docs/robustness.md). Not the default: with eta = 15 the real-time graph with the '
+        'jittered hardware stand-in (tests/test_graph_hardware.py) diverged in 3 of 4 runs '
+        'under machine load, against 1 of 3 with the paper configuration.'),
 }
 
 
