@@ -21,9 +21,48 @@ controller:
     # Boundary layer width of sat and tanh switching [unit of s]; unused by sign.
     # rule: finite and > 0
     boundary_layer: 0.05
-    # Saturation of the plant input |v| <= v_max; 0 switches it off (the paper).
+    # Saturation of the plant input |v| <= v_max, with anti-windup of the integrated u
+    # of dsmc and dsmc_ltro; 0 switches it off. The default is far above every paper
+    # run (peak |v| 126 smc, 97 dsmc, 37 dsmc_ltro), so the paper's results are
+    # unchanged bit for bit.
     # rule: finite and >= 0
-    v_max: 0.0
+    v_max: 1000.0
+    # Stamp gate: a stamp may advance by at most this plus the steady time elapsed
+    # since the last accepted message [s] (5 periods); a bigger forward jump (e.g. a
+    # stamp of 1e12) is dropped and never becomes the reference.
+    # rule: finite and > 0
+    max_stamp_gap: 0.05
+    # Re-synchronisation: when nothing was accepted for this long and the rejected
+    # stamps form one consistent stream (a driver restarted its clock, a bag loops),
+    # take it as the new reference and reset the integrators [s]; a persistent change
+    # is followed within this plus one period. 0: never.
+    # rule: finite and >= 0
+    resync_after_s: 0.5
+    # Never integrate over an interval longer than this [s] (10 periods): a longer gap
+    # between two steps (a stalled driver) resets the integrators instead of one huge
+    # Euler step.
+    # rule: finite and > 0
+    max_interval_s: 0.1
+    # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
+    # runs: |x1| <= 1.13, |x2| <= 7.7).
+    # rule: two finite numbers > 0 (|field| above its limit drops the message)
+    state_limit: [1000.0, 1000.0]
+    # Magnitude gate of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot,
+    # g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140,
+    # 14,500, 14,500).
+    # rule: eight finite numbers > 0 (|field| above its limit drops the message)
+    estimate_limit: [1000.0, 1000.0, 1000.0, 1000.0, 100000.0, 100000.0, 10000000.0, 10000000.0]
+    # Watchdog (real time only): when no state/estimate pair was usable for this long,
+    # publish safe_command on a steady timer and freeze the controller states; on
+    # return re-initialise bumplessly [s]. 0: off.
+    # rule: finite and >= 0
+    input_timeout_s: 0.2
+    # The command v the watchdog publishes while inputs are stale.
+    # rule: a finite number
+    safe_command: 0.0
+    # Period of /diagnostics [s].
+    # rule: finite and > 0
+    diagnostics_period_s: 1.0
     smc:
       # SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).
       # rule: two finite numbers > 0 (k2 s + k1 is Hurwitz)

@@ -29,3 +29,35 @@ neural_observer:
     # Initial state estimate xhat(0) (W(0) = 0).
     # rule: two finite numbers
     xhat0: [0.0, 0.0]
+    # lockstep: always wait for the previous step's command; real_time: or step with
+    # the latest command when the next state arrives first; auto: lockstep when
+    # use_sim_time is true (the lockstep plant is the sim-time source).
+    # rule: one of auto, real_time, lockstep
+    sync: auto
+    # Stamp gate: a stamp may advance by at most this plus the steady time elapsed
+    # since the last accepted message [s] (5 periods); a bigger forward jump (e.g. a
+    # stamp of 1e12) is dropped and never becomes the reference.
+    # rule: finite and > 0
+    max_stamp_gap: 0.05
+    # Re-synchronisation: when nothing was accepted for this long and the rejected
+    # stamps form one consistent stream (a driver restarted its clock, a bag loops),
+    # take it as the new reference and reset the integrators [s]; a persistent change
+    # is followed within this plus one period. 0: never.
+    # rule: finite and >= 0
+    resync_after_s: 0.5
+    # Never integrate over an interval longer than this [s] (10 periods): a longer gap
+    # between two steps (a stalled driver) resets the integrators instead of one huge
+    # Euler step.
+    # rule: finite and > 0
+    max_interval_s: 0.1
+    # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
+    # runs: |x1| <= 1.13, |x2| <= 7.7).
+    # rule: two finite numbers > 0 (|field| above its limit drops the message)
+    state_limit: [1000.0, 1000.0]
+    # Magnitude gate of /controller/command: a command with |v| beyond it is dropped
+    # (paper runs: |v| <= 126; the controller saturates at v_max).
+    # rule: finite and > 0
+    command_limit: 10000.0
+    # Period of /diagnostics [s].
+    # rule: finite and > 0
+    diagnostics_period_s: 1.0

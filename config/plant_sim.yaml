@@ -1,9 +1,8 @@
 # ndsmc parameters (ROS 2 --params-file layout). Values are the paper defaults of
 # ndsmc_core.params (the single source of truth); units and equations in the
 # comments. Regenerate with `python -m ndsmc_core.configgen config`.
-# plant_sim: Duffing-Holmes plant (Eq. 78/79). Node-level options (wait_for,
-# command_timeout_s, stale_command, qos_depth, ...) are documented in
-# plant_sim_node.py.
+# plant_sim: Duffing-Holmes plant (Eq. 78/79), its start gate, schedulers and command
+# gates (docs/nodes.md). QoS options (qos_depth, ...) are documented in docs/nodes.md.
 plant_sim:
   ros__parameters:
     # Plant: 'improved' Duffing-Holmes with mismatched g1 = x1 sin x2 (Eq. 79) or
@@ -26,3 +25,38 @@ plant_sim:
     # 'lockstep' (next step once the command of this one is in).
     # rule: one of real_time, lockstep
     timing: real_time
+    # Nodes that must subscribe /plant/state before step 0 (each creates its
+    # publishers first). An entry "" is ignored: [""] waits for nobody.
+    # rule: a list of node names
+    wait_for: [neural_observer, controller]
+    # Name of a record-everything node (e.g. recorder): before step 0 it must
+    # subscribe every topic that has a publisher. Empty: no recorder.
+    # rule: a node name or empty
+    wait_for_recorder: ''
+    # Give up (exit 1) if the graph is not ready after this long [s].
+    # rule: finite and >= 0
+    wait_timeout_s: 60.0
+    # The graph must stay unchanged this long before step 0 [s].
+    # rule: finite and >= 0
+    settle_s: 1.5
+    # Real time: a held command older than this is stale [s] (5 periods).
+    # rule: finite and > 0
+    command_timeout_s: 0.05
+    # Real time, stale command: hold the last one or apply zero.
+    # rule: one of hold, zero
+    stale_command: hold
+    # Lockstep: topics whose message stamped t_k must have arrived before step k+1
+    # (the command always; add /observer/estimate in dsmc_ltro mode, where the
+    # controller does not wait for the observer, so that it keeps pace).
+    # rule: ndsmc topics
+    lockstep_sync: ['/controller/command']
+    # Lockstep: abort (exit 1) when a command has not come for this long [s].
+    # rule: finite and > 0
+    lockstep_timeout_s: 10.0
+    # Magnitude gate of /controller/command: a command with |v| beyond it is dropped
+    # (paper runs: |v| <= 126; the controller saturates at v_max).
+    # rule: finite and > 0
+    command_limit: 10000.0
+    # Period of /diagnostics [s].
+    # rule: finite and > 0
+    diagnostics_period_s: 1.0

@@ -62,10 +62,13 @@ def test_paper_defaults():
 def test_config_equals_defaults(section):
     path = CONFIG / FILES[section]
     values = params.load([path], section)
-    own = {s.name for s in OWN_SPECS[section]}
-    assert set(values) == own
+    specs = OWN_SPECS[section] + params.GRAPH_SPECS.get(section, ())
+    assert set(values) == {s.name for s in specs}
     assert VALIDATORS[section](values, str(path)) == CLASSES[section]()
-    for s in OWN_SPECS[section]:
+    if section in params.GRAPH_SPECS:
+        got = params.node_settings(section, values, str(path))
+        assert dict(got) == dict(params.node_settings(section))
+    for s in specs:
         raw = values[s.name]
         assert raw == s.default and type(raw) is type(s.default), s.name
         if s.type == 'float_array':

@@ -8,23 +8,31 @@ publishes ``/controller/command`` [t, v] (the plant input for the state stamped 
 Synchronisation by stamp (design.md): the controller steps when the state and the
 estimate with the same stamp are both in; in ``dsmc_ltro`` mode its own LTRO is the
 observer and it steps on the state alone (the neural observer may keep running, so both
-estimates are recorded). States or estimates older than the last stamp used are
-discarded and counted as unmatched. The core advances the controller states over the
-actual interval between stamps.
+estimates are recorded). The core advances the controller states over the actual
+interval between stamps.
+
+Every input goes through the pipeline of ``ndsmc_core.inputs`` (docs/nodes.md, "Input
+gates"): layout and finiteness, the magnitude gates ``state_limit`` and
+``estimate_limit``, the stamp gate (``max_stamp_gap``, re-synchronisation after
+``resync_after_s``), the state/estimate pairing, and the ``max_interval_s`` rule.
+Watchdog (real time): when no pair was usable for ``input_timeout_s`` the node
+publishes ``safe_command`` on a steady timer, stamped with the newest state stamp, and
+freezes the controller; when inputs return it re-initialises bumplessly (the first
+command equals the last one published). A second publisher on an input topic is
+warned about and reported on /diagnostics.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Dict
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from ndsmc_core import controllers, observer, params, topics
-from ndsmc import messages, node_support, params_ros
+from ndsmc_core import controllers, inputs, observer, params, topics
+from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'controller'
 _MAX_PENDING = 100
@@ -39,8 +47,8 @@ class ControllerNode(Node):
         values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
         self.common = params_ros.build(params.common_params, values, src)
         self.controller_params = params_ros.build(params.controller_params, values, src)
-        diag_period = float(params_ros.declare_extra(
-            self, 'diagnostics_period_s', 1.0, 'Period of /diagnostics [s].', src))
+        st = self.settings = params_ros.build(
+            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
         qos_pub, qos = node_support.declare_qos_parameters(self)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
@@ -54,94 +62,165 @@ class ControllerNode(Node):
         self._pub_int = self.create_publisher(Float64MultiArray, self._internals.topic,
                                               qos_pub)
         self._diag = node_support.Diagnostics(self, hardware_id='controller')
-        self._throttle = messages.WarnThrottle(self.get_logger())
-        self._gate_state = messages.InputGate(topics.STATE, self.get_logger(), self._throttle)
-        self._gate_est = messages.InputGate(topics.ESTIMATE, self.get_logger(), self._throttle)
+        log = self.get_logger()
+        self._throttle = messages.WarnThrottle(log)
+        self._in_state = input_adapter.StreamInput(
+            'state', topics.STATE, log, self._throttle, st.state_limit, st.max_stamp_gap,
+            st.resync_after_s)
+        self._in_est = input_adapter.StreamInput(
+            'estimate', topics.ESTIMATE, log, self._throttle, st.estimate_limit,
+            st.max_stamp_gap, st.resync_after_s)
+        self._pairing = inputs.StatePairing(_MAX_PENDING)
+        self._interval = inputs.IntervalRule(st.max_interval_s)
+        sim = bool(self.get_parameter('use_sim_time').value)
+        # Lockstep (sim time) waits by design; the plant's lockstep timeout guards it.
+        self._watchdog = inputs.Watchdog(0.0 if sim else st.input_timeout_s)
+        self._pub_watch = input_adapter.SecondPublisherCheck(
+            self, [topics.STATE.topic] + ([topics.ESTIMATE.topic] if self.uses_observer
+                                          else []))
         self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
         if self.uses_observer:
             self.create_subscription(Float64MultiArray, topics.ESTIMATE.topic,
                                      self._on_estimate, qos)
 
-        self._states: Dict[float, np.ndarray] = {}
-        self._estimates: Dict[float, np.ndarray] = {}
-        self._last_t = None
+        self._last_step_t = None      # stamp of the last core step
+        self._last_v = None           # last command published (bumpless re-init)
+        self._reinit = False          # a re-synchronisation asks for a clean restart
         self.steps = 0
-        self.unmatched = 0
         self.errors = 0
+        self.reinits = 0
+        self.safe_commands = 0
         self._exec = node_support.PeriodStats(float(self.common.dt))
-        self.create_timer(diag_period, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'mode {self.mode}'
-                               + ('' if self.uses_observer else ' (LTRO, no neural observer)'))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(st.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        if self._watchdog.timeout > 0:
+            self.create_timer(float(self.common.dt), self._on_watchdog, clock=steady)
+        log.info(f'mode {self.mode}'
+                 + ('' if self.uses_observer else ' (LTRO, no neural observer)')
+                 + f', v_max {self.controller_params.v_max}, watchdog '
+                 + (f'{self._watchdog.timeout} s -> v = {st.safe_command}'
+                    if self._watchdog.timeout > 0 else 'off (sim time)' if sim else 'off'))
 
-    def _stale(self, t: float, what: str) -> bool:
-        if self._last_t is not None and t <= self._last_t:
-            self.unmatched += 1
-            self._throttle.warn('old', f'discarded {what} stamped {t!r}: not newer than '
-                                f'{self._last_t!r}')
-            return True
-        return False
+    # ------------------------------------------------------------------ inputs
+    def _resync(self, what: str):
+        """A stamp gate re-synchronised: forget pairing and the other stream's reference,
+        restart the controller cleanly at the next step."""
+        self._pairing.clear()
+        other = self._in_est if what == 'state' else self._in_state
+        if other.stamps is not None:
+            other.stamps.clear()
+        self._reinit = True
 
     def _on_state(self, msg):
-        data = self._gate_state.accept(msg)
-        if data is None or self._stale(float(data[0]), 'state'):
+        data, verdict = self._in_state.accept(msg)
+        if data is None:
             return
+        if verdict == inputs.RESYNC:
+            self._resync('state')
         t = float(data[0])
         if not self.uses_observer:
-            self._step(t, data[1:3], None)
+            if not self._pairing.is_stale(t):
+                self._step(t, data[1:3], None)
             return
-        self._states[t] = data[1:3].copy()
-        self._match(t)
+        pair = self._pairing.add_state(t, data[1:3])
+        self._report_unmatched(t)
+        if pair is not None:
+            self._step(*pair)
 
     def _on_estimate(self, msg):
-        data = self._gate_est.accept(msg)
-        if data is None or self._stale(float(data[0]), 'estimate'):
+        data, verdict = self._in_est.accept(msg)
+        if data is None:
             return
+        if verdict == inputs.RESYNC:
+            self._resync('estimate')
         t = float(data[0])
-        self._estimates[t] = data
-        self._match(t)
+        pair = self._pairing.add_estimate(t, data)
+        self._report_unmatched(t)
+        if pair is not None:
+            self._step(*pair)
 
-    def _match(self, t: float):
-        if t in self._states and t in self._estimates:
-            x = self._states.pop(t)
-            est = observer.Estimate.from_message(self._estimates.pop(t))
-            older = [s for s in self._states if s < t] + [s for s in self._estimates if s < t]
-            for s in older:
-                self._states.pop(s, None)
-                self._estimates.pop(s, None)
-            if older:
-                self.unmatched += len(older)
-                self._throttle.warn('unmatched', f'{len(older)} state/estimate messages '
-                                    f'older than t={t!r} never found their pair')
-            self._step(t, x, est)
-        else:
-            for d in (self._states, self._estimates):
-                while len(d) > _MAX_PENDING:
-                    d.pop(min(d))
+    def _report_unmatched(self, t):
+        if self._pairing.last_older:
+            self._throttle.warn('unmatched', f'{self._pairing.last_older} state/estimate '
+                                f'messages older than t={t!r} never found their pair')
+            self._pairing.last_older = 0
 
-    def _step(self, t, x, est):
+    # ------------------------------------------------------------------ stepping
+    def _step(self, t, x, est_data):
         began = time.monotonic()
+        x = np.asarray(x, dtype=float)
+        why = ('watchdog' if self._watchdog.tripped else 're-synchronisation' if self._reinit
+               else 'gap' if self._interval.needs_reset(self._last_step_t, t) else None)
+        if why is not None:
+            # Bumpless: the integrated u starts where the last published command was.
+            self.controller.reinitialize(self._last_v, x)
+            self._reinit = False
+            self.reinits += 1
+            self._throttle.warn(f'reinit {why}', f'controller re-initialised at t={t!r} '
+                                f'after a {why} [{self.reinits} so far]')
+        est = None if est_data is None else observer.Estimate.from_message(est_data)
         try:
-            out = self.controller.step(t, np.asarray(x, dtype=float), est)
+            out = self.controller.step(t, x, est)
         except ValueError as exc:   # NonFiniteError: publish nothing
             self.errors += 1
             self._throttle.warn('step', f'controller step at t={t!r} failed, no command '
                                 f'published: {exc}')
             return
-        self._last_t = t
+        self._pairing.consume(t)
+        self._last_step_t = t
+        self._watchdog.kick(time.monotonic())
+        self._last_v = out.v
         self._pub_cmd.publish(messages.to_msg(topics.COMMAND, out.command_message(t)))
         self._pub_int.publish(messages.to_msg(self._internals, out.internals_message(t)))
         self._exec.busy(time.monotonic() - began)
         self.steps += 1
 
+    def _on_watchdog(self):
+        """Steady timer: publish the safe command while the inputs are stale."""
+        was = self._watchdog.tripped
+        if not self._watchdog.poll(time.monotonic()):
+            return
+        t = self._in_state.stamps.reference
+        if t is None:
+            return
+        if not was:
+            self.get_logger().warning(
+                f'watchdog: no usable state/estimate for more than {self._watchdog.timeout} '
+                f's (last step t={self._last_step_t!r}); publishing the safe command '
+                f'v = {self.settings.safe_command}, controller frozen '
+                f'[{self._watchdog.trips} trips]')
+        # The state stamped t gets the safe command; its late estimate is not used.
+        self._pairing.consume(t)
+        v = float(self.settings.safe_command)
+        self._last_v = v
+        self._pub_cmd.publish(messages.to_msg(topics.COMMAND, [t, v]))
+        self.safe_commands += 1
+
     def _publish_diagnostics(self):
+        self._pub_watch.poll()
         s = self._exec.summary()
-        s.update(mode=self.mode, steps=self.steps, states_dropped=self._gate_state.dropped,
-                 estimates_dropped=self._gate_est.dropped, unmatched=self.unmatched,
+        s.update(mode=self.mode, steps=self.steps, states_dropped=self._in_state.dropped,
+                 estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)
-        bad = self._gate_state.dropped or self._gate_est.dropped or self.errors
-        self._diag.publish(node_support.WARN if bad else node_support.OK,
-                           'invalid input dropped' if bad else 'ok', s)
+        s.update(self._in_state.counters())
+        if self.uses_observer:
+            s.update(self._in_est.counters())
+        s.update(resyncs=self._in_state.resyncs + self._in_est.resyncs,
+                 gap_resets=self._interval.resets, reinitialisations=self.reinits,
+                 watchdog_trips=self._watchdog.trips, watchdog_active=self._watchdog.tripped,
+                 safe_commands=self.safe_commands)
+        s.update(self._pub_watch.counters())
+        bad = (self._in_state.dropped or self._in_est.dropped or self.errors)
+        if self._watchdog.tripped:
+            level, text = node_support.WARN, 'watchdog: inputs stale, safe command'
+        elif self._pub_watch.events and any(
+                len(w.current) > 1 for w in self._pub_watch.watches.values()):
+            level, text = node_support.WARN, 'second publisher on an input topic'
+        elif bad:
+            level, text = node_support.WARN, 'invalid input dropped'
+        else:
+            level, text = node_support.OK, 'ok'
+        self._diag.publish(level, text, s)
 
 
 def main(args=None):

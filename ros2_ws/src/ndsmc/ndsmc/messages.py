@@ -20,7 +20,7 @@ from typing import Dict, Iterable, Optional, Sequence
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from ndsmc_core import topics
+from ndsmc_core import inputs, topics
 
 __all__ = ['to_msg', 'check_msg', 'InputGate', 'WarnThrottle']
 
@@ -51,37 +51,22 @@ def to_msg(layout: topics.Layout, data: Sequence[float]) -> Float64MultiArray:
     return msg
 
 
+def _label(msg: Float64MultiArray) -> Optional[str]:
+    dims = msg.layout.dim
+    return dims[0].label if dims else None
+
+
 def check_msg(msg: Float64MultiArray, layouts: Iterable[topics.Layout]) -> topics.Layout:
     """Return the layout among ``layouts`` that ``msg`` satisfies.
+
+    The decision is ``ndsmc_core.inputs.check_layout``; this only unpacks the message.
 
     Raises
     ------
     topics.LayoutError
         Naming what is wrong: label, size, data offset or a non-finite field.
     """
-    layouts = tuple(layouts)
-    dims = msg.layout.dim
-    data = msg.data
-    if msg.layout.data_offset != 0:
-        raise topics.LayoutError(
-            f'{layouts[0].topic}: data_offset {msg.layout.data_offset} is not supported')
-    if dims:
-        label = dims[0].label
-        matching = [lay for lay in layouts if lay.label == label]
-        if not matching:
-            raise topics.LayoutError(
-                f'{layouts[0].topic}: label {label!r} is not '
-                f'{" or ".join(repr(lay.label) for lay in layouts)}')
-        layout = matching[0]
-    else:
-        matching = [lay for lay in layouts if lay.size == len(data)]
-        if not matching:
-            raise topics.LayoutError(
-                f'{layouts[0].topic}: {len(data)} values and no label; expected '
-                f'{" or ".join(str(lay.size) for lay in layouts)}')
-        layout = matching[0]
-    layout.check(data)
-    return layout
+    return inputs.check_layout(msg.data, _label(msg), msg.layout.data_offset, layouts)
 
 
 class WarnThrottle:
@@ -105,32 +90,46 @@ class WarnThrottle:
 
 
 class InputGate:
-    """Validate incoming messages of one topic against its layout(s).
+    """Validate incoming messages of one topic: layout, finiteness and magnitude.
 
-    ``accept(msg)`` returns the data as a float64 array, or None when the message was
-    dropped (counted in ``dropped`` and warned about, throttled).
+    An adapter over ``ndsmc_core.inputs.MessageCheck``: ``accept(msg)`` returns the
+    data as a float64 array, or None when the message was dropped (counted in
+    ``dropped`` and per reason in ``counts``, and warned about, throttled).
+
+    Parameters
+    ----------
+    layouts : topics.Layout or sequence of them
+    logger
+        The node's logger (``warning``).
+    throttle : WarnThrottle, optional
+    limits : sequence of float, optional
+        Magnitude limit per field after t (the ``state_limit`` parameter and friends).
     """
 
-    def __init__(self, layouts, logger, throttle: Optional[WarnThrottle] = None):
-        if isinstance(layouts, topics.Layout):
-            layouts = (layouts,)
-        self.layouts = tuple(layouts)
-        self.topic = self.layouts[0].topic
-        self.dropped = 0
-        self.accepted = 0
+    def __init__(self, layouts, logger, throttle: Optional[WarnThrottle] = None,
+                 limits: Optional[Sequence[float]] = None):
+        self.check = inputs.MessageCheck(layouts, limits)
+        self.layouts = self.check.layouts
+        self.topic = self.check.topic
         self._throttle = throttle or WarnThrottle(logger)
+
+    @property
+    def dropped(self) -> int:
+        return self.check.dropped
+
+    @property
+    def accepted(self) -> int:
+        return self.check.accepted
+
+    @property
+    def counts(self) -> Dict[str, int]:
+        return self.check.counts
 
     def accept(self, msg: Float64MultiArray) -> Optional[np.ndarray]:
         try:
-            check_msg(msg, self.layouts)
-        except topics.LayoutError as exc:
-            self.dropped += 1
-            text = str(exc)
-            kind = ('non-finite' if 'non-finite' in text else 'label' if 'label' in text
-                    else 'size')
-            self._throttle.warn(f'drop {self.topic} {kind}',
+            return self.check.check(msg.data, _label(msg), msg.layout.data_offset)
+        except inputs.InputRejected as exc:
+            self._throttle.warn(f'drop {self.topic} {exc.reason}',
                                 f'dropped a message on {self.topic}: {exc} '
                                 f'[{self.dropped} dropped so far]')
             return None
-        self.accepted += 1
-        return np.array(msg.data, dtype=float)

@@ -41,7 +41,7 @@ node exits 0; ``duration`` 0 runs until stopped.
 from __future__ import annotations
 
 import time
-from typing import Dict, List, Optional
+from typing import Dict
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -52,9 +52,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ndsmc_core import params, plant, topics
-from ndsmc import messages, node_support, params_ros
-from ndsmc.node_support import ConfigError
+from ndsmc_core import inputs, params, plant, topics
+from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'plant_sim'
 _IGNORED_TOPICS = ('/rosout', '/parameter_events')
@@ -76,54 +75,19 @@ class PlantSim(Node):
         self.plant_params = params_ros.build(params.plant_params, values, src)
         self.timing = self.plant_params.timing
         self.duration = 0.0 if self.run_forever else float(self.plant_params.duration)
-        self.wait_for = [n for n in params_ros.declare_extra(
-            self, 'wait_for', ['neural_observer', 'controller'],
-            'Nodes that must subscribe /plant/state before step 0 (each creates its '
-            'publishers first). An entry "" is ignored: [""] waits for nobody.', src) if n]
-        self.wait_recorder = params_ros.declare_extra(
-            self, 'wait_for_recorder', '',
-            'Name of a record-everything node (e.g. recorder): before step 0 it must '
-            'subscribe every topic that has a publisher. Empty: no recorder.', src)
+        st = self.settings = params_ros.build(
+            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
+        self.wait_for = [n for n in st.wait_for if n]
+        self.wait_recorder = st.wait_for_recorder
         if self.wait_recorder and self.wait_recorder not in self.wait_for:
             self.wait_for.append(self.wait_recorder)
-        self.wait_timeout = float(params_ros.declare_extra(
-            self, 'wait_timeout_s', 60.0, 'Give up (exit 1) if the graph is not ready '
-            'after this long [s].', src))
-        self.settle = float(params_ros.declare_extra(
-            self, 'settle_s', 1.5, 'The graph must stay unchanged this long before step '
-            '0 [s].', src))
-        self.command_timeout = float(params_ros.declare_extra(
-            self, 'command_timeout_s', 0.05, 'Real time: a held command older than this '
-            'is stale [s].', src))
-        self.stale_command = params_ros.declare_extra(
-            self, 'stale_command', 'hold', 'Real time, stale command: hold the last one '
-            'or apply zero.', src, choices=('hold', 'zero'))
-        self.lockstep_sync = [tp for tp in params_ros.declare_extra(
-            self, 'lockstep_sync', [topics.COMMAND.topic],
-            'Lockstep: topics whose message stamped t_k must have arrived before step '
-            'k+1 (the command always; add /observer/estimate in dsmc_ltro mode, where the '
-            'controller does not wait for the observer, so that it keeps pace).', src) if tp]
-        unknown = [tp for tp in self.lockstep_sync if tp not in topics.LAYOUTS]
-        if unknown:
-            raise ConfigError(f"{src}: parameter 'lockstep_sync' = {unknown!r} is refused: "
-                              f"not ndsmc topics (rule: among {sorted(topics.LAYOUTS)})")
-        self.lockstep_timeout = float(params_ros.declare_extra(
-            self, 'lockstep_timeout_s', 10.0, 'Lockstep: abort (exit 1) when a command '
-            'has not come for this long [s].', src))
-        self.diag_period = float(params_ros.declare_extra(
-            self, 'diagnostics_period_s', 1.0, 'Period of /diagnostics [s].', src))
-        where = params_ros.origins(NODE_NAME)
-        for name, val, lo in (('wait_timeout_s', self.wait_timeout, 0.0),
-                              ('settle_s', self.settle, 0.0)):
-            if not (np.isfinite(val) and val >= lo):
-                raise ConfigError(f"{where.get(name, src)}: parameter '{name}' = {val!r} "
-                                  f"is refused (rule: finite and >= {lo})")
-        for name, val in (('command_timeout_s', self.command_timeout),
-                          ('lockstep_timeout_s', self.lockstep_timeout),
-                          ('diagnostics_period_s', self.diag_period)):
-            if not (np.isfinite(val) and val > 0):
-                raise ConfigError(f"{where.get(name, src)}: parameter '{name}' = {val!r} "
-                                  f"is refused (rule: finite and > 0)")
+        self.wait_timeout = st.wait_timeout_s
+        self.settle = st.settle_s
+        self.command_timeout = st.command_timeout_s
+        self.stale_command = st.stale_command
+        self.lockstep_sync = [tp for tp in st.lockstep_sync if tp]
+        self.lockstep_timeout = st.lockstep_timeout_s
+        self.diag_period = st.diagnostics_period_s
         qos_pub, qos = node_support.declare_qos_parameters(self)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
@@ -143,9 +107,10 @@ class PlantSim(Node):
                            if self.timing == 'lockstep' else None)
         self._diag = node_support.Diagnostics(self, hardware_id='plant_sim')
         self._throttle = messages.WarnThrottle(self.get_logger())
-        self._gate = messages.InputGate(topics.COMMAND, self.get_logger(), self._throttle)
+        self._gate = messages.InputGate(topics.COMMAND, self.get_logger(), self._throttle,
+                                        [st.command_limit])
+        self._pub_watch = input_adapter.SecondPublisherCheck(self, [topics.COMMAND.topic])
         self.create_subscription(Float64MultiArray, topics.COMMAND.topic, self._on_command, qos)
-        self._sync_stamp: Dict[str, float] = {}
         self._sync_gates = {}
         if self.timing == 'lockstep':
             for tp in self.lockstep_sync:
@@ -157,7 +122,10 @@ class PlantSim(Node):
                                                           self._throttle)
                 self.create_subscription(Float64MultiArray, tp,
                                          lambda m, tp=tp: self._on_sync(tp, m), qos)
-        self._pending_cmd = None         # lockstep: (stamp, v, arrival) for step k
+        # The stepping decisions (ndsmc_core.inputs): lockstep, real time, start-up.
+        self._lockstep = inputs.LockstepScheduler(self._sync_gates)
+        self._rt = inputs.RealTimeCommands(self.command_timeout, self.stale_command)
+        self._start_gate = inputs.StartGate(self.wait_for, self.wait_recorder, self.settle)
 
         self.finished = Future()
         self.exit_code = 0
@@ -166,18 +134,11 @@ class PlantSim(Node):
         self.k = -1                      # index of the last published state
         self.x = self.model.x0
         self._pub_wall: Dict[int, float] = {}
-        self._arrival: Dict[float, float] = {}   # command stamp -> wall arrival
-        self._held_v: Optional[float] = None
-        self._held_stamp = float('nan')
         self._last_command_wall = time.monotonic()
         self.deadline_misses = 0
-        self.stale_steps = 0
-        self.unexpected_commands = 0
         self._started = False
         self._run_began = time.monotonic()
         self._wait_began = time.monotonic()
-        self._graph_prev = None
-        self._graph_since = 0.0
         self._step_timer = None
         self._ready_cli = (self.create_client(Trigger, f'/{self.wait_recorder}/is_ready')
                            if self.wait_recorder else None)
@@ -211,24 +172,14 @@ class PlantSim(Node):
         names, eps = self._graph()
         # A node is there once it subscribes /plant/state: the observer, the controller
         # and a recorder all do, and each creates its publishers before that.
-        missing = [n for n in self.wait_for
-                   if (topics.STATE.topic, 'sub', n) not in eps]
-        if self.wait_recorder and not missing:
-            published = {t for t, k, _n in eps if k == 'pub'}
-            recorded = {t for t, k, n in eps if k == 'sub' and n == self.wait_recorder}
-            if published - recorded:
-                missing = [f'{self.wait_recorder} on {sorted(published - recorded)}']
-        # Every subscriber the graph shows on one of our topics is matched with our writer.
-        own = [p for p in (self._pub_state, self._pub_unc, self._pub_timing, self._pub_clock)
-               if p is not None]
-        unmatched = [p.topic_name for p in own
-                     if p.get_subscription_count()
-                     < sum(1 for t, k, _n in eps if t == p.topic_name and k == 'sub')]
-        matched = not unmatched
-        snapshot = (frozenset(names), eps)
-        if snapshot != self._graph_prev:
-            self._graph_prev, self._graph_since = snapshot, now
-        if not missing and matched and now - self._graph_since >= self.settle:
+        # Every subscriber the graph shows on one of our topics must be matched with
+        # our writer.
+        own = {p.topic_name: p.get_subscription_count()
+               for p in (self._pub_state, self._pub_unc, self._pub_timing, self._pub_clock)
+               if p is not None}
+        ready, missing, unmatched = self._start_gate.evaluate(names, eps, own, now)
+        self._graph_since = self._start_gate.since
+        if ready:
             if self._recorder_ready(now):
                 self._start()
                 return
@@ -297,6 +248,7 @@ class PlantSim(Node):
         wall = node_support.wall_now()
         self._pub_state.publish(state)
         self._pub_wall[self.k] = wall
+        self._rt.published(t)
         # The ground truth after the state: it is off the loop's critical path.
         g = self.model.uncertainty(t, self.x)
         self._pub_unc.publish(messages.to_msg(topics.UNCERTAINTY, [t, g[0], g[1]]))
@@ -335,20 +287,21 @@ class PlantSim(Node):
         if self.finished.done():
             return
         if self.timing == 'lockstep':
-            if not self._started or stamp != self._t(self.k):
-                self.unexpected_commands += 1
+            if not self._lockstep.command(stamp, v, arrival,
+                                          self._t(self.k) if self._started else None):
                 self._throttle.warn('unexpected', f'ignored a command stamped {stamp!r} '
                                     f'(waiting for t={self._t(self.k)!r})')
                 return
-            self._pending_cmd = (stamp, v, arrival)
             self._lockstep_advance()
             return
-        # real time: keep the newest command; its arrival closes its step's timing.
-        if self._held_v is not None and stamp <= self._held_stamp:
-            self.unexpected_commands += 1
+        # real time: keep the newest command stamped with a published state's stamp;
+        # its arrival closes its step's timing.
+        if not self._rt.command(stamp, v, arrival):
+            if stamp not in (self._rt.held_stamp,):
+                self._throttle.warn('unexpected', f'ignored a command stamped {stamp!r}: not '
+                                    'the stamp of a recent state newer than the held one '
+                                    f'({self._rt.held_stamp!r})')
             return
-        self._held_v, self._held_stamp = v, stamp
-        self._arrival[stamp] = arrival
         if self._last_step_done() and self.k >= 0 and stamp == self._t(self.k):
             self._publish_timing(self.k, arrival, stamp)
             self._finish(0)
@@ -357,20 +310,18 @@ class PlantSim(Node):
         data = self._sync_gates[topic].accept(msg)
         if data is None:
             return
-        self._sync_stamp[topic] = float(data[0])
+        self._lockstep.sync(topic, float(data[0]))
         self._last_command_wall = time.monotonic()
         self._lockstep_advance()
 
     def _lockstep_advance(self):
         """Advance step k once its command and every lockstep_sync topic are in."""
-        if self.finished.done() or self._pending_cmd is None:
+        if self.finished.done():
             return
-        t_k = self._t(self.k)
-        if any(self._sync_stamp.get(tp) != t_k for tp in self._sync_gates):
+        ready = self._lockstep.ready(self._t(self.k))
+        if ready is None:
             return
-        stamp, v, arrival = self._pending_cmd
-        self._pending_cmd = None
-        self._held_v, self._held_stamp = v, stamp
+        stamp, v, arrival = ready
         k = self.k
         if self._last_step_done():
             self._publish_timing(k, arrival, stamp)
@@ -388,29 +339,23 @@ class PlantSim(Node):
         began = time.monotonic()
         if self.k >= 0:
             t_prev = self._t(self.k)
-            arrival = self._arrival.pop(t_prev, None)
+            arrival = self._rt.take_arrival(t_prev)
             if arrival is None:
                 self.deadline_misses += 1
                 self._throttle.warn('miss', f'deadline miss: no command for t={t_prev:.2f} '
                                     f'by the next tick [{self.deadline_misses} so far]')
             self._publish_timing(self.k, -1.0 if arrival is None else arrival,
-                                 self._held_stamp if arrival is None else t_prev)
-            for s in [s for s in self._arrival if s < t_prev]:
-                del self._arrival[s]
+                                 self._rt.held_stamp if arrival is None else t_prev)
             if self._last_step_done():
                 self._finish(0)
                 return
-            v = self._held_v
-            stale = v is None or t_prev - self._held_stamp > self.command_timeout + 1e-12
+            v, stale = self._rt.for_step(t_prev)
             if stale:
-                self.stale_steps += 1
-                hold = self.stale_command == 'hold' and v is not None
+                hold = self.stale_command == 'hold' and self._rt.held_v is not None
                 self._throttle.warn('stale', f'stale command at t={t_prev:.2f} (held stamp '
-                                    f'{self._held_stamp:.2f}): '
+                                    f'{self._rt.held_stamp:.2f}): '
                                     f'{"holding it" if hold else "applying v = 0"} '
-                                    f'[{self.stale_steps} stale steps]')
-                if v is None or self.stale_command == 'zero':
-                    v = 0.0
+                                    f'[{self._rt.stale_steps} stale steps]')
             if not self._advance(v):
                 return
         self._publish_step()
@@ -440,7 +385,7 @@ class PlantSim(Node):
         elif code == 0:
             self.get_logger().info(
                 f'run complete: {self.k + 1} steps, {self.deadline_misses} deadline misses, '
-                f'{self.stale_steps} stale steps, {self.stats.overruns} overruns')
+                f'{self._rt.stale_steps} stale steps, {self.stats.overruns} overruns')
         self._publish_diagnostics()
         self.finished.set_result(code)
 
@@ -461,13 +406,18 @@ class PlantSim(Node):
             self.get_logger().info(f'progress t={self._t(max(self.k, 0)):.2f}{total} s, '
                                    f'step {self.k + 1}')
         s = self.stats.summary()
+        self._pub_watch.poll()
         s.update(timing=self.timing, deadline_misses=self.deadline_misses,
-                 stale_command_steps=self.stale_steps,
+                 stale_command_steps=self._rt.stale_steps,
                  commands_dropped=self._gate.dropped,
-                 commands_ignored=self.unexpected_commands, step=self.k)
+                 commands_ignored=(self._lockstep.unexpected + self._rt.unexpected
+                                   + self._rt.unknown_stamp),
+                 command_unknown_stamp=self._rt.unknown_stamp, step=self.k)
+        s.update({f'command_{r}': n for r, n in self._gate.counts.items()})
+        s.update(self._pub_watch.counters())
         if not self._started:
             level, text = node_support.OK, 'waiting for the graph'
-        elif self.timing == 'real_time' and (self.deadline_misses or self.stale_steps
+        elif self.timing == 'real_time' and (self.deadline_misses or self._rt.stale_steps
                                              or s.get('overruns')):
             level, text = node_support.WARN, 'deadline misses or overruns'
         elif self._gate.dropped:

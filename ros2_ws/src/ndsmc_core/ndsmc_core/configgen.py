@@ -21,9 +21,9 @@ HEADER = ('# ndsmc parameters (ROS 2 --params-file layout). Values are the paper
 
 INTRO = {
     params.COMMON_SECTION: 'Shared by every node (dt, state feedback v = -a1 x1 - a2 x2 + u).',
-    'plant_sim': 'plant_sim: Duffing-Holmes plant (Eq. 78/79). Node-level options (wait_for, '
-                 'command_timeout_s, stale_command, qos_depth, ...) are documented in '
-                 'plant_sim_node.py.',
+    'plant_sim': 'plant_sim: Duffing-Holmes plant (Eq. 78/79), its start gate, schedulers and '
+                 'command gates (docs/nodes.md). QoS options (qos_depth, ...) are '
+                 'documented in docs/nodes.md.',
     'neural_observer': 'neural_observer: the neural observer (Eq. 8-17).',
     'controller': 'controller: SMC (Eq. 31-39), DSMC (Eq. 45-55), DSMC with LTRO (Eq. 61-77).',
 }
@@ -54,6 +54,8 @@ def _yaml_value(value) -> str:
         return repr(value)
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    if isinstance(value, str) and (not value or value.startswith('/')):
+        return repr(value)   # '' and '/topic' must stay strings in YAML
     return str(value)
 
 

@@ -119,6 +119,41 @@ class Controller:
         """Back to the initial controller state (all zero), no previous stamp."""
         self._t: Optional[float] = None
 
+    def reinitialize(self, v0: Optional[float] = None,
+                     x: Optional[Sequence[float]] = None) -> None:
+        """Clean restart after an outage (watchdog, long gap, re-synchronisation).
+
+        All states back to their initial values and no previous stamp, so the next
+        step integrates nothing. With ``v0`` and the measured ``x``, the integrated
+        input of dsmc and dsmc_ltro starts at u = v0 + a1 x1 + a2 x2, so that the first
+        command after the outage equals v0 (bumpless, Eq. 4); smc's u is algebraic
+        (Eq. 39) and resumes from its law.
+        """
+        self.reset()
+        if v0 is not None and x is not None and hasattr(self, 'u'):
+            u0 = float(v0) + self._a1 * float(x[0]) + self._a2 * float(x[1])
+            if math.isfinite(u0):
+                self.u = u0
+
+    def _antiwindup(self, x1: float, x2: float) -> None:
+        """Anti-windup of the integrated u (dsmc, dsmc_ltro) under v_max.
+
+        Clamps u to the band where v = -a1 x1 - a2 x2 + u is within +-v_max (beyond it
+        u only winds up: the saturated v does not change) and stops integrating u' in
+        the direction that drives v further into saturation. Inactive while |v| <
+        v_max, so unsaturated runs are unchanged bit for bit.
+        """
+        if self._vmax <= 0.0:
+            return
+        base = self._a1 * x1 + self._a2 * x2
+        hi, lo = base + self._vmax, base - self._vmax
+        if self.u > hi:
+            self.u = hi
+        elif self.u < lo:
+            self.u = lo
+        if (self.u >= hi and self._udot > 0.0) or (self.u <= lo and self._udot < 0.0):
+            self._udot = 0.0
+
     def _interval(self, t: float) -> Optional[float]:
         if self._t is None:
             self._t = t
@@ -133,12 +168,13 @@ class Controller:
     def _output(self, t: float, x1: float, x2: float, u: float, internals: Dict[str, float],
                 extra_names=(), extra=()) -> Output:
         v = -self._a1 * x1 - self._a2 * x2 + u
-        if self._vmax > 0.0:
-            v = min(max(v, -self._vmax), self._vmax)
         vals = tuple(internals.values())
+        # Checked before the saturation: v_max must never turn an inf into a command.
         if not math.isfinite(v) or not all(map(math.isfinite, vals)):
             check_finite(f'{self.mode} controller at t={t!r}', ('v',) + tuple(internals),
                          (v,) + vals)
+        if self._vmax > 0.0:
+            v = min(max(v, -self._vmax), self._vmax)
         return Output(v, internals, self.mode)
 
     @atomic_step
@@ -261,6 +297,7 @@ class DSMC(Controller):
                 - (h1 / lam2) * s2 - (h2 / lam2) * sw(s2))
         self._xd2_ddot, self._udot = xd2dd, udot
         x1, x2 = float(x[0]), float(x[1])
+        self._antiwindup(x1, x2)
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2})
@@ -345,6 +382,7 @@ class DSMCLTRO(Controller):
         self._X1d = (X11 + L10 * r1, X12 + L11 * r1, xd2dd + L12 * r1)
         self._X2d = (X21 + L20 * r2, known + udot + L21 * r2)
         self._xd2_ddot, self._udot = xd2dd, udot
+        self._antiwindup(x1, x2)
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2, 'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12,

@@ -148,6 +148,26 @@ class NeuralObserver:
         self._vprev: Optional[float] = None
         self._hprev: Optional[float] = None
 
+    def reinitialize(self, x: Optional[Sequence[float]] = None,
+                     keep_weights: bool = False) -> None:
+        """Clean restart after an outage: no previous stamp, nothing to integrate.
+
+        Parameters
+        ----------
+        x : sequence of 2 floats, optional
+            Measured state to start xhat from (else xhat0): after a long gap the old
+            xhat is stale, and starting at the measurement avoids a transient of xtil.
+        keep_weights : bool
+            Keep W (the learnt uncertainty model of Eq. 13, still valid after a stalled
+            driver); False: W = 0 as at the start (a re-synchronised clock).
+        """
+        W = list(self._W)
+        self.reset()
+        if x is not None and all(math.isfinite(float(v)) for v in x):
+            self._xh = [float(x[0]), float(x[1])]
+        if keep_weights:
+            self._W = W
+
     @atomic_step
     def step(self, t: float, x: Sequence[float], v_prev: Optional[float]) -> Estimate:
         """Predict to stamp t with the command held since the previous stamp, correct with x.

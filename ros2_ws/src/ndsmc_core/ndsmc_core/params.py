@@ -161,6 +161,11 @@ class ParamSpec:
             if t == 'str_array':
                 if not all(isinstance(v, str) for v in items):
                     raise fail('not a list of strings')
+                if self.choices is not None:
+                    bad = [v for v in items if v and v not in self.choices]
+                    if bad:
+                        raise fail(f'unknown element {bad[0]!r}, expected among '
+                                   f'{", ".join(self.choices)}')
                 return tuple(items)
             out = []
             for v in items:
@@ -291,8 +296,11 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('boundary_layer', 'float', 0.05,
               'Boundary layer width of sat and tanh switching [unit of s]; unused by sign.',
               'finite and > 0', positive=True),
-    ParamSpec('v_max', 'float', 0.0,
-              'Saturation of the plant input |v| <= v_max; 0 switches it off (the paper).',
+    ParamSpec('v_max', 'float', 1000.0,
+              'Saturation of the plant input |v| <= v_max, with anti-windup of the '
+              'integrated u of dsmc and dsmc_ltro; 0 switches it off. The default is far '
+              'above every paper run (peak |v| 126 smc, 97 dsmc, 37 dsmc_ltro), so the '
+              "paper's results are unchanged bit for bit.",
               'finite and >= 0', nonnegative=True),
 )
 
@@ -376,7 +384,7 @@ class ControllerParams:
     ltro_mu: float = 1.0
     switching: str = 'sign'
     boundary_layer: float = 0.05
-    v_max: float = 0.0
+    v_max: float = 1000.0
 
     def __post_init__(self):
         _post_init(self, CONTROLLER_SPECS)
@@ -549,3 +557,188 @@ def as_ros_values(p) -> Dict[str, Any]:
             return {s.name: (list(getattr(p, s.field)) if s.type.endswith('_array')
                              else getattr(p, s.field)) for s in specs}
     raise TypeError(f'not an ndsmc params dataclass: {type(p).__name__}')
+
+
+# ------------------------------------------------------ graph-level (node) settings
+#
+# What a node needs beyond the math: the input gates of ndsmc_core.inputs, the
+# controller watchdog, the plant's start gate and schedulers, diagnostics. Declared by
+# the nodes from SPECS like the rest, validated by the same ParamSpec rules (so a
+# pre-flight check of a node's values covers them) and returned by node_settings() as
+# a NodeSettings. Defaults: the limits are far above what any paper run reaches
+# (ndsmc-sim, the three modes, both models, 10 s: |x1| <= 1.13, |x2| <= 7.7,
+# |xhat| <= 6.8, |ghat| <= 4.9, |ghat'| <= 140, |ghat''| <= 14,500, |v| <= 126).
+
+from . import topics as _topics  # noqa: E402  (the layouts name the topics; no cycle)
+
+_LIMIT_RULE = '{n} finite numbers > 0 (|field| above its limit drops the message)'
+_GATE_SPECS: Tuple[ParamSpec, ...] = (
+    ParamSpec('max_stamp_gap', 'float', 0.05,
+              'Stamp gate: a stamp may advance by at most this plus the steady time elapsed '
+              'since the last accepted message [s] (5 periods); a bigger forward jump '
+              '(e.g. a stamp of 1e12) is dropped and never becomes the reference.',
+              'finite and > 0', positive=True, read_only=True),
+    ParamSpec('resync_after_s', 'float', 0.5,
+              'Re-synchronisation: when nothing was accepted for this long and the rejected '
+              'stamps form one consistent stream (a driver restarted its clock, a bag '
+              'loops), take it as the new reference and reset the integrators [s]; a '
+              'persistent change is followed within this plus one period. 0: never.',
+              'finite and >= 0', nonnegative=True, read_only=True),
+    ParamSpec('max_interval_s', 'float', 0.1,
+              'Never integrate over an interval longer than this [s] (10 periods): a longer '
+              'gap between two steps (a stalled driver) resets the integrators instead of '
+              'one huge Euler step.', 'finite and > 0', positive=True, read_only=True),
+    ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
+              'Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped '
+              '(paper runs: |x1| <= 1.13, |x2| <= 7.7).',
+              _LIMIT_RULE.format(n='two'), length=2, positive=True, read_only=True),
+)
+_DIAG_SPEC = ParamSpec('diagnostics_period_s', 'float', 1.0,
+                       'Period of /diagnostics [s].', 'finite and > 0', positive=True,
+                       read_only=True)
+_COMMAND_LIMIT = ParamSpec(
+    'command_limit', 'float', 10000.0,
+    'Magnitude gate of /controller/command: a command with |v| beyond it is dropped '
+    '(paper runs: |v| <= 126; the controller saturates at v_max).',
+    'finite and > 0', positive=True, read_only=True)
+
+GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
+    'plant_sim': (
+        ParamSpec('wait_for', 'str_array', ['neural_observer', 'controller'],
+                  'Nodes that must subscribe /plant/state before step 0 (each creates its '
+                  'publishers first). An entry "" is ignored: [""] waits for nobody.',
+                  'a list of node names', read_only=True),
+        ParamSpec('wait_for_recorder', 'str', '',
+                  'Name of a record-everything node (e.g. recorder): before step 0 it must '
+                  'subscribe every topic that has a publisher. Empty: no recorder.',
+                  'a node name or empty', read_only=True),
+        ParamSpec('wait_timeout_s', 'float', 60.0,
+                  'Give up (exit 1) if the graph is not ready after this long [s].',
+                  'finite and >= 0', nonnegative=True, read_only=True),
+        ParamSpec('settle_s', 'float', 1.5,
+                  'The graph must stay unchanged this long before step 0 [s].',
+                  'finite and >= 0', nonnegative=True, read_only=True),
+        ParamSpec('command_timeout_s', 'float', 0.05,
+                  'Real time: a held command older than this is stale [s] (5 periods).',
+                  'finite and > 0', positive=True, read_only=True),
+        ParamSpec('stale_command', 'str', 'hold',
+                  'Real time, stale command: hold the last one or apply zero.',
+                  'one of hold, zero', choices=('hold', 'zero'), read_only=True),
+        ParamSpec('lockstep_sync', 'str_array', [_topics.COMMAND.topic],
+                  'Lockstep: topics whose message stamped t_k must have arrived before step '
+                  'k+1 (the command always; add /observer/estimate in dsmc_ltro mode, where '
+                  'the controller does not wait for the observer, so that it keeps pace).',
+                  'ndsmc topics', choices=tuple(sorted(_topics.LAYOUTS)), read_only=True),
+        ParamSpec('lockstep_timeout_s', 'float', 10.0,
+                  'Lockstep: abort (exit 1) when a command has not come for this long [s].',
+                  'finite and > 0', positive=True, read_only=True),
+        _COMMAND_LIMIT,
+        _DIAG_SPEC,
+    ),
+    'neural_observer': (
+        ParamSpec('sync', 'str', 'auto',
+                  "lockstep: always wait for the previous step's command; real_time: or "
+                  'step with the latest command when the next state arrives first; auto: '
+                  'lockstep when use_sim_time is true (the lockstep plant is the sim-time '
+                  'source).', 'one of auto, real_time, lockstep',
+                  choices=('auto', 'real_time', 'lockstep'), read_only=True),
+    ) + _GATE_SPECS + (_COMMAND_LIMIT, _DIAG_SPEC),
+    'controller': _GATE_SPECS + (
+        ParamSpec('estimate_limit', 'float_array',
+                  [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
+                  'Magnitude gate of /observer/estimate [x1hat, x2hat, g1hat, g2hat, '
+                  'g1hat_dot, g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, '
+                  "4.9, 4.9, 140, 140, 14,500, 14,500).",
+                  _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True),
+        ParamSpec('input_timeout_s', 'float', 0.2,
+                  'Watchdog (real time only): when no state/estimate pair was usable for '
+                  'this long, publish safe_command on a steady timer and freeze the '
+                  'controller states; on return re-initialise bumplessly [s]. 0: off.',
+                  'finite and >= 0', nonnegative=True, read_only=True),
+        ParamSpec('safe_command', 'float', 0.0,
+                  'The command v the watchdog publishes while inputs are stale.',
+                  'a finite number', read_only=True),
+        _DIAG_SPEC,
+    ),
+}
+for _node, _extra in GRAPH_SPECS.items():
+    SPECS[_node] = SPECS[_node] + _extra
+
+
+class NodeSettings(Mapping):
+    """Validated graph-level settings of one node: a read-only mapping with attribute
+    access by field name (``s.max_stamp_gap``, ``s['max_stamp_gap']``)."""
+
+    def __init__(self, node_name: str, values: Mapping[str, Any]):
+        self.node_name = node_name
+        self._values = dict(values)
+
+    def __getitem__(self, key):
+        return self._values[key]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def __getattr__(self, name):
+        try:
+            return self.__dict__['_values'][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __repr__(self):
+        return f'NodeSettings({self.node_name!r}, {self._values!r})'
+
+
+def node_settings(node_name: str, values: Optional[Mapping[str, Any]] = None,
+                  source: str = '<parameters>') -> NodeSettings:
+    """Validate the graph-level settings (:data:`GRAPH_SPECS`) of a node.
+
+    Missing values take the defaults; other keys are ignored (the math parameters are
+    validated by :func:`plant_params` and friends).
+
+    Raises
+    ------
+    ParameterError
+        Naming the source (file), parameter, value and rule.
+    """
+    values = {} if values is None else values
+    origin = getattr(values, 'origin', {})
+    out = {}
+    for spec in GRAPH_SPECS[node_name]:
+        raw = values[spec.name] if spec.name in values else spec.default
+        out[spec.name] = spec.validate(raw, origin.get(spec.name, source))
+    return NodeSettings(node_name, out)
+
+
+_BUILDERS = {'plant_sim': plant_params, 'neural_observer': observer_params,
+             'controller': controller_params}
+
+
+def validate_node(node_name: str, values: Optional[Mapping[str, Any]] = None,
+                  source: str = '<parameters>') -> Dict[str, Any]:
+    """Every rule a node applies to its parameters, without starting it (pre-flight).
+
+    Runs :func:`common_params`, the node's builder (strict: unknown names refused) and
+    :func:`node_settings`. plant_sim's ``duration`` 0 (run until stopped) is accepted
+    as the node accepts it.
+
+    Returns
+    -------
+    dict
+        ``common``, ``params`` (the node's dataclass) and ``settings``.
+
+    Raises
+    ------
+    ParameterError
+        The first broken rule, with the message the node gives.
+    """
+    values = ParamValues({} if values is None else values,
+                         origin=getattr(values, 'origin', {}))
+    if node_name == 'plant_sim' and values.get('duration') == 0:
+        values['duration'] = defaults('plant_sim')['duration']
+    return {'common': common_params(values, source),
+            'params': _BUILDERS[node_name](values, source),
+            'settings': node_settings(node_name, values, source)}

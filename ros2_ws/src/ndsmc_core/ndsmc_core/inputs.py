@@ -1,0 +1,687 @@
+"""The input pipeline of the loop nodes, ROS-free: every decision about an incoming message.
+
+The nodes (package ``ndsmc``) are adapters: they turn a ROS message into
+``(data, label, data_offset)`` and the current steady time, hand them to the classes
+here, and act on the answer (step the core, reset it, drop and count, publish the safe
+command). Each class is small, holds its own state and is tested directly
+(tests/test_core_inputs.py), so the gates are written once for the three nodes.
+
+Order of the checks for one message (docs/nodes.md, "Input gates"):
+
+1. :class:`MessageCheck` -- layout label, size, data offset, every value finite
+   (:func:`check_layout`), then the magnitude gate: ``|value| <= limit`` per field.
+2. :class:`StampGate` -- the stamp must advance (``old``), and may not jump forward by
+   more than ``max_stamp_gap`` plus the steady time elapsed since the last accepted
+   message (``jump``: a stamp of 1e12). Rejected stamps never become the reference.
+   A consistent rejected stream that lasts ``resync_after`` while nothing is accepted
+   becomes the new reference (``resync``: the node resets its integrators).
+3. The pairing of the node: :class:`StatePairing` (controller: state and estimate of
+   the same stamp), :class:`CommandPairing` (observer: the state stamped t_k and the
+   command applied since t_{k-1}), :class:`LockstepScheduler` and
+   :class:`RealTimeCommands` (plant_sim).
+4. :class:`IntervalRule` -- an interval between two core steps longer than
+   ``max_interval`` is a reset, never one long Euler step.
+
+:class:`Watchdog` (controller: inputs older than a timeout -> the safe command),
+:class:`StartGate` (plant_sim: is the graph ready for step 0) and
+:class:`PublisherWatch` (a second publisher on an input topic) complete it.
+
+Times named ``now`` are steady (monotonic) seconds supplied by the caller; stamps are
+the message's ``t`` (element 0, seconds of the plant's clock).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict, deque
+from typing import (Deque, Dict, FrozenSet, Iterable, List, Optional, Sequence, Set, Tuple)
+
+import numpy as np
+
+from . import topics
+
+__all__ = [
+    'REASONS', 'InputRejected', 'check_layout', 'MessageCheck', 'StampGate',
+    'ACCEPT', 'FIRST', 'OLD', 'JUMP', 'RESYNC', 'IntervalRule', 'StatePairing',
+    'CommandPairing', 'LockstepScheduler', 'RealTimeCommands', 'StartGate', 'Watchdog',
+    'PublisherWatch',
+]
+
+#: Why a message was dropped; the keys of every per-reason counter.
+REASONS = ('label', 'size', 'offset', 'non_finite', 'magnitude', 'old', 'jump')
+
+#: Verdicts of :meth:`StampGate.offer`.
+ACCEPT, FIRST, OLD, JUMP, RESYNC = 'accept', 'first', 'old', 'jump', 'resync'
+
+
+class InputRejected(topics.LayoutError):
+    """A message failed a check; ``reason`` is one of :data:`REASONS`."""
+
+    def __init__(self, reason: str, text: str):
+        super().__init__(text)
+        self.reason = reason
+
+
+# ------------------------------------------------------------------ layout and values
+
+def check_layout(data: Sequence[float], label: Optional[str], data_offset: int,
+                 layouts: Iterable[topics.Layout]) -> topics.Layout:
+    """Return the layout among ``layouts`` that a message satisfies.
+
+    Parameters
+    ----------
+    data : sequence of float
+        The message values.
+    label : str or None
+        ``layout.dim[0].label`` of the message, None if it has no dimension (a
+        hand-written publisher); then the size selects the layout.
+    data_offset : int
+        ``layout.data_offset``; only 0 is supported.
+    layouts : iterable of topics.Layout
+        What the subscriber accepts (the first one names the topic).
+
+    Raises
+    ------
+    InputRejected
+        Naming what is wrong and what was expected: label, size, data offset or a
+        non-finite field.
+    """
+    layouts = tuple(layouts)
+    topic = layouts[0].topic
+    if data_offset != 0:
+        raise InputRejected('offset', f'{topic}: data_offset {data_offset} is not supported')
+    if label is not None:
+        matching = [lay for lay in layouts if lay.label == label]
+        if not matching:
+            raise InputRejected('label', f'{topic}: label {label!r} is not '
+                                f'{" or ".join(repr(lay.label) for lay in layouts)}')
+    else:
+        matching = [lay for lay in layouts if lay.size == len(data)]
+        if not matching:
+            raise InputRejected('size', f'{topic}: {len(data)} values and no label; expected '
+                                f'{" or ".join(str(lay.size) for lay in layouts)}')
+    layout = matching[0]
+    try:
+        layout.check(data)
+    except topics.LayoutError as exc:
+        reason = 'non_finite' if 'non-finite' in str(exc) else 'size'
+        raise InputRejected(reason, str(exc)) from None
+    return layout
+
+
+class MessageCheck:
+    """Layout, finiteness and magnitude gate of one input topic.
+
+    Parameters
+    ----------
+    layouts : topics.Layout or sequence of them
+        Accepted layouts (the first names the topic).
+    limits : sequence of float, optional
+        Bound of ``|value|`` per field after ``t``, in layout order (the first layout's);
+        None: no magnitude gate. A message with a field beyond its bound is finite
+        nonsense (e.g. ``[1.0, 1e300, -1e300]``) and is dropped as ``magnitude``.
+
+    Attributes
+    ----------
+    counts : dict
+        Reason -> messages dropped for it (keys :data:`REASONS`).
+    accepted : int
+    """
+
+    def __init__(self, layouts, limits: Optional[Sequence[float]] = None):
+        if isinstance(layouts, topics.Layout):
+            layouts = (layouts,)
+        self.layouts = tuple(layouts)
+        self.topic = self.layouts[0].topic
+        self.limits = None if limits is None else np.asarray(limits, dtype=float)
+        if self.limits is not None and self.limits.shape != (self.layouts[0].size - 1,):
+            raise ValueError(f'{self.topic}: {self.layouts[0].size - 1} limits expected')
+        self.counts: Dict[str, int] = {r: 0 for r in REASONS}
+        self.accepted = 0
+
+    @property
+    def dropped(self) -> int:
+        """Messages dropped by this check (every reason)."""
+        return sum(self.counts.values())
+
+    def check(self, data: Sequence[float], label: Optional[str] = None,
+              data_offset: int = 0) -> np.ndarray:
+        """Return the values as a float64 array, or raise (and count) InputRejected."""
+        try:
+            layout = check_layout(data, label, data_offset, self.layouts)
+            arr = np.array(data, dtype=float)
+            if self.limits is not None and layout is self.layouts[0]:
+                over = np.abs(arr[1:]) > self.limits
+                if over.any():
+                    i = int(np.flatnonzero(over)[0])
+                    raise InputRejected(
+                        'magnitude', f'{self.topic}: {layout.fields[i + 1]} = {float(arr[i + 1])!r} '
+                        f'is beyond its limit {float(self.limits[i])!r} (finite but '
+                        'implausible)')
+        except InputRejected as exc:
+            self.counts[exc.reason] += 1
+            raise
+        self.accepted += 1
+        return arr
+
+
+# --------------------------------------------------------------------------- stamps
+
+class StampGate:
+    """Stamp order, forward-jump gate and re-synchronisation of one input stream.
+
+    Parameters
+    ----------
+    max_gap : float
+        A stamp may advance by at most ``max_gap`` plus the steady time elapsed since
+        the last accepted message [s]; beyond that it is a ``jump`` (a driver's garbage
+        stamp of 1e12). The elapsed-time allowance lets a stream that really paused (a
+        stalled driver) continue; the controller and observer then reset by their
+        :class:`IntervalRule`.
+    resync_after : float
+        Re-synchronise when, for this long [s] of steady time, nothing was accepted and
+        every rejected stamp continued one consistent stream (each advancing by a
+        plausible step from the one before). 0 disables re-synchronisation.
+    min_chain : int
+        A re-synchronising stream needs at least this many consistent messages, so a
+        single wild message never becomes the reference.
+
+    Notes
+    -----
+    Bound: once the old stream has stopped and a new consistent one runs (a driver
+    restarted its clock at 0, a bag loops), its first message after ``resync_after``
+    (and ``min_chain`` messages) is accepted with the verdict ``RESYNC``, so the change
+    is followed within ``resync_after`` plus one period.
+    """
+
+    def __init__(self, max_gap: float, resync_after: float, min_chain: int = 3):
+        if not (max_gap > 0 and math.isfinite(max_gap)):
+            raise ValueError('max_gap must be finite and > 0')
+        if not (resync_after >= 0 and math.isfinite(resync_after)):
+            raise ValueError('resync_after must be finite and >= 0')
+        self.max_gap = float(max_gap)
+        self.resync_after = float(resync_after)
+        self.min_chain = int(min_chain)
+        self.counts: Dict[str, int] = {OLD: 0, JUMP: 0}
+        self.resyncs = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the reference: the next stamp is accepted as the first one."""
+        self.reference: Optional[float] = None
+        self._ref_now: Optional[float] = None
+        self._chain_last: Optional[float] = None
+        self._chain_last_now = 0.0
+        self._chain_since = 0.0
+        self._chain_len = 0
+
+    def _plausible(self, prev: float, prev_now: float, t: float, now: float) -> bool:
+        return prev < t <= prev + self.max_gap + max(0.0, now - prev_now)
+
+    def offer(self, t: float, now: float) -> str:
+        """Judge the stamp ``t`` arriving at steady time ``now``.
+
+        Returns
+        -------
+        str
+            ``FIRST`` (no reference yet) or ``ACCEPT``: use it, it is the reference now;
+            ``RESYNC``: use it as the new reference after resetting the integrators;
+            ``OLD`` (does not advance) or ``JUMP`` (implausible forward jump): drop it.
+        """
+        t, now = float(t), float(now)
+        if not math.isfinite(t):
+            self.counts[JUMP] += 1
+            return JUMP
+        if self.reference is None:
+            self._take(t, now)
+            return FIRST
+        if self._plausible(self.reference, self._ref_now, t, now):
+            self._take(t, now)
+            return ACCEPT
+        verdict = OLD if t <= self.reference else JUMP
+        if (self._chain_last is not None
+                and self._plausible(self._chain_last, self._chain_last_now, t, now)):
+            self._chain_len += 1
+        else:
+            self._chain_len, self._chain_since = 1, now
+        self._chain_last, self._chain_last_now = t, now
+        if (self.resync_after > 0 and self._chain_len >= self.min_chain
+                and now - self._chain_since >= self.resync_after
+                and now - self._ref_now >= self.resync_after):
+            self._take(t, now)
+            self.resyncs += 1
+            return RESYNC
+        self.counts[verdict] += 1
+        return verdict
+
+    def _take(self, t: float, now: float) -> None:
+        self.reference, self._ref_now = t, now
+        self._chain_last, self._chain_len = None, 0
+
+
+class IntervalRule:
+    """The core never integrates over an interval longer than ``max_interval``.
+
+    ``needs_reset(t_prev, t)`` is True when the interval since the last core step
+    exceeds ``max_interval`` (a stalled driver, a long outage): the node then resets
+    the integrators and starts again at t instead of one huge Euler step.
+    """
+
+    def __init__(self, max_interval: float):
+        self.max_interval = float(max_interval)
+        self.resets = 0
+
+    def needs_reset(self, t_prev: Optional[float], t: float) -> bool:
+        """True (and counted) if ``t - t_prev > max_interval``; False for the first step."""
+        if t_prev is None or not t - t_prev > self.max_interval + 1e-9:
+            return False
+        self.resets += 1
+        return True
+
+
+# ------------------------------------------------------------------------- matchers
+
+class StatePairing:
+    """The controller's pairing of the state and the estimate with the same stamp.
+
+    ``add_state`` / ``add_estimate`` return ``(t, x, estimate_data)`` once both of a
+    stamp are in; older unpaired entries are discarded then and counted in
+    ``unmatched``, as are entries not newer than the last stamp used. At most
+    ``max_pending`` entries per side are kept (the oldest go first), so a one-sided
+    stream can not fill memory.
+    """
+
+    def __init__(self, max_pending: int = 100):
+        self.max_pending = int(max_pending)
+        self.unmatched = 0
+        self.last_older = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget pending entries and the last stamp used (after a re-synchronisation)."""
+        self.states: Dict[float, np.ndarray] = {}
+        self.estimates: Dict[float, np.ndarray] = {}
+        self.last_t: Optional[float] = None
+
+    def is_stale(self, t: float) -> bool:
+        """True (counted) if ``t`` is not newer than the last stamp used."""
+        if self.last_t is not None and t <= self.last_t:
+            self.unmatched += 1
+            return True
+        return False
+
+    def add_state(self, t: float, x) -> Optional[Tuple[float, np.ndarray, np.ndarray]]:
+        """Store the state stamped t; the pair if its estimate is in."""
+        if self.is_stale(t):
+            return None
+        self.states[t] = np.array(x, dtype=float)
+        return self._match(t)
+
+    def add_estimate(self, t: float, data) -> Optional[Tuple[float, np.ndarray, np.ndarray]]:
+        """Store the estimate message stamped t; the pair if its state is in."""
+        if self.is_stale(t):
+            return None
+        self.estimates[t] = np.array(data, dtype=float)
+        return self._match(t)
+
+    def consume(self, t: float) -> int:
+        """Mark t used: drop every pending entry not newer. Returns how many went."""
+        self.last_t = t if self.last_t is None else max(self.last_t, t)
+        gone = 0
+        for d in (self.states, self.estimates):
+            for s in [s for s in d if s <= t]:
+                del d[s]
+                gone += 1
+        self.unmatched += gone
+        return gone
+
+    def _match(self, t):
+        if t in self.states and t in self.estimates:
+            x = self.states.pop(t)
+            est = self.estimates.pop(t)
+            older = [s for s in self.states if s < t] + [s for s in self.estimates if s < t]
+            for s in older:
+                self.states.pop(s, None)
+                self.estimates.pop(s, None)
+            self.unmatched += len(older)
+            self.last_older = len(older)
+            return t, x, est
+        for d in (self.states, self.estimates):
+            while len(d) > self.max_pending:
+                d.pop(min(d))
+        return None
+
+
+class CommandPairing:
+    """The observer's pairing of the state stamped t_k with the command since t_{k-1}.
+
+    Parameters
+    ----------
+    sync : {'lockstep', 'real_time'}
+        lockstep: always wait for the command stamped t_{k-1}; real_time: or, when the
+        next state is already waiting, step with the latest command (a late command).
+    max_pending : int
+        Bound of the pending states and of the stored commands.
+    max_gap : float
+        A command stamped beyond the newest state stamp by more than this is dropped
+        (``jump``): commands answer states, they can not come from the future.
+
+    Use: ``add_state``/``add_command``, then ``pop_ready()`` until None; after a
+    successful core step ``commit(t, v_prev)``.
+    """
+
+    def __init__(self, sync: str = 'lockstep', max_pending: int = 10000,
+                 max_gap: float = math.inf):
+        if sync not in ('lockstep', 'real_time'):
+            raise ValueError(f'sync {sync!r}: expected lockstep or real_time')
+        self.sync = sync
+        self.max_pending = int(max_pending)
+        self.max_gap = float(max_gap)
+        self.late_commands = 0
+        self.out_of_order = 0
+        self.overflow = 0
+        self.commands_dropped = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget pending states, commands and the previous stamp (a reset)."""
+        self.pending: List[Tuple[float, np.ndarray]] = []
+        self.commands: 'OrderedDict[float, float]' = OrderedDict()
+        self.prev_t: Optional[float] = None
+        self.last_v: Optional[float] = None
+        self._newest: Optional[float] = None
+        self.last_late = False
+
+    def add_state(self, t: float, x) -> bool:
+        """Queue the state stamped t; False (counted) if it is not newer / a duplicate."""
+        if (self.prev_t is not None and t <= self.prev_t) or any(
+                t == p for p, _x in self.pending):
+            self.out_of_order += 1
+            return False
+        self.pending.append((t, np.array(x, dtype=float)))
+        self.pending.sort(key=lambda p: p[0])
+        self._newest = t if self._newest is None else max(self._newest, t)
+        if len(self.pending) > self.max_pending:
+            self.pending.pop(0)
+            self.overflow += 1
+        return True
+
+    def add_command(self, t: float, v: float) -> bool:
+        """Store the command stamped t; False if it can not be used (old or from the future)."""
+        if self.prev_t is not None and t < self.prev_t:
+            return False   # the input of an interval already integrated
+        if self._newest is not None and t > self._newest + self.max_gap:
+            self.commands_dropped += 1
+            return False
+        self.commands[t] = float(v)
+        while len(self.commands) > self.max_pending:
+            self.commands.popitem(last=False)
+        return True
+
+    def _input_for(self, prev_t: float, newer_state_waiting: bool) -> Optional[float]:
+        v = self.commands.get(prev_t)
+        if v is not None:
+            return v
+        if self.sync == 'real_time' and newer_state_waiting:
+            older = [s for s in self.commands if s <= prev_t]
+            self.late_commands += 1
+            self.last_late = True
+            if older:
+                return self.commands[max(older)]
+            return 0.0 if self.last_v is None else self.last_v
+        return None
+
+    def pop_ready(self) -> Optional[Tuple[float, np.ndarray, Optional[float]]]:
+        """The next ``(t, x, v_prev)`` to step (v_prev None at the first step), or None."""
+        self.last_late = False
+        if not self.pending:
+            return None
+        t, x = self.pending[0]
+        if self.prev_t is None:
+            v_prev = None
+        else:
+            v_prev = self._input_for(self.prev_t, len(self.pending) > 1)
+            if v_prev is None:
+                return None
+        self.pending.pop(0)
+        return t, x, v_prev
+
+    def commit(self, t: float, v_prev: Optional[float]) -> None:
+        """Record a successful step at t with v_prev; drop the commands before t."""
+        self.prev_t = t
+        if v_prev is not None:
+            self.last_v = v_prev
+        for s in [s for s in self.commands if s < t]:
+            del self.commands[s]
+
+
+# ---------------------------------------------------------------------- plant_sim
+
+class LockstepScheduler:
+    """plant_sim lockstep: step k+1 once the command stamped t_k and every sync topic's
+    message stamped t_k are in.
+
+    Parameters
+    ----------
+    sync_topics : iterable of str
+        Topics besides the command that must reach t_k (``lockstep_sync``).
+    """
+
+    def __init__(self, sync_topics: Iterable[str] = ()):
+        self.sync_topics = tuple(sync_topics)
+        self.sync_stamp: Dict[str, float] = {}
+        self.pending: Optional[Tuple[float, float, float]] = None
+        self.unexpected = 0
+
+    def command(self, stamp: float, v: float, arrival: float, t_k: Optional[float]) -> bool:
+        """Offer the command; True if it is the one step k waits for (else counted)."""
+        if t_k is None or stamp != t_k:
+            self.unexpected += 1
+            return False
+        self.pending = (stamp, v, arrival)
+        return True
+
+    def sync(self, topic: str, stamp: float) -> None:
+        """A message of a ``lockstep_sync`` topic stamped ``stamp`` arrived."""
+        self.sync_stamp[topic] = stamp
+
+    def ready(self, t_k: float) -> Optional[Tuple[float, float, float]]:
+        """``(stamp, v, arrival)`` of step k if everything is in (and take it), else None."""
+        if self.pending is None or any(self.sync_stamp.get(tp) != t_k
+                                       for tp in self.sync_topics):
+            return None
+        out, self.pending = self.pending, None
+        return out
+
+
+class RealTimeCommands:
+    """plant_sim real time: which command is held, and whether it is stale.
+
+    A command is accepted only if it is stamped with a state stamp the plant published
+    (among the last ``history`` ones) and newer than the held one: a far-future or
+    replayed stamp can never become the held command.
+
+    Parameters
+    ----------
+    timeout : float
+        A held command older (in stamps) than this is stale [s] (``command_timeout_s``).
+    stale_command : {'hold', 'zero'}
+        What a stale step applies: the held command or v = 0.
+    history : int
+        How many published stamps are remembered (bounded memory).
+    """
+
+    def __init__(self, timeout: float, stale_command: str = 'hold', history: int = 1000):
+        self.timeout = float(timeout)
+        self.stale_command = stale_command
+        self.held_v: Optional[float] = None
+        self.held_stamp = float('nan')
+        self._published: Deque[float] = deque(maxlen=int(history))
+        self._published_set: Set[float] = set()
+        self.arrival: Dict[float, float] = {}
+        self.unexpected = 0
+        self.unknown_stamp = 0
+        self.stale_steps = 0
+
+    def published(self, t: float) -> None:
+        """The plant published the state stamped t."""
+        if len(self._published) == self._published.maxlen:
+            self._published_set.discard(self._published[0])
+        self._published.append(t)
+        self._published_set.add(t)
+
+    def command(self, stamp: float, v: float, arrival: float) -> bool:
+        """Offer a command; True if it is now the held one."""
+        if stamp not in self._published_set:
+            self.unknown_stamp += 1
+            return False
+        if self.held_v is not None and stamp <= self.held_stamp:
+            self.unexpected += 1
+            return False
+        self.held_v, self.held_stamp = float(v), stamp
+        self.arrival[stamp] = arrival
+        return True
+
+    def take_arrival(self, t_prev: float) -> Optional[float]:
+        """Wall arrival of the command stamped t_prev (None: a deadline miss); forgets
+        the arrivals before t_prev."""
+        a = self.arrival.pop(t_prev, None)
+        for s in [s for s in self.arrival if s < t_prev]:
+            del self.arrival[s]
+        return a
+
+    def for_step(self, t_prev: float) -> Tuple[float, bool]:
+        """``(v, stale)`` to apply from t_prev: the held command, or by the stale rule."""
+        v = self.held_v
+        stale = v is None or t_prev - self.held_stamp > self.timeout + 1e-12
+        if stale:
+            self.stale_steps += 1
+            if v is None or self.stale_command == 'zero':
+                v = 0.0
+        return v, stale
+
+
+class StartGate:
+    """plant_sim start-up: is the graph ready for step 0?
+
+    Parameters
+    ----------
+    wait_for : sequence of str
+        Nodes that must subscribe the state topic.
+    recorder : str
+        A record-everything node that must subscribe every published topic ('' none).
+    settle : float
+        The graph must be unchanged this long [s].
+    state_topic : str
+    """
+
+    def __init__(self, wait_for: Sequence[str], recorder: str = '', settle: float = 1.5,
+                 state_topic: str = topics.STATE.topic):
+        self.wait_for = list(wait_for)
+        self.recorder = recorder
+        self.settle = float(settle)
+        self.state_topic = state_topic
+        self._prev = None
+        self.since = 0.0
+
+    def evaluate(self, names: FrozenSet[str], endpoints: FrozenSet[Tuple[str, str, str]],
+                 own_matches: Dict[str, int], now: float) -> Tuple[bool, List[str], List[str]]:
+        """Judge one snapshot of the graph.
+
+        Parameters
+        ----------
+        names : frozenset of str
+            Node names in the graph.
+        endpoints : frozenset of (topic, 'pub' | 'sub', node name)
+        own_matches : dict
+            Topic of each own publisher -> its matched subscription count.
+        now : float
+            Steady time [s].
+
+        Returns
+        -------
+        (ready, missing, unmatched)
+            ``ready``: the graph part is ready (the recorder service is asked after);
+            ``missing``: what is not there yet; ``unmatched``: own topics whose
+            discovered subscribers are not all matched yet.
+        """
+        missing = [n for n in self.wait_for
+                   if (self.state_topic, 'sub', n) not in endpoints]
+        if self.recorder and not missing:
+            published = {t for t, k, _n in endpoints if k == 'pub'}
+            recorded = {t for t, k, n in endpoints if k == 'sub' and n == self.recorder}
+            if published - recorded:
+                missing = [f'{self.recorder} on {sorted(published - recorded)}']
+        unmatched = [tp for tp, count in own_matches.items()
+                     if count < sum(1 for t, k, _n in endpoints if t == tp and k == 'sub')]
+        snapshot = (frozenset(names), endpoints)
+        if snapshot != self._prev:
+            self._prev, self.since = snapshot, now
+        ready = not missing and not unmatched and now - self.since >= self.settle
+        return ready, missing, unmatched
+
+
+# ------------------------------------------------------------------------ watchdog
+
+class Watchdog:
+    """The controller's input watchdog.
+
+    ``kick(now)`` after every core step; ``poll(now)`` on a steady timer returns True
+    while the last step is older than ``timeout`` (the node publishes the safe command
+    and leaves the controller states frozen). The first True of an outage counts a
+    trip. The node reads ``tripped`` before its next step and re-initialises the
+    controller bumplessly if set. Disarmed (never trips) until the first kick and for
+    ``timeout`` 0.
+    """
+
+    def __init__(self, timeout: float):
+        self.timeout = float(timeout)
+        self.trips = 0
+        self.tripped = False
+        self._last: Optional[float] = None
+
+    def kick(self, now: float) -> None:
+        """A core step happened at steady time ``now``; ends a trip."""
+        self._last = now
+        self.tripped = False
+
+    def poll(self, now: float) -> bool:
+        """True if the inputs are stale (publish the safe command)."""
+        if self.timeout <= 0 or self._last is None:
+            return False
+        if now - self._last > self.timeout:
+            if not self.tripped:
+                self.trips += 1
+                self.tripped = True
+            return True
+        return False
+
+
+class PublisherWatch:
+    """A second publisher on an input topic (two drivers, a stray replay).
+
+    ``update(node_names)`` with the publishers' node names (from the graph) returns a
+    warning text when more than one publisher is seen and the set changed since the
+    last warning, else None. ``events`` counts those warnings, ``current`` holds the
+    last list.
+    """
+
+    def __init__(self, topic: str):
+        self.topic = topic
+        self.events = 0
+        self.current: Tuple[str, ...] = ()
+        self._warned: Optional[Tuple[str, ...]] = None
+
+    def update(self, node_names: Iterable[str]) -> Optional[str]:
+        """Judge the current publishers of the topic."""
+        names = tuple(sorted(node_names))
+        self.current = names
+        if len(names) <= 1:
+            self._warned = None
+            return None
+        if names == self._warned:
+            return None
+        self._warned = names
+        self.events += 1
+        return (f'{len(names)} publishers on {self.topic}: {", ".join(names)}; '
+                'expected one (two drivers or a stray replay?)')

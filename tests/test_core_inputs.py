@@ -1,0 +1,375 @@
+"""The ROS-free input pipeline (ndsmc_core.inputs), tested directly and fast.
+
+Each decision class on its own: layout/finiteness/magnitude check, the stamp gate with
+re-synchronisation, the interval rule, the controller's and observer's matchers, the
+plant's schedulers and start gate, the watchdog and the second-publisher watch. Plus
+the two inputs that killed the loop (issue 10): a stamp of 1e12 followed by normal
+stamps, and the finite absurd state [1.0, 1e300, -1e300]; and hypothesis: arbitrary
+message sequences never give a non-finite output nor a gate or matcher that is stuck.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ndsmc_core import inputs, params, topics
+
+DT = 0.01
+LIMITS = params.node_settings('controller')
+
+
+def _state_check():
+    return inputs.MessageCheck(topics.STATE, LIMITS.state_limit)
+
+
+# ------------------------------------------------------------------ message check
+
+@pytest.mark.parametrize('data,label,reason', [
+    ([], None, 'size'),
+    ([0.0, 1.0], None, 'size'),
+    ([0.0, 1.0, 2.0, 3.0], None, 'size'),
+    ([0.0, 1.0], topics.STATE.label, 'size'),
+    ([0.0, 1.0, 2.0], 't,a,b', 'label'),
+    ([0.0, math.nan, 1.0], None, 'non_finite'),
+    ([0.0, 1.0, math.inf], topics.STATE.label, 'non_finite'),
+    ([math.inf, 1.0, 1.0], None, 'non_finite'),
+    ([1.0, 1e300, -1e300], None, 'magnitude'),
+    ([1.0, 0.0, 1001.0], topics.STATE.label, 'magnitude'),
+])
+def test_message_check_drops_each_bad_class_with_its_reason(data, label, reason):
+    chk = _state_check()
+    with pytest.raises(inputs.InputRejected) as exc:
+        chk.check(data, label)
+    assert exc.value.reason == reason
+    assert chk.counts[reason] == 1 and chk.dropped == 1 and chk.accepted == 0
+    assert topics.STATE.topic in str(exc.value)
+
+
+def test_message_check_names_what_was_expected():
+    chk = _state_check()
+    with pytest.raises(inputs.InputRejected, match=r'0 values and no label; expected 3'):
+        chk.check([], None)
+    with pytest.raises(inputs.InputRejected, match=r"x2 = -1e\+300 is beyond its limit"):
+        chk.check([1.0, 0.5, -1e300], None)
+    with pytest.raises(inputs.InputRejected, match='data_offset 2 is not supported'):
+        chk.check([0.0, 1.0, 2.0], None, 2)
+
+
+def test_message_check_accepts_good_and_limit_values():
+    chk = _state_check()
+    np.testing.assert_array_equal(chk.check([0.5, 1000.0, -1000.0], topics.STATE.label),
+                                  [0.5, 1000.0, -1000.0])
+    assert chk.accepted == 1 and chk.dropped == 0
+
+
+def test_default_limits_are_far_above_the_paper_runs():
+    # The maxima of the paper runs (ndsmc-sim, 3 modes x 2 models, 10 s) are in the
+    # spec descriptions; the defaults keep two orders of magnitude above them.
+    from ndsmc_core import loop
+    peak = {'x': 0.0, 'est': np.zeros(8), 'v': 0.0}
+    for mode in params.MODES:
+        run = loop.build(params.CommonParams(), params.PlantParams(), params.ObserverParams(),
+                         params.ControllerParams(mode=mode)).run(10.0)
+        peak['x'] = max(peak['x'], np.abs(run['x1']).max(), np.abs(run['x2']).max())
+        peak['v'] = max(peak['v'], np.abs(run['v']).max())
+        if mode != 'dsmc_ltro':
+            est = np.abs(np.column_stack([run[f] for f in topics.ESTIMATE.fields[1:]]))
+            peak['est'] = np.maximum(peak['est'], est.max(axis=0))
+    assert 100 * peak['x'] < min(LIMITS.state_limit)
+    assert np.all(50 * peak['est'] < np.array(LIMITS.estimate_limit))
+    assert 5 * peak['v'] < params.ControllerParams().v_max
+    assert 50 * peak['v'] < params.node_settings('plant_sim').command_limit
+
+
+# --------------------------------------------------------------------- stamp gate
+
+def _gate():
+    s = params.node_settings('controller')
+    return inputs.StampGate(s.max_stamp_gap, s.resync_after_s)
+
+
+def test_far_future_stamp_is_dropped_and_never_becomes_the_reference():
+    # Killer 1 of issue 10: one state stamped 1e12, after which every real state was
+    # "not newer than 1e12".
+    g = _gate()
+    now = 100.0
+    assert g.offer(0.0, now) == inputs.FIRST
+    for k in range(1, 50):
+        if k == 10:
+            assert g.offer(1e12, now) == inputs.JUMP
+        assert g.offer(k * DT, now) == inputs.ACCEPT
+        now += DT
+    assert g.reference == 49 * DT and g.counts[inputs.JUMP] == 1 and g.resyncs == 0
+
+
+def test_backwards_and_repeated_stamps_are_dropped():
+    g = _gate()
+    assert g.offer(1.0, 0.0) == inputs.FIRST
+    assert g.offer(1.0, 0.01) == inputs.OLD
+    assert g.offer(0.5, 0.02) == inputs.OLD
+    assert g.offer(1.01, 0.03) == inputs.ACCEPT
+    assert g.counts[inputs.OLD] == 2
+
+
+def test_a_paused_stream_may_continue_by_the_elapsed_time():
+    # A driver stalled for 1 s then continues with its true stamps: plausible.
+    g = _gate()
+    g.offer(0.0, 0.0)
+    assert g.offer(0.06, 0.0) == inputs.JUMP           # 6 periods at once: no
+    assert g.offer(1.0, 1.0) == inputs.ACCEPT          # 1 s later, 1 s on: yes
+
+
+def test_clock_restart_is_followed_within_the_bound_and_once():
+    # A driver restarted its clock at 0: rejected as old for resync_after, then the
+    # new stream is the reference (RESYNC once), and it is followed from then on.
+    g = _gate()
+    now, t = 0.0, 0.0
+    for _ in range(300):
+        g.offer(t, now)
+        t, now = t + DT, now + DT
+    t = 0.0
+    verdicts = []
+    restart = now
+    while True:
+        v = g.offer(t, now)
+        verdicts.append(v)
+        t, now = t + DT, now + DT
+        if v == inputs.RESYNC:
+            break
+        assert now - restart < g.resync_after + 2 * DT, 'not followed within the bound'
+    assert set(verdicts[:-1]) == {inputs.OLD}
+    assert g.resyncs == 1
+    for _ in range(100):
+        assert g.offer(t, now) == inputs.ACCEPT
+        t, now = t + DT, now + DT
+    assert g.resyncs == 1
+
+
+def test_single_wild_messages_never_resync():
+    # One wild stamp now and then, while the real stream stopped: never a new reference.
+    g = _gate()
+    g.offer(5.0, 0.0)
+    for i in range(1, 200):
+        assert g.offer(1e6 * i, 0.1 * i) == inputs.JUMP
+    assert g.resyncs == 0 and g.reference == 5.0
+
+
+def test_a_consistent_stray_stream_beside_the_live_one_never_resyncs():
+    # A stray replay of an old bag while the real stream runs: dropped, no takeover.
+    g = _gate()
+    now = 0.0
+    for k in range(500):
+        assert g.offer(10.0 + k * DT, now) in (inputs.FIRST, inputs.ACCEPT)
+        assert g.offer(k * DT, now + DT / 2) == inputs.OLD
+        now += DT
+    assert g.resyncs == 0
+
+
+def test_resync_disabled_with_zero():
+    g = inputs.StampGate(0.05, 0.0)
+    g.offer(5.0, 0.0)
+    for k in range(500):                      # the stream from 0 never reaches 5.0
+        assert g.offer(k * DT, 1.0 + k * DT) == inputs.OLD
+    assert g.resyncs == 0
+
+
+def test_interval_rule():
+    r = inputs.IntervalRule(0.1)
+    assert not r.needs_reset(None, 5.0)
+    assert not r.needs_reset(1.0, 1.1)
+    assert r.needs_reset(1.0, 1.2) and r.resets == 1
+
+
+# -------------------------------------------------------------------- matchers
+
+def test_state_pairing_pairs_by_stamp_and_discards_the_older():
+    p = inputs.StatePairing(max_pending=5)
+    assert p.add_state(0.0, [1.0, 2.0]) is None
+    t, x, est = p.add_estimate(0.0, np.arange(9.0))
+    assert t == 0.0 and list(x) == [1.0, 2.0] and est[8] == 8.0
+    p.consume(0.0)
+    assert p.add_state(0.01, [0, 0]) is None          # its estimate never comes
+    assert p.add_estimate(0.02, np.zeros(9)) is None
+    assert p.add_state(0.02, [0, 0])[0] == 0.02
+    assert p.unmatched == 1 and p.last_older == 1
+    p.consume(0.02)
+    assert p.add_state(0.02, [0, 0]) is None and p.unmatched == 2   # already used
+
+
+def test_state_pairing_is_bounded():
+    p = inputs.StatePairing(max_pending=5)
+    for k in range(100):
+        p.add_state(k * DT, [0, 0])
+    assert len(p.states) <= 6
+
+
+def test_command_pairing_lockstep_waits_real_time_uses_latest():
+    for sync in ('lockstep', 'real_time'):
+        p = inputs.CommandPairing(sync)
+        p.add_state(0.0, [1, 2])
+        t, x, v = p.pop_ready()
+        assert (t, v) == (0.0, None)
+        p.commit(0.0, None)
+        p.add_state(0.01, [1, 2])
+        assert p.pop_ready() is None                   # command of 0.0 not in yet
+        p.add_state(0.02, [1, 2])
+        got = p.pop_ready()
+        if sync == 'lockstep':
+            assert got is None
+            p.add_command(0.0, 3.0)
+            got = p.pop_ready()
+            assert got[2] == 3.0
+        else:
+            assert got[0] == 0.01 and got[2] == 0.0 and p.late_commands == 1
+
+
+def test_command_pairing_drops_commands_from_the_future():
+    p = inputs.CommandPairing('real_time', max_gap=0.05)
+    p.add_state(1.0, [0, 0])
+    assert not p.add_command(1e12, 1.0) and p.commands_dropped == 1
+    assert p.add_command(1.0, 1.0)
+
+
+# ------------------------------------------------------------------ plant schedulers
+
+def test_lockstep_scheduler_waits_for_command_and_sync_topics():
+    s = inputs.LockstepScheduler(['/observer/estimate'])
+    assert not s.command(0.01, 1.0, 5.0, 0.0) and s.unexpected == 1
+    assert not s.command(0.0, 1.0, 5.0, None)            # not started
+    assert s.command(0.0, 1.0, 5.0, 0.0)
+    assert s.ready(0.0) is None
+    s.sync('/observer/estimate', 0.0)
+    assert s.ready(0.0) == (0.0, 1.0, 5.0)
+    assert s.ready(0.0) is None                          # taken
+
+
+def test_real_time_commands_only_for_published_stamps():
+    r = inputs.RealTimeCommands(0.05, 'hold', history=10)
+    for k in range(20):
+        r.published(k * DT)
+    assert not r.command(1e12, 1.0, 0.0) and r.unknown_stamp == 1
+    assert not r.command(0.05, 1.0, 0.0) and r.unknown_stamp == 2   # forgotten (history)
+    assert r.command(0.15, 2.0, 1.0)
+    assert not r.command(0.12, 3.0, 1.0) and r.unexpected == 1      # older than held
+    assert r.for_step(0.15) == (2.0, False)
+    assert r.for_step(0.25) == (2.0, True)                          # stale, hold
+    z = inputs.RealTimeCommands(0.05, 'zero')
+    assert z.for_step(0.0) == (0.0, True)
+    assert r.take_arrival(0.15) == 1.0 and r.take_arrival(0.15) is None
+
+
+def test_start_gate():
+    g = inputs.StartGate(['controller'], 'recorder', settle=1.0)
+    eps = frozenset({('/plant/state', 'sub', 'controller'), ('/plant/state', 'pub', 'plant'),
+                     ('/plant/state', 'sub', 'recorder')})
+    own = {'/plant/state': 2}
+    ready, missing, unmatched = g.evaluate(frozenset({'controller'}), eps, own, 0.0)
+    assert not ready and not missing and not unmatched     # settling
+    assert g.evaluate(frozenset({'controller'}), eps, own, 1.0)[0]
+    ready, missing, _ = g.evaluate(frozenset(), frozenset(), {}, 2.0)
+    assert not ready and missing == ['controller']
+    ready, _, unmatched = g.evaluate(frozenset({'controller'}), eps, {'/plant/state': 1}, 9.0)
+    assert not ready and unmatched == ['/plant/state']
+
+
+# ------------------------------------------------------------ watchdog, publishers
+
+def test_watchdog_trips_once_per_outage_and_only_when_armed():
+    w = inputs.Watchdog(0.2)
+    assert not w.poll(100.0)                   # never kicked: disarmed
+    w.kick(0.0)
+    assert not w.poll(0.2)
+    assert w.poll(0.21) and w.poll(0.5) and w.trips == 1 and w.tripped
+    w.kick(0.6)
+    assert not w.tripped and not w.poll(0.7)
+    assert w.poll(1.0) and w.trips == 2
+    off = inputs.Watchdog(0.0)
+    off.kick(0.0)
+    assert not off.poll(1e9)
+
+
+def test_publisher_watch_names_both_and_warns_once_per_change():
+    w = inputs.PublisherWatch('/plant/state')
+    assert w.update(['plant_sim']) is None
+    text = w.update(['plant_sim', 'bad_driver'])
+    assert 'bad_driver' in text and 'plant_sim' in text and w.events == 1
+    assert w.update(['bad_driver', 'plant_sim']) is None
+    assert w.update(['plant_sim']) is None
+    assert w.update(['plant_sim', 'replay']) is not None and w.events == 2
+
+
+# ------------------------------------------------------------------- hypothesis
+
+_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                    st.sampled_from([0.0, 1.0, -1.0, 1e300, -1e300, 1e12, 5e-324]))
+_msgs = st.lists(st.tuples(st.lists(_values, min_size=0, max_size=5),
+                           st.sampled_from([None, topics.STATE.label, 'x,y']),
+                           st.floats(0.0, 0.2)), max_size=60)
+
+
+@settings(max_examples=150, deadline=None)
+@given(_msgs)
+def test_arbitrary_sequences_never_give_non_finite_output_nor_a_stuck_gate(seq):
+    chk = _state_check()
+    gate = _gate()
+    pairing = inputs.StatePairing()
+    now = 0.0
+    for data, label, wait in seq:
+        now += wait
+        try:
+            arr = chk.check(data, label)
+        except inputs.InputRejected:
+            continue
+        assert np.all(np.isfinite(arr)) and np.all(np.abs(arr[1:]) <= 1000.0)
+        if gate.offer(arr[0], now) in (inputs.OLD, inputs.JUMP):
+            continue
+        assert gate.reference == arr[0]
+        pairing.add_state(arr[0], arr[1:])
+    # Not stuck: whatever came before, a clean stream from some stamp on is followed,
+    # at the latest after resync_after, and pairs.
+    base = 0.0 if gate.reference is None else gate.reference
+    # ahead (a pause) or far behind; ahead only where float64 still resolves 10 ms
+    t0 = base + 1.0 if len(seq) % 2 and abs(base) < 1e9 else -1000.0
+    now += 1.0
+    accepted = 0
+    for k in range(200):
+        t = t0 + k * DT
+        arr = chk.check([t, 0.5, -0.5], topics.STATE.label)
+        verdict = gate.offer(arr[0], now)
+        if verdict not in (inputs.OLD, inputs.JUMP):
+            accepted += 1
+            if pairing.is_stale(t):
+                pairing.clear()      # what the node does on RESYNC
+            pairing.add_state(t, arr[1:])
+            assert pairing.add_estimate(t, np.zeros(9)) is not None
+            pairing.consume(t)
+        now += DT
+    assert accepted >= 200 - (gate.resync_after + 2 * DT) / DT
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(['s', 'c']), st.floats(-1.0, 2.0),
+                          st.floats(-2e4, 2e4)), max_size=80))
+def test_command_pairing_never_sticks(seq):
+    p = inputs.CommandPairing('real_time', max_pending=50, max_gap=0.05)
+    for kind, t, v in seq:
+        if kind == 's':
+            p.add_state(t, [0.0, 0.0])
+        else:
+            p.add_command(t, v)
+        while (r := p.pop_ready()) is not None:
+            assert r[2] is None or math.isfinite(r[2])
+            p.commit(r[0], r[2])
+    assert len(p.pending) <= 51 and len(p.commands) <= 50
+    # A fresh stream after the last stamp always gets through.
+    t = (p.prev_t or 0.0) + 10.0
+    p.clear()
+    for k in range(5):
+        p.add_state(t + k * DT, [0.0, 0.0])
+        p.add_command(t + k * DT, 1.0)
+        r = p.pop_ready()
+        assert r is not None and r[0] == t + k * DT
+        p.commit(r[0], r[2])
