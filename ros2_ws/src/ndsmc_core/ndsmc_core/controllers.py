@@ -135,23 +135,31 @@ class Controller:
             if math.isfinite(u0):
                 self.u = u0
 
-    def _antiwindup(self, x1: float, x2: float) -> None:
-        """Anti-windup of the integrated u (dsmc, dsmc_ltro) under v_max.
+    def _clamp_u(self, x: Sequence[float]) -> None:
+        """Anti-windup of the integrated u (dsmc, dsmc_ltro) under v_max, part 1.
 
-        Clamps u to the band where v = -a1 x1 - a2 x2 + u is within +-v_max (beyond it
-        u only winds up: the saturated v does not change) and stops integrating u' in
-        the direction that drives v further into saturation. Inactive while |v| <
-        v_max, so unsaturated runs are unchanged bit for bit.
+        Right after u is integrated, clamp it to the band where v = -a1 x1 - a2 x2 + u
+        is within +-v_max (Eq. 4 with the measured x): beyond it u only winds up, the
+        saturated v does not change. Inactive while |v| <= v_max, so unsaturated runs
+        are unchanged bit for bit.
         """
         if self._vmax <= 0.0:
             return
-        base = self._a1 * x1 + self._a2 * x2
-        hi, lo = base + self._vmax, base - self._vmax
-        if self.u > hi:
-            self.u = hi
-        elif self.u < lo:
-            self.u = lo
-        if (self.u >= hi and self._udot > 0.0) or (self.u <= lo and self._udot < 0.0):
+        base = self._a1 * float(x[0]) + self._a2 * float(x[1])
+        if not math.isfinite(base):
+            return   # the finiteness check of the step reports it
+        self._u_hi, self._u_lo = base + self._vmax, base - self._vmax
+        if self.u > self._u_hi:
+            self.u = self._u_hi
+        elif self.u < self._u_lo:
+            self.u = self._u_lo
+
+    def _freeze_udot(self) -> None:
+        """Anti-windup, part 2: at the band's edge, stop integrating u' outwards."""
+        if self._vmax <= 0.0 or not hasattr(self, '_u_hi'):
+            return
+        if ((self.u >= self._u_hi and self._udot > 0.0)
+                or (self.u <= self._u_lo and self._udot < 0.0)):
             self._udot = 0.0
 
     def _interval(self, t: float) -> Optional[float]:
@@ -280,6 +288,7 @@ class DSMC(Controller):
             self.xd2 += h * self.xd2_dot
             self.xd2_dot += h * self._xd2_ddot
             self.u += h * self._udot
+        self._clamp_u(x)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
@@ -296,8 +305,8 @@ class DSMC(Controller):
         udot = (-(lam1 / lam2) * (xh2d - xd2d) - (g2d - a1 * (xd2 + g1) - a2 * xh2d - xd2dd)
                 - (h1 / lam2) * s2 - (h2 / lam2) * sw(s2))
         self._xd2_ddot, self._udot = xd2dd, udot
+        self._freeze_udot()
         x1, x2 = float(x[0]), float(x[1])
-        self._antiwindup(x1, x2)
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2})
@@ -355,6 +364,7 @@ class DSMCLTRO(Controller):
             X1, X2, d1, d2 = self.X1hat, self.X2hat, self._X1d, self._X2d
             self.X1hat = [X1[0] + h * d1[0], X1[1] + h * d1[1], X1[2] + h * d1[2]]
             self.X2hat = [X2[0] + h * d2[0], X2[1] + h * d2[1]]
+        self._clamp_u(x)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
@@ -382,7 +392,7 @@ class DSMCLTRO(Controller):
         self._X1d = (X11 + L10 * r1, X12 + L11 * r1, xd2dd + L12 * r1)
         self._X2d = (X21 + L20 * r2, known + udot + L21 * r2)
         self._xd2_ddot, self._udot = xd2dd, udot
-        self._antiwindup(x1, x2)
+        self._freeze_udot()
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2, 'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12,
