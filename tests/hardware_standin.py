@@ -11,6 +11,9 @@ It waits until /plant/state has ``--subscribers`` subscribers and /controller/co
 publisher, lets the graph settle, then runs ``--duration`` seconds and exits 0.
 
     python tests/hardware_standin.py --duration 10 --jitter-ms 3 --subscribers 3
+
+``--restart-clock-at S`` restarts the stamp clock at 0 (then advancing again) S seconds
+into the run, as a driver that was restarted does; the physics goes on.
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ def main(argv=None):
                          'recorder)')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--wait-timeout', type=float, default=60.0)
+    ap.add_argument('--restart-clock-at', type=float, default=None, metavar='S',
+                    help='S seconds into the run, restart the stamp clock at 0 (as a '
+                         'restarted driver does); the physics goes on')
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
 
@@ -102,6 +108,7 @@ def main(argv=None):
     state['t0'] = time.monotonic()
     k = 0
     n = int(round(args.duration / args.period))
+    offset = 0.0     # stamp = rig time - offset; a clock restart sets it to the rig time
     while k < n:
         due = k * args.period + rng.uniform(-args.jitter_ms, args.jitter_ms) * 1e-3
         due = max(due, rig.t)
@@ -109,9 +116,13 @@ def main(argv=None):
             rclpy.spin_once(node, timeout_sec=max(0.0, min(0.002, due - now())))
         t = now()
         rig.advance_to(t, state['v'])
+        if args.restart_clock_at is not None and offset == 0.0 and t >= args.restart_clock_at:
+            offset = rig.t - args.period
+            print(f'hardware_standin: clock restarted at 0 at t={rig.t:.3f}', file=sys.stderr,
+                  flush=True)
         msg = Float64MultiArray()
         msg.layout.dim = [MultiArrayDimension(label=label, size=3, stride=3)]
-        msg.data = [rig.t, rig.x1, rig.x2]
+        msg.data = [rig.t - offset, rig.x1, rig.x2]
         pub.publish(msg)
         k += 1
     # Let the last command come back (and be recorded) before leaving.

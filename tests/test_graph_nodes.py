@@ -124,7 +124,10 @@ def test_observer_drops_bad_input_and_never_outputs_nan(listener, ros_domain, tm
 
 def test_controller_drops_bad_input_and_never_outputs_nan(listener, ros_domain, tmp_path):
     env = rosgraph.ros_env(ros_domain)
-    cmd = graph_util.node_cmd('controller', '-p', 'controller:mode:=dsmc')
+    # The watchdog is off here: this test holds the inputs back on purpose (the
+    # watchdog's safe command would answer t=0.01); test_graph_badinput.py tests it.
+    cmd = graph_util.node_cmd('controller', '-p', 'controller:mode:=dsmc',
+                              '-p', 'controller:input_timeout_s:=0.0')
     with graph_util.Spawned(cmd, env, tmp_path, 'ctrl') as sp:
         _wait_matched(listener, topics.STATE.topic, 'controller')
         _wait_matched(listener, topics.ESTIMATE.topic, 'controller')
