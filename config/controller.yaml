@@ -63,6 +63,16 @@ controller:
     # Period of /diagnostics [s].
     # rule: finite and > 0
     diagnostics_period_s: 1.0
+    # History depth (keep last N) of the data topic subscriptions.
+    # rule: an integer > 0
+    qos_depth: 10
+    # History depth (keep last N) of the data topic publishers: how many
+    # unacknowledged messages a reliable writer keeps for a slow reader.
+    # rule: an integer > 0
+    qos_publisher_depth: 1000
+    # Reliability of the data topics (best_effort for a driver that offers only that).
+    # rule: one of reliable, best_effort
+    qos_reliability: reliable
     smc:
       # SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).
       # rule: two finite numbers > 0 (k2 s + k1 is Hurwitz)

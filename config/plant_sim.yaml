@@ -60,3 +60,13 @@ plant_sim:
     # Period of /diagnostics [s].
     # rule: finite and > 0
     diagnostics_period_s: 1.0
+    # History depth (keep last N) of the data topic subscriptions.
+    # rule: an integer > 0
+    qos_depth: 10
+    # History depth (keep last N) of the data topic publishers: how many
+    # unacknowledged messages a reliable writer keeps for a slow reader.
+    # rule: an integer > 0
+    qos_publisher_depth: 1000
+    # Reliability of the data topics (best_effort for a driver that offers only that).
+    # rule: one of reliable, best_effort
+    qos_reliability: reliable

@@ -52,7 +52,7 @@ def test_message_check_names_what_was_expected():
     chk = _state_check()
     with pytest.raises(inputs.InputRejected, match=r'0 values and no label; expected 3'):
         chk.check([], None)
-    with pytest.raises(inputs.InputRejected, match=r"x2 = -1e\+300 is beyond its limit"):
+    with pytest.raises(inputs.InputRejected, match=r'x2 = -1e\+300 is beyond its limit'):
         chk.check([1.0, 0.5, -1e300], None)
     with pytest.raises(inputs.InputRejected, match='data_offset 2 is not supported'):
         chk.check([0.0, 1.0, 2.0], None, 2)
@@ -226,11 +226,17 @@ def test_command_pairing_lockstep_waits_real_time_uses_latest():
             assert got[0] == 0.01 and got[2] == 0.0 and p.late_commands == 1
 
 
-def test_command_pairing_drops_commands_from_the_future():
-    p = inputs.CommandPairing('real_time', max_gap=0.05)
-    p.add_state(1.0, [0, 0])
-    assert not p.add_command(1e12, 1.0) and p.commands_dropped == 1
-    assert p.add_command(1.0, 1.0)
+def test_command_pairing_keeps_early_commands_and_evicts_junk_first():
+    # A command may arrive before its state (a replayed bag's backlog): it is kept and
+    # used; over the bound a far-future junk stamp goes before the real commands.
+    p = inputs.CommandPairing('lockstep', max_pending=3)
+    p.add_state(0.0, [0, 0])
+    p.commit(*p.pop_ready()[::2])
+    for t in (0.0, 0.01, 0.02):
+        assert p.add_command(t, t)
+    assert p.add_command(1e12, 1.0) and 1e12 not in p.commands and p.commands_evicted == 1
+    p.add_state(0.01, [0, 0])
+    assert p.pop_ready()[2] == 0.0
 
 
 # ------------------------------------------------------------------ plant schedulers
@@ -354,7 +360,7 @@ def test_arbitrary_sequences_never_give_non_finite_output_nor_a_stuck_gate(seq):
 @given(st.lists(st.tuples(st.sampled_from(['s', 'c']), st.floats(-1.0, 2.0),
                           st.floats(-2e4, 2e4)), max_size=80))
 def test_command_pairing_never_sticks(seq):
-    p = inputs.CommandPairing('real_time', max_pending=50, max_gap=0.05)
+    p = inputs.CommandPairing('real_time', max_pending=50)
     for kind, t, v in seq:
         if kind == 's':
             p.add_state(t, [0.0, 0.0])
@@ -373,3 +379,95 @@ def test_command_pairing_never_sticks(seq):
         r = p.pop_ready()
         assert r is not None and r[0] == t + k * DT
         p.commit(r[0], r[2])
+
+
+# ------------------------------------------- the pipeline around the real core loop
+
+def _loop_with_junk(junk, mode='dsmc', steps=500):
+    """The closed loop of design.md through the nodes' pipeline (ROS-free): plant ->
+    state check + stamp gate -> CommandPairing -> observer -> StatePairing ->
+    controller, with ``junk`` {step: [(data, label), ...]} injected on /plant/state
+    before the real state of that step. Returns the published states, estimates and
+    commands; junk messages only count when they pass (they must not)."""
+    from ndsmc_core import controllers, observer, plant
+    common = params.CommonParams()
+    st = params.node_settings('controller')
+    dh = plant.DuffingHolmes(params.PlantParams())
+    obs = observer.NeuralObserver(params.ObserverParams(), common)
+    ctrl = controllers.make_controller(params.ControllerParams(mode=mode), common)
+    chk_o, chk_c = _state_check(), _state_check()
+    gate_o = inputs.StampGate(st.max_stamp_gap, st.resync_after_s)
+    gate_c = inputs.StampGate(st.max_stamp_gap, st.resync_after_s)
+    cp = inputs.CommandPairing('lockstep')
+    sp = inputs.StatePairing()
+    x, out = np.array([-1.0, 3.0]), {'est': [], 'cmd': [], 'x': []}
+    for k in range(steps):
+        t, now = k * DT, k * DT
+        for data, label in junk.get(k, []) + [([t, x[0], x[1]], topics.STATE.label)]:
+            for chk, gate, who in ((chk_o, gate_o, 'obs'), (chk_c, gate_c, 'ctrl')):
+                try:
+                    arr = chk.check(data, label)
+                except inputs.InputRejected:
+                    continue
+                if gate.offer(arr[0], now) in (inputs.OLD, inputs.JUMP):
+                    continue
+                if who == 'obs':
+                    cp.add_state(arr[0], arr[1:])
+                    while (r := cp.pop_ready()) is not None:
+                        est = obs.step(*r)
+                        cp.commit(r[0], r[2])
+                        out['est'].append(est.to_message(r[0]))
+                        pair = sp.add_estimate(r[0], est.to_message(r[0]))
+                        if pair is not None:
+                            out['cmd'].append(_ctrl_step(ctrl, sp, cp, pair))
+                else:
+                    pair = sp.add_state(arr[0], arr[1:])
+                    if pair is not None:
+                        out['cmd'].append(_ctrl_step(ctrl, sp, cp, pair))
+        v = out['cmd'][-1][1]
+        out['x'].append([t, *x])
+        x = dh.step(t, x, v, DT)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _ctrl_step(ctrl, sp, cp, pair):
+    from ndsmc_core import observer
+    t, x, est = pair
+    res = ctrl.step(t, x, observer.Estimate.from_message(est))
+    sp.consume(t)
+    cp.add_command(t, res.v)
+    return res.command_message(t)
+
+
+_JUNK = st.lists(st.tuples(
+    st.integers(1, 400),
+    st.one_of(
+        st.lists(_values, max_size=4).map(lambda d: (d, None)),
+        st.tuples(st.floats(-1e13, 1e13), _values, _values).map(lambda d: (list(d), None)),
+        st.sampled_from([([1.0, 1e300, -1e300], None), ([1e12, 0.0, 0.0], None),
+                         ([0.0, 0.0, 0.0], topics.STATE.label)]))), max_size=12)
+
+
+@settings(max_examples=12, deadline=None)
+@given(_JUNK)
+def test_junk_on_the_state_topic_never_changes_the_loop(junk_list):
+    # The two killers of issue 10 and any other junk: the loop through the pipeline is
+    # exactly the clean loop (every junk message is dropped), all outputs finite.
+    junk = {}
+    for k, msg in junk_list:
+        junk.setdefault(k, []).append(msg)
+    clean = _CLEAN.setdefault('dsmc', _loop_with_junk({}))
+    got = _loop_with_junk(junk)
+    for key in ('x', 'est', 'cmd'):
+        assert np.all(np.isfinite(got[key]))
+    # A junk message with a plausible stamp and small values is indistinguishable from
+    # a real state; it may pass. Then the loop differs but stays bounded and converges.
+    plausible = any(len(d) == 3 and all(map(math.isfinite, d)) and max(map(abs, d[1:])) <= 1e3
+                    and 0 < d[0] - k * DT <= 0.05 for k, (d, _l) in junk_list)
+    if not plausible:
+        np.testing.assert_array_equal(got['cmd'], clean['cmd'])
+        np.testing.assert_array_equal(got['x'], clean['x'])
+    assert np.abs(got['x'][-100:, 1]).max() < 0.05
+
+
+_CLEAN = {}

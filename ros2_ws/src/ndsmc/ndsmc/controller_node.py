@@ -49,7 +49,8 @@ class ControllerNode(Node):
         self.controller_params = params_ros.build(params.controller_params, values, src)
         st = self.settings = params_ros.build(
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
-        qos_pub, qos = node_support.declare_qos_parameters(self)
+        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
+                                                 st.qos_reliability)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
         self.controller = controllers.make_controller(self.controller_params, self.common)

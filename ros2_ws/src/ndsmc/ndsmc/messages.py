@@ -2,10 +2,12 @@
 
 Outgoing messages carry their layout in ``layout.dim[0]``: ``label`` is the
 comma-separated field list (``topics.Layout.label``), ``size`` and ``stride`` the field
-count. Incoming messages are checked against the layout the subscriber expects before
-anything reaches the core: a wrong label, a wrong size or a non-finite value drops the
-message with a warning (throttled per topic and kind of fault), and it is counted. A
-dropped message is never propagated, so a NaN on the wire can not become a NaN command.
+count. Incoming messages are checked by ``ndsmc_core.inputs`` (the ROS-free pipeline,
+where every decision lives) against the layout the subscriber expects before anything
+reaches the core: a wrong label, a wrong size, a non-finite value or a value beyond its
+magnitude limit drops the message with a warning (throttled per topic and reason), and
+it is counted per reason. A dropped message is never propagated, so a NaN on the wire
+can not become a NaN command.
 
 A message without any ``layout.dim`` (a hand-written publisher, ``ros2 topic pub``) is
 accepted if its size fits; a message whose label names other fields is not.

@@ -71,6 +71,20 @@ def declare_qos_parameters(node):
     return profile(pub_depth), profile(depth)
 
 
+def qos_profiles(publisher_depth: int, depth: int, reliability: str):
+    """``(publisher_qos, subscription_qos)`` from settings validated by the core.
+
+    The values are the ``qos_publisher_depth``, ``qos_depth`` and ``qos_reliability``
+    parameters of ``ndsmc_core.params.SPECS`` (see :func:`declare_qos_parameters` for
+    why the publisher history is longer).
+    """
+    def profile(n):
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(n),
+                          reliability=_RELIABILITY[reliability],
+                          durability=DurabilityPolicy.VOLATILE)
+    return profile(publisher_depth), profile(depth)
+
+
 def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
     """The Jazzy main(): build the node, spin it until it is finished or stopped.
 

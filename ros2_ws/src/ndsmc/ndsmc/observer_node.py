@@ -52,7 +52,8 @@ class ObserverNode(Node):
         if self.sync == 'auto':
             sim = self.get_parameter('use_sim_time').value
             self.sync = 'lockstep' if sim else 'real_time'
-        qos_pub, qos = node_support.declare_qos_parameters(self)
+        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
+                                                 st.qos_reliability)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
         self.observer = observer.NeuralObserver(self.observer_params, self.common)
@@ -68,7 +69,7 @@ class ObserverNode(Node):
             st.resync_after_s)
         self._in_cmd = input_adapter.StreamInput(
             'command', topics.COMMAND, log, self._throttle, [st.command_limit])
-        self._pairing = inputs.CommandPairing(self.sync, _MAX_PENDING, st.max_stamp_gap)
+        self._pairing = inputs.CommandPairing(self.sync, _MAX_PENDING)
         self._interval = inputs.IntervalRule(st.max_interval_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.COMMAND.topic])
@@ -152,12 +153,12 @@ class ObserverNode(Node):
         s.pop('overruns', None)
         p = self._pairing
         s.update(steps=self.steps, states_dropped=self._in_state.dropped,
-                 commands_dropped=self._in_cmd.dropped + p.commands_dropped,
+                 commands_dropped=self._in_cmd.dropped,
                  late_commands=p.late_commands, out_of_order=p.out_of_order,
                  step_errors=self.errors, pending=len(p.pending))
         s.update(self._in_state.counters())
         s.update(self._in_cmd.counters())
-        s['command_jump'] = p.commands_dropped
+        s['commands_evicted'] = p.commands_evicted
         s.update(resyncs=self._in_state.resyncs, gap_resets=self._interval.resets,
                  reinitialisations=self.reinits)
         s.update(self._pub_watch.counters())

@@ -88,7 +88,8 @@ class PlantSim(Node):
         self.lockstep_sync = [tp for tp in st.lockstep_sync if tp]
         self.lockstep_timeout = st.lockstep_timeout_s
         self.diag_period = st.diagnostics_period_s
-        qos_pub, qos = node_support.declare_qos_parameters(self)
+        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
+                                                 st.qos_reliability)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
 

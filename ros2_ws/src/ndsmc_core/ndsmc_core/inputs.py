@@ -154,10 +154,10 @@ class MessageCheck:
                 over = np.abs(arr[1:]) > self.limits
                 if over.any():
                     i = int(np.flatnonzero(over)[0])
+                    field, value = layout.fields[i + 1], float(arr[i + 1])
                     raise InputRejected(
-                        'magnitude', f'{self.topic}: {layout.fields[i + 1]} = {float(arr[i + 1])!r} '
-                        f'is beyond its limit {float(self.limits[i])!r} (finite but '
-                        'implausible)')
+                        'magnitude', f'{self.topic}: {field} = {value!r} is beyond its '
+                        f'limit {float(self.limits[i])!r} (finite but implausible)')
         except InputRejected as exc:
             self.counts[exc.reason] += 1
             raise
@@ -361,26 +361,27 @@ class CommandPairing:
         lockstep: always wait for the command stamped t_{k-1}; real_time: or, when the
         next state is already waiting, step with the latest command (a late command).
     max_pending : int
-        Bound of the pending states and of the stored commands.
-    max_gap : float
-        A command stamped beyond the newest state stamp by more than this is dropped
-        (``jump``): commands answer states, they can not come from the future.
+        Bound of the pending states and of the stored commands. Over it, the command
+        with the farthest-future stamp goes first (a junk stamp such as 1e12 is never
+        used and must not push out the real ones), then the oldest.
+
+    Commands may arrive before their state (another writer; a backlog of a replayed
+    bag), so a command from the future is kept, not dropped: it is used once its state
+    is in, and a stamp no state ever has is never used.
 
     Use: ``add_state``/``add_command``, then ``pop_ready()`` until None; after a
     successful core step ``commit(t, v_prev)``.
     """
 
-    def __init__(self, sync: str = 'lockstep', max_pending: int = 10000,
-                 max_gap: float = math.inf):
+    def __init__(self, sync: str = 'lockstep', max_pending: int = 10000):
         if sync not in ('lockstep', 'real_time'):
             raise ValueError(f'sync {sync!r}: expected lockstep or real_time')
         self.sync = sync
         self.max_pending = int(max_pending)
-        self.max_gap = float(max_gap)
         self.late_commands = 0
         self.out_of_order = 0
         self.overflow = 0
-        self.commands_dropped = 0
+        self.commands_evicted = 0
         self.clear()
 
     def clear(self) -> None:
@@ -407,15 +408,17 @@ class CommandPairing:
         return True
 
     def add_command(self, t: float, v: float) -> bool:
-        """Store the command stamped t; False if it can not be used (old or from the future)."""
+        """Store the command stamped t; False if it is older than the last step."""
         if self.prev_t is not None and t < self.prev_t:
             return False   # the input of an interval already integrated
-        if self._newest is not None and t > self._newest + self.max_gap:
-            self.commands_dropped += 1
-            return False
         self.commands[t] = float(v)
         while len(self.commands) > self.max_pending:
-            self.commands.popitem(last=False)
+            far = max(self.commands)
+            if self._newest is not None and far > self._newest:
+                del self.commands[far]
+            else:
+                self.commands.popitem(last=False)
+            self.commands_evicted += 1
         return True
 
     def _input_for(self, prev_t: float, newer_state_waiting: bool) -> Optional[float]:

@@ -602,6 +602,20 @@ _COMMAND_LIMIT = ParamSpec(
     '(paper runs: |v| <= 126; the controller saturates at v_max).',
     'finite and > 0', positive=True, read_only=True)
 
+_QOS_SPECS: Tuple[ParamSpec, ...] = (
+    ParamSpec('qos_depth', 'int', 10,
+              'History depth (keep last N) of the data topic subscriptions.',
+              'an integer > 0', positive=True, read_only=True),
+    ParamSpec('qos_publisher_depth', 'int', 1000,
+              'History depth (keep last N) of the data topic publishers: how many '
+              'unacknowledged messages a reliable writer keeps for a slow reader.',
+              'an integer > 0', positive=True, read_only=True),
+    ParamSpec('qos_reliability', 'str', 'reliable',
+              'Reliability of the data topics (best_effort for a driver that offers only '
+              'that).', 'one of reliable, best_effort', choices=('reliable', 'best_effort'),
+              read_only=True),
+)
+
 GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
     'plant_sim': (
         ParamSpec('wait_for', 'str_array', ['neural_observer', 'controller'],
@@ -634,7 +648,7 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'finite and > 0', positive=True, read_only=True),
         _COMMAND_LIMIT,
         _DIAG_SPEC,
-    ),
+    ) + _QOS_SPECS,
     'neural_observer': (
         ParamSpec('sync', 'str', 'auto',
                   "lockstep: always wait for the previous step's command; real_time: or "
@@ -642,7 +656,7 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'lockstep when use_sim_time is true (the lockstep plant is the sim-time '
                   'source).', 'one of auto, real_time, lockstep',
                   choices=('auto', 'real_time', 'lockstep'), read_only=True),
-    ) + _GATE_SPECS + (_COMMAND_LIMIT, _DIAG_SPEC),
+    ) + _GATE_SPECS + (_COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
         ParamSpec('estimate_limit', 'float_array',
                   [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
@@ -659,7 +673,7 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'The command v the watchdog publishes while inputs are stale.',
                   'a finite number', read_only=True),
         _DIAG_SPEC,
-    ),
+    ) + _QOS_SPECS,
 }
 for _node, _extra in GRAPH_SPECS.items():
     SPECS[_node] = SPECS[_node] + _extra
