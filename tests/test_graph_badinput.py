@@ -13,8 +13,9 @@ controller processes, recorded into a bag that is read back here with rosbags):
   with both names, and the loop converges (tail of |y| as tests/test_graph_loop.py
   judges wall-clock runs).
 - A driver restarting its clock (tests/hardware_standin.py --restart-clock-at): the
-  observer and the controller each re-synchronise exactly once and the loop converges
-  again on the new clock.
+  observer and the controller each re-synchronise exactly once, the controller's
+  watchdog publishes the safe command meanwhile, and the loop converges again on the
+  new clock.
 
 The bags are read with rosbags directly (not through ndsmc-analyze): the analysis of
 bags holding malformed messages is another part of issue 10, so run_loop.sh's exit
@@ -172,10 +173,16 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
             loop_err = loop.stderr
     _assert_no_node_died(loop_err)
     bag_msgs = _read_bag(tmp_path / 'restart')
-    state = _assert_published_values_bounded(bag_msgs)
+    state = _real(bag_msgs[topics.STATE.topic], topics.STATE)
     t = state[:, 0]
     back = np.flatnonzero(np.diff(t) < -1.0)
     assert len(back) == 1, 'the stand-in clock was expected to restart once'
+    # Precondition, not the behaviour under test: the jittered stand-in loop had
+    # converged before its clock restarted (like tests/test_graph_hardware.py).
+    before = np.abs(state[back[0] - 100:back[0] + 1, 1])
+    assert np.median(before) <= 0.05, ('the stand-in loop had not converged before the '
+                                       'clock restart', float(np.median(before)))
+    state = _assert_published_values_bounded(bag_msgs)
     after = state[back[0] + 1:]
     assert len(after) >= 800                           # 9 s on the new clock
     diags = {n: _diagnostics(bag_msgs['/diagnostics'], n)
@@ -184,8 +191,15 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
         assert int(d[-1]['resyncs']) == 1, (node, d[-1])
         log = (tmp_path / 'restart.logs' / f'{node}.log').read_text()
         assert log.count('re-synchronised to /plant/state') == 1, node
-    # The controller answered the new clock: commands stamped on it, up to the end.
+    # While the states were rejected (resync_after_s > input_timeout_s) the controller's
+    # watchdog published the safe command on its own timer, stamped with the newest
+    # state it had accepted (the last one of the old clock).
     cmd = _real(bag_msgs[topics.COMMAND.topic], topics.COMMAND)
+    ctrl = diags['controller'][-1]
+    assert int(ctrl['watchdog_trips']) >= 1 and int(ctrl['safe_commands']) >= 5, ctrl
+    safe = cmd[(cmd[:, 0] == state[back[0], 0])]
+    assert len(safe) >= 5 and np.all(safe[1:, 1] == LIMITS['controller'].safe_command), safe
+    # The controller answered the new clock: commands stamped on it, up to the end.
     assert np.sum(np.isin(cmd[:, 0], after[:, 0])) >= len(after) - 100
     assert math.isclose(cmd[-1, 0], after[-1, 0], abs_tol=0.1)
     # Bounded follow: the first command on the new clock within resync_after_s plus a

@@ -112,8 +112,8 @@ class ControllerNode(Node):
             other.stamps.clear()
         self._reinit = True
 
-    def _on_state(self, msg):
-        data, verdict = self._in_state.accept(msg)
+    def _on_state(self, msg, info):
+        data, verdict = self._in_state.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:
@@ -128,8 +128,8 @@ class ControllerNode(Node):
         if pair is not None:
             self._step(*pair)
 
-    def _on_estimate(self, msg):
-        data, verdict = self._in_est.accept(msg)
+    def _on_estimate(self, msg, info):
+        data, verdict = self._in_est.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:

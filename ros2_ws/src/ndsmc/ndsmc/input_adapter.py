@@ -48,16 +48,22 @@ class StreamInput:
         self._throttle = throttle
         self.topic = self.gate.topic
 
-    def accept(self, msg) -> Tuple[Optional[np.ndarray], str]:
+    def accept(self, msg, info=None) -> Tuple[Optional[np.ndarray], str]:
         """``(data, verdict)``: data None if dropped; verdict of the stamp gate
-        (``inputs.FIRST``, ``ACCEPT``, ``RESYNC``) or ``'drop'``."""
+        (``inputs.FIRST``, ``ACCEPT``, ``RESYNC``) or ``'drop'``.
+
+        ``info`` is rclpy's message info (a subscription callback with two arguments):
+        its ``received_timestamp`` (when DDS received the message, system clock) is the
+        gate's time, so a node that was descheduled and then works off its queue does
+        not see the queued stamps as a jump.
+        """
         data = self.gate.accept(msg)
         if data is None:
             return None, 'drop'
         if self.stamps is None:
             return data, inputs.ACCEPT
         ref = self.stamps.reference
-        verdict = self.stamps.offer(float(data[0]), time.monotonic())
+        verdict = self.stamps.offer(float(data[0]), _arrival(info))
         if verdict in (inputs.OLD, inputs.JUMP):
             why = ('does not advance' if verdict == inputs.OLD
                    else f'jumps forward by more than max_stamp_gap {self.stamps.max_gap} s '
@@ -92,6 +98,15 @@ class StreamInput:
             for r, n in self.stamps.counts.items():
                 out[f'{self.name}_{r}'] = n
         return out
+
+
+def _arrival(info) -> float:
+    """Seconds (system clock) the message was received by DDS, else now."""
+    try:
+        ns = info['received_timestamp']
+    except (TypeError, KeyError):
+        ns = 0
+    return ns * 1e-9 if ns else time.time()
 
 
 class SecondPublisherCheck:

@@ -86,8 +86,8 @@ class ObserverNode(Node):
         log.info(f'{self.observer_params.law} law, eta={self.observer_params.eta}, '
                  f'rho={self.observer_params.rho}, sync {self.sync}')
 
-    def _on_state(self, msg):
-        data, verdict = self._in_state.accept(msg)
+    def _on_state(self, msg, info):
+        data, verdict = self._in_state.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:

@@ -584,10 +584,11 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'loops), take it as the new reference and reset the integrators [s]; a '
               'persistent change is followed within this plus one period. 0: never.',
               'finite and >= 0', nonnegative=True, read_only=True),
-    ParamSpec('max_interval_s', 'float', 0.1,
-              'Never integrate over an interval longer than this [s] (10 periods): a longer '
-              'gap between two steps (a stalled driver) resets the integrators instead of '
-              'one huge Euler step.', 'finite and > 0', positive=True, read_only=True),
+    ParamSpec('max_interval_s', 'float', 0.25,
+              'Never integrate over an interval longer than this [s] (25 periods; a loaded '
+              'machine stalls a process for 0.1 s now and then): a longer gap between two '
+              'steps (a stalled driver) restarts the integrators cleanly instead of one '
+              'huge Euler step.', 'finite and > 0', positive=True, read_only=True),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
               'Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped '
               '(paper runs: |x1| <= 1.13, |x2| <= 7.7).',
@@ -664,7 +665,7 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'g1hat_dot, g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, '
                   "4.9, 4.9, 140, 140, 14,500, 14,500).",
                   _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True),
-        ParamSpec('input_timeout_s', 'float', 0.2,
+        ParamSpec('input_timeout_s', 'float', 0.25,
                   'Watchdog (real time only): when no state/estimate pair was usable for '
                   'this long, publish safe_command on a steady timer and freeze the '
                   'controller states; on return re-initialise bumplessly [s]. 0: off.',
