@@ -39,6 +39,12 @@ neural_observer:
     # stamp of 1e12) is dropped and never becomes the reference.
     # rule: finite and > 0
     max_stamp_gap: 0.05
+    # Lost messages look like a forward jump: a jump of at most this [s] is taken once
+    # 3 consistent messages continue it and nothing else was accepted meanwhile (the 2
+    # dropped before count as skip, not jump). A stray stream beside a live one never
+    # qualifies. 0: never.
+    # rule: finite and >= 0
+    max_stamp_skip: 1.0
     # Re-synchronisation: when nothing was accepted for this long and the rejected
     # stamps form one consistent stream (a driver restarted its clock, a bag loops),
     # take it as the new reference and reset the integrators [s]; a persistent change
@@ -55,6 +61,12 @@ neural_observer:
     # runs: |x1| <= 1.13, |x2| <= 7.7).
     # rule: two finite numbers > 0 (|field| above its limit drops the message)
     state_limit: [1000.0, 1000.0]
+    # Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot,
+    # g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140,
+    # 14,500, 14,500). controller: an estimate beyond it is dropped; neural_observer:
+    # an own estimate beyond it is not published and the observer restarts (diverged).
+    # rule: eight finite numbers > 0 (|field| above its limit drops the message)
+    estimate_limit: [1000.0, 1000.0, 1000.0, 1000.0, 100000.0, 100000.0, 10000000.0, 10000000.0]
     # Magnitude gate of /controller/command: a command with |v| beyond it is dropped
     # (paper runs: |v| <= 126; the controller saturates at v_max).
     # rule: finite and > 0

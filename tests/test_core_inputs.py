@@ -88,7 +88,7 @@ def test_default_limits_are_far_above_the_paper_runs():
 
 def _gate():
     s = params.node_settings('controller')
-    return inputs.StampGate(s.max_stamp_gap, s.resync_after_s)
+    return inputs.StampGate(s.max_stamp_gap, s.resync_after_s, s.max_stamp_skip)
 
 
 def test_far_future_stamp_is_dropped_and_never_becomes_the_reference():
@@ -120,6 +120,38 @@ def test_a_paused_stream_may_continue_by_the_elapsed_time():
     g.offer(0.0, 0.0)
     assert g.offer(0.06, 0.0) == inputs.JUMP           # 6 periods at once: no
     assert g.offer(1.0, 1.0) == inputs.ACCEPT          # 1 s later, 1 s on: yes
+
+
+def test_lost_messages_are_skipped_after_three_consistent_ones():
+    # A reader that lost messages behind a bursting writer: stamps jump ahead by more
+    # than the allowance, then continue. The third is taken; the two before count as
+    # skip, not jump, and the stream goes on.
+    g = _gate()
+    for k in range(10):
+        g.offer(k * DT, 0.0)
+    assert g.offer(0.3, 0.001) == inputs.JUMP
+    assert g.offer(0.31, 0.002) == inputs.JUMP
+    assert g.offer(0.32, 0.003) == inputs.SKIP
+    assert g.offer(0.33, 0.004) == inputs.ACCEPT
+    assert g.counts == {inputs.OLD: 0, inputs.JUMP: 0, inputs.SKIP: 2} and g.skips == 1
+
+
+def test_a_stray_stream_ahead_of_the_live_one_never_takes_over():
+    g = _gate()
+    now = 0.0
+    for k in range(300):
+        assert g.offer(k * DT, now) in (inputs.FIRST, inputs.ACCEPT)
+        assert g.offer(0.5 + k * DT, now + DT / 2) == inputs.JUMP   # 0.5 s ahead
+        now += DT
+    assert g.skips == 0 and g.resyncs == 0 and g.counts[inputs.JUMP] == 300
+
+
+def test_far_future_triples_are_not_skips():
+    g = _gate()
+    g.offer(5.0, 0.0)
+    for k in range(3):
+        assert g.offer(1e12 + k * DT, 0.001 * k) == inputs.JUMP
+    assert g.offer(5.01, 0.01) == inputs.ACCEPT and g.skips == 0
 
 
 def test_clock_restart_is_followed_within_the_bound_and_once():

@@ -67,10 +67,10 @@ class ControllerNode(Node):
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
             'state', topics.STATE, log, self._throttle, st.state_limit, st.max_stamp_gap,
-            st.resync_after_s)
+            st.resync_after_s, st.max_stamp_skip)
         self._in_est = input_adapter.StreamInput(
             'estimate', topics.ESTIMATE, log, self._throttle, st.estimate_limit,
-            st.max_stamp_gap, st.resync_after_s)
+            st.max_stamp_gap, st.resync_after_s, st.max_stamp_skip)
         self._pairing = inputs.StatePairing(_MAX_PENDING)
         self._interval = inputs.IntervalRule(st.max_interval_s)
         sim = bool(self.get_parameter('use_sim_time').value)
@@ -104,8 +104,11 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _resync(self, what: str):
-        """A stamp gate re-synchronised: forget pairing and the other stream's reference,
-        restart the controller cleanly at the next step."""
+        """Follow a re-synchronised stamp gate.
+
+        Forget the pairing and the other stream's reference; the controller restarts
+        cleanly at the next step.
+        """
         self._pairing.clear()
         other = self._in_est if what == 'state' else self._in_state
         if other.stamps is not None:

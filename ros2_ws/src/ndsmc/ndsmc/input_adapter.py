@@ -32,25 +32,27 @@ class StreamInput:
     throttle : messages.WarnThrottle
     limits : sequence of float, optional
         Magnitude limit per field after t.
-    max_gap, resync_after : float, optional
-        The stamp gate (``inputs.StampGate``); None: no stamp gate (the caller judges
-        stamps itself).
+    max_gap, resync_after, max_skip : float, optional
+        The stamp gate (``inputs.StampGate``); max_gap None: no stamp gate (the caller
+        judges stamps itself).
     """
 
     def __init__(self, name: str, layouts, logger, throttle: messages.WarnThrottle,
                  limits: Optional[Sequence[float]] = None, max_gap: Optional[float] = None,
-                 resync_after: float = 0.0):
+                 resync_after: float = 0.0, max_skip: float = 0.0):
         self.name = name
         self.gate = messages.InputGate(layouts, logger, throttle, limits)
         self.stamps = (None if max_gap is None
-                       else inputs.StampGate(max_gap, resync_after))
+                       else inputs.StampGate(max_gap, resync_after, max_skip))
         self._logger = logger
         self._throttle = throttle
         self.topic = self.gate.topic
 
     def accept(self, msg, info=None) -> Tuple[Optional[np.ndarray], str]:
-        """``(data, verdict)``: data None if dropped; verdict of the stamp gate
-        (``inputs.FIRST``, ``ACCEPT``, ``RESYNC``) or ``'drop'``.
+        """Check one message; return ``(data, verdict)``.
+
+        data is None if dropped; verdict is that of the stamp gate (``inputs.FIRST``,
+        ``ACCEPT``, ``RESYNC``) or ``'drop'``.
 
         ``info`` is rclpy's message info (a subscription callback with two arguments):
         its ``received_timestamp`` (when DDS received the message, system clock) is the

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
@@ -66,7 +67,7 @@ class ObserverNode(Node):
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
             'state', topics.STATE, log, self._throttle, st.state_limit, st.max_stamp_gap,
-            st.resync_after_s)
+            st.resync_after_s, st.max_stamp_skip)
         self._in_cmd = input_adapter.StreamInput(
             'command', topics.COMMAND, log, self._throttle, [st.command_limit])
         self._pairing = inputs.CommandPairing(self.sync, _MAX_PENDING)
@@ -76,9 +77,12 @@ class ObserverNode(Node):
         self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
         self.create_subscription(Float64MultiArray, topics.COMMAND.topic, self._on_command, qos)
 
+        self._est_limit = np.asarray(st.estimate_limit, dtype=float)
+        self._failed = False          # the last step attempt raised (diverging)
         self.steps = 0
         self.errors = 0
         self.reinits = 0
+        self.divergence_resets = 0
         self._overflow_seen = 0
         self._exec = node_support.PeriodStats(1.0)
         self.create_timer(st.diagnostics_period_s, self._publish_diagnostics,
@@ -126,8 +130,9 @@ class ObserverNode(Node):
                                     'when the next state arrived; using the latest '
                                     f'[{self._pairing.late_commands} so far]')
             if self._interval.needs_reset(self._pairing.prev_t, t):
-                # A stalled stream: start again at the measurement, keep the learnt W.
-                self.observer.reinitialize(x, keep_weights=True)
+                # A stalled stream: start again at the measurement, keep the learnt W
+                # (unless the steps were failing: then W is what diverged).
+                self.observer.reinitialize(x, keep_weights=not self._failed)
                 self.reinits += 1
                 self._throttle.warn('gap', f'observer restarted at t={t!r}: '
                                     f'{t - self._pairing.prev_t:.3f} s since the last step '
@@ -138,12 +143,24 @@ class ObserverNode(Node):
                 est = self.observer.step(t, x, v_prev)
             except ValueError as exc:   # NonFiniteError: do not publish
                 self.errors += 1
+                self._failed = True
                 self._throttle.warn('step', f'observer step at t={t!r} failed, nothing '
                                     f'published: {exc}')
                 continue
+            self._failed = False
             self._exec.busy(time.monotonic() - began)
             self._pairing.commit(t, v_prev)
-            self._pub_est.publish(messages.to_msg(topics.ESTIMATE, est.to_message(t)))
+            data = est.to_message(t)
+            if np.any(np.abs(data[1:]) > self._est_limit):
+                # Diverged (finite nonsense the controller would drop anyway): restart
+                # cleanly at the measurement rather than publish it and stay there.
+                self.observer.reinitialize(x)
+                self.divergence_resets += 1
+                self._throttle.warn('diverged', f'observer estimate at t={t!r} beyond '
+                                    'estimate_limit, not published; observer restarted '
+                                    f'[{self.divergence_resets} so far]')
+                continue
+            self._pub_est.publish(messages.to_msg(topics.ESTIMATE, data))
             self._pub_w.publish(messages.to_msg(topics.WEIGHTS, est.weights_message(t)))
             self.steps += 1
 
@@ -160,9 +177,10 @@ class ObserverNode(Node):
         s.update(self._in_cmd.counters())
         s['commands_evicted'] = p.commands_evicted
         s.update(resyncs=self._in_state.resyncs, gap_resets=self._interval.resets,
-                 reinitialisations=self.reinits)
+                 reinitialisations=self.reinits, divergence_resets=self.divergence_resets)
         s.update(self._pub_watch.counters())
-        bad = self._in_state.dropped or self._in_cmd.dropped or self.errors
+        bad = (self._in_state.dropped or self._in_cmd.dropped or self.errors
+               or self.divergence_resets)
         if any(len(w.current) > 1 for w in self._pub_watch.watches.values()):
             level, text = node_support.WARN, 'second publisher on an input topic'
         elif bad:

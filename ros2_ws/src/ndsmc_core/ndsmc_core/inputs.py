@@ -42,16 +42,16 @@ from . import topics
 
 __all__ = [
     'REASONS', 'InputRejected', 'check_layout', 'MessageCheck', 'StampGate',
-    'ACCEPT', 'FIRST', 'OLD', 'JUMP', 'RESYNC', 'IntervalRule', 'StatePairing',
+    'ACCEPT', 'FIRST', 'OLD', 'JUMP', 'RESYNC', 'SKIP', 'IntervalRule', 'StatePairing',
     'CommandPairing', 'LockstepScheduler', 'RealTimeCommands', 'StartGate', 'Watchdog',
     'PublisherWatch',
 ]
 
 #: Why a message was dropped; the keys of every per-reason counter.
-REASONS = ('label', 'size', 'offset', 'non_finite', 'magnitude', 'old', 'jump')
+REASONS = ('label', 'size', 'offset', 'non_finite', 'magnitude', 'old', 'jump', 'skip')
 
 #: Verdicts of :meth:`StampGate.offer`.
-ACCEPT, FIRST, OLD, JUMP, RESYNC = 'accept', 'first', 'old', 'jump', 'resync'
+ACCEPT, FIRST, OLD, JUMP, RESYNC, SKIP = 'accept', 'first', 'old', 'jump', 'resync', 'skip'
 
 
 class InputRejected(topics.LayoutError):
@@ -182,9 +182,16 @@ class StampGate:
         Re-synchronise when, for this long [s] of steady time, nothing was accepted and
         every rejected stamp continued one consistent stream (each advancing by a
         plausible step from the one before). 0 disables re-synchronisation.
+    max_skip : float
+        Lost messages (a reader that was descheduled behind a writer that burst out a
+        backlog) look like a forward jump. A jump of at most ``max_skip`` [s] is taken
+        (verdict ``SKIP``) once ``min_chain`` consistent messages continue it and nothing
+        else was accepted meanwhile; the messages dropped before are then counted as
+        ``skip``, not ``jump``. A stray stream ahead of a live one never qualifies (the
+        live one keeps being accepted). 0 disables it.
     min_chain : int
-        A re-synchronising stream needs at least this many consistent messages, so a
-        single wild message never becomes the reference.
+        A re-synchronising (or skipping) stream needs at least this many consistent
+        messages, so a single wild message never becomes the reference.
 
     Notes
     -----
@@ -194,16 +201,19 @@ class StampGate:
     is followed within ``resync_after`` plus one period.
     """
 
-    def __init__(self, max_gap: float, resync_after: float, min_chain: int = 3):
+    def __init__(self, max_gap: float, resync_after: float, max_skip: float = 0.0,
+                 min_chain: int = 3):
         if not (max_gap > 0 and math.isfinite(max_gap)):
             raise ValueError('max_gap must be finite and > 0')
         if not (resync_after >= 0 and math.isfinite(resync_after)):
             raise ValueError('resync_after must be finite and >= 0')
         self.max_gap = float(max_gap)
         self.resync_after = float(resync_after)
+        self.max_skip = float(max_skip)
         self.min_chain = int(min_chain)
-        self.counts: Dict[str, int] = {OLD: 0, JUMP: 0}
+        self.counts: Dict[str, int] = {OLD: 0, JUMP: 0, SKIP: 0}
         self.resyncs = 0
+        self.skips = 0
         self.clear()
 
     def clear(self) -> None:
@@ -214,6 +224,8 @@ class StampGate:
         self._chain_last_now = 0.0
         self._chain_since = 0.0
         self._chain_len = 0
+        self._chain_first = 0.0
+        self._chain_jumps = 0
 
     def _plausible(self, prev: float, prev_now: float, t: float, now: float) -> bool:
         return prev < t <= prev + self.max_gap + max(0.0, now - prev_now)
@@ -224,8 +236,9 @@ class StampGate:
         Returns
         -------
         str
-            ``FIRST`` (no reference yet) or ``ACCEPT``: use it, it is the reference now;
-            ``RESYNC``: use it as the new reference after resetting the integrators;
+            ``FIRST`` (no reference yet), ``ACCEPT`` or ``SKIP`` (a confirmed skip over
+            lost messages): use it, it is the reference now; ``RESYNC``: use it as the
+            new reference after resetting the integrators;
             ``OLD`` (does not advance) or ``JUMP`` (implausible forward jump): drop it.
         """
         t, now = float(t), float(now)
@@ -244,7 +257,18 @@ class StampGate:
             self._chain_len += 1
         else:
             self._chain_len, self._chain_since = 1, now
+            self._chain_first, self._chain_jumps = t, 0
         self._chain_last, self._chain_last_now = t, now
+        if (verdict == JUMP and self.max_skip > 0 and self._chain_len >= self.min_chain
+                and self._chain_first - self.reference <= self.max_skip
+                and self._ref_now <= self._chain_since):
+            self.counts[JUMP] -= self._chain_jumps
+            self.counts[SKIP] += self._chain_jumps
+            self.skips += 1
+            self._take(t, now)
+            return SKIP
+        if verdict == JUMP:
+            self._chain_jumps += 1
         if (self.resync_after > 0 and self._chain_len >= self.min_chain
                 and now - self._chain_since >= self.resync_after
                 and now - self._ref_now >= self.resync_after):
@@ -272,7 +296,7 @@ class IntervalRule:
         self.resets = 0
 
     def needs_reset(self, t_prev: Optional[float], t: float) -> bool:
-        """True (and counted) if ``t - t_prev > max_interval``; False for the first step."""
+        """Tell whether ``t - t_prev > max_interval`` (counted); False for the first step."""
         if t_prev is None or not t - t_prev > self.max_interval + 1e-9:
             return False
         self.resets += 1
@@ -304,7 +328,7 @@ class StatePairing:
         self.last_t: Optional[float] = None
 
     def is_stale(self, t: float) -> bool:
-        """True (counted) if ``t`` is not newer than the last stamp used."""
+        """Tell whether ``t`` is not newer than the last stamp used (counted)."""
         if self.last_t is not None and t <= self.last_t:
             self.unmatched += 1
             return True
@@ -435,7 +459,7 @@ class CommandPairing:
         return None
 
     def pop_ready(self) -> Optional[Tuple[float, np.ndarray, Optional[float]]]:
-        """The next ``(t, x, v_prev)`` to step (v_prev None at the first step), or None."""
+        """Take the next ``(t, x, v_prev)`` to step (v_prev None at the first step), or None."""
         self.last_late = False
         if not self.pending:
             return None
@@ -461,8 +485,10 @@ class CommandPairing:
 # ---------------------------------------------------------------------- plant_sim
 
 class LockstepScheduler:
-    """plant_sim lockstep: step k+1 once the command stamped t_k and every sync topic's
-    message stamped t_k are in.
+    """plant_sim lockstep: step k+1 once step k's command and sync messages are in.
+
+    Step k+1 follows once the command stamped t_k and every sync topic's message
+    stamped t_k have arrived.
 
     Parameters
     ----------
@@ -485,7 +511,7 @@ class LockstepScheduler:
         return True
 
     def sync(self, topic: str, stamp: float) -> None:
-        """A message of a ``lockstep_sync`` topic stamped ``stamp`` arrived."""
+        """Record that a message of a ``lockstep_sync`` topic stamped ``stamp`` arrived."""
         self.sync_stamp[topic] = stamp
 
     def ready(self, t_k: float) -> Optional[Tuple[float, float, float]]:
@@ -527,7 +553,7 @@ class RealTimeCommands:
         self.stale_steps = 0
 
     def published(self, t: float) -> None:
-        """The plant published the state stamped t."""
+        """Record that the plant published the state stamped t."""
         if len(self._published) == self._published.maxlen:
             self._published_set.discard(self._published[0])
         self._published.append(t)
@@ -546,8 +572,10 @@ class RealTimeCommands:
         return True
 
     def take_arrival(self, t_prev: float) -> Optional[float]:
-        """Wall arrival of the command stamped t_prev (None: a deadline miss); forgets
-        the arrivals before t_prev."""
+        """Take the wall arrival of the command stamped t_prev (None: a deadline miss).
+
+        The arrivals before t_prev are forgotten.
+        """
         a = self.arrival.pop(t_prev, None)
         for s in [s for s in self.arrival if s < t_prev]:
             del self.arrival[s]
@@ -565,7 +593,7 @@ class RealTimeCommands:
 
 
 class StartGate:
-    """plant_sim start-up: is the graph ready for step 0?
+    """plant_sim start-up: tell whether the graph is ready for step 0.
 
     Parameters
     ----------
@@ -644,12 +672,12 @@ class Watchdog:
         self._last: Optional[float] = None
 
     def kick(self, now: float) -> None:
-        """A core step happened at steady time ``now``; ends a trip."""
+        """Record a core step at steady time ``now``; ends a trip."""
         self._last = now
         self.tripped = False
 
     def poll(self, now: float) -> bool:
-        """True if the inputs are stale (publish the safe command)."""
+        """Tell whether the inputs are stale (then publish the safe command)."""
         if self.timeout <= 0 or self._last is None:
             return False
         if now - self._last > self.timeout:

@@ -578,6 +578,12 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'since the last accepted message [s] (5 periods); a bigger forward jump '
               '(e.g. a stamp of 1e12) is dropped and never becomes the reference.',
               'finite and > 0', positive=True, read_only=True),
+    ParamSpec('max_stamp_skip', 'float', 1.0,
+              'Lost messages look like a forward jump: a jump of at most this [s] is taken '
+              'once 3 consistent messages continue it and nothing else was accepted '
+              'meanwhile (the 2 dropped before count as skip, not jump). A stray stream '
+              'beside a live one never qualifies. 0: never.',
+              'finite and >= 0', nonnegative=True, read_only=True),
     ParamSpec('resync_after_s', 'float', 0.5,
               'Re-synchronisation: when nothing was accepted for this long and the rejected '
               'stamps form one consistent stream (a driver restarted its clock, a bag '
@@ -602,6 +608,14 @@ _COMMAND_LIMIT = ParamSpec(
     'Magnitude gate of /controller/command: a command with |v| beyond it is dropped '
     '(paper runs: |v| <= 126; the controller saturates at v_max).',
     'finite and > 0', positive=True, read_only=True)
+
+_ESTIMATE_LIMIT = ParamSpec(
+    'estimate_limit', 'float_array', [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
+    'Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot, '
+    'g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140, '
+    '14,500, 14,500). controller: an estimate beyond it is dropped; neural_observer: an '
+    'own estimate beyond it is not published and the observer restarts (diverged).',
+    _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True)
 
 _QOS_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('qos_depth', 'int', 10,
@@ -657,14 +671,9 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'lockstep when use_sim_time is true (the lockstep plant is the sim-time '
                   'source).', 'one of auto, real_time, lockstep',
                   choices=('auto', 'real_time', 'lockstep'), read_only=True),
-    ) + _GATE_SPECS + (_COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
+    ) + _GATE_SPECS + (_ESTIMATE_LIMIT, _COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
-        ParamSpec('estimate_limit', 'float_array',
-                  [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
-                  'Magnitude gate of /observer/estimate [x1hat, x2hat, g1hat, g2hat, '
-                  'g1hat_dot, g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, '
-                  "4.9, 4.9, 140, 140, 14,500, 14,500).",
-                  _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True),
+        _ESTIMATE_LIMIT,
         ParamSpec('input_timeout_s', 'float', 0.25,
                   'Watchdog (real time only): when no state/estimate pair was usable for '
                   'this long, publish safe_command on a steady timer and freeze the '
