@@ -44,12 +44,12 @@ controller:
     # is followed within this plus one period. 0: never.
     # rule: finite and >= 0
     resync_after_s: 0.5
-    # Never integrate over an interval longer than this [s] (25 periods; a loaded
-    # machine stalls a process for 0.1 s now and then): a longer gap between two steps
-    # (a stalled driver) restarts the integrators cleanly instead of one huge Euler
-    # step.
+    # Never integrate over an interval longer than this [s] (50 periods; a loaded
+    # machine stalls a process for 0.1-0.3 s now and then): a longer gap between two
+    # steps (a stalled driver) restarts the integrators cleanly instead of one huge
+    # Euler step.
     # rule: finite and > 0
-    max_interval_s: 0.25
+    max_interval_s: 0.5
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
     # runs: |x1| <= 1.13, |x2| <= 7.7).
     # rule: two finite numbers > 0 (|field| above its limit drops the message)
@@ -62,9 +62,11 @@ controller:
     estimate_limit: [1000.0, 1000.0, 1000.0, 1000.0, 100000.0, 100000.0, 10000000.0, 10000000.0]
     # Watchdog (real time only): when no state/estimate pair was usable for this long,
     # publish safe_command on a steady timer and freeze the controller states; on
-    # return re-initialise bumplessly [s]. 0: off.
+    # return re-initialise bumplessly [s] (0.5 s like ros2_controllers'
+    # cmd_vel_timeout; a loaded machine stalls a process for 0.1-0.3 s now and then).
+    # 0: off.
     # rule: finite and >= 0
-    input_timeout_s: 0.25
+    input_timeout_s: 0.5
     # The command v the watchdog publishes while inputs are stale.
     # rule: a finite number
     safe_command: 0.0

@@ -51,12 +51,12 @@ neural_observer:
     # is followed within this plus one period. 0: never.
     # rule: finite and >= 0
     resync_after_s: 0.5
-    # Never integrate over an interval longer than this [s] (25 periods; a loaded
-    # machine stalls a process for 0.1 s now and then): a longer gap between two steps
-    # (a stalled driver) restarts the integrators cleanly instead of one huge Euler
-    # step.
+    # Never integrate over an interval longer than this [s] (50 periods; a loaded
+    # machine stalls a process for 0.1-0.3 s now and then): a longer gap between two
+    # steps (a stalled driver) restarts the integrators cleanly instead of one huge
+    # Euler step.
     # rule: finite and > 0
-    max_interval_s: 0.25
+    max_interval_s: 0.5
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
     # runs: |x1| <= 1.13, |x2| <= 7.7).
     # rule: two finite numbers > 0 (|field| above its limit drops the message)

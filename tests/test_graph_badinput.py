@@ -12,10 +12,12 @@ controller processes, recorded into a bag that is read back here with rosbags):
   equal what was sent (per reason, per node), both nodes report the second publisher
   with both names, and the loop converges (tail of |y| as tests/test_graph_loop.py
   judges wall-clock runs).
+- The same run then stops the observer (SIGSTOP) for 1.2 s: the controller's watchdog
+  publishes the safe command on its own timer, stamped with the newest states, and when
+  the observer resumes the loop converges again.
 - A driver restarting its clock (tests/hardware_standin.py --restart-clock-at): the
-  observer and the controller each re-synchronise exactly once, the controller's
-  watchdog publishes the safe command meanwhile, and the loop converges again on the
-  new clock.
+  observer and the controller each re-synchronise exactly once and the loop converges
+  again on the new clock.
 
 The bags are read with rosbags directly (not through ndsmc-analyze): the analysis of
 bags holding malformed messages is another part of issue 10, so run_loop.sh's exit
@@ -25,6 +27,7 @@ status (which includes the analysis) is not asserted; every node's exit is.
 import math
 import re
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -37,6 +40,7 @@ from ndsmc_core import params, topics
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 REPEAT = 3
+STALL_S = 1.2
 LIMITS = {'controller': params.node_settings('controller'),
           'neural_observer': params.node_settings('neural_observer')}
 
@@ -78,6 +82,21 @@ def _assert_tail_converged(t_x1, median_max=0.01, peak_max=0.1):
     assert y.max() <= peak_max, float(y.max())
 
 
+def _node_process(run_loop_proc, exe, timeout=10.0):
+    """The psutil process of node ``exe`` started by run_loop.sh."""
+    import psutil
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for p in psutil.Process(run_loop_proc.pid).children(recursive=True):
+            try:
+                if any(a.endswith(f'/{exe}') for a in p.cmdline()):
+                    return p
+            except psutil.NoSuchProcess:
+                continue
+        time.sleep(0.1)
+    raise AssertionError(f'no {exe} process under run_loop.sh')
+
+
 def _assert_no_node_died(stderr):
     died = re.findall(r'run_loop: node \S+ (?:died|exited with status).*', stderr)
     assert not died, stderr[-4000:]
@@ -102,14 +121,19 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing',
-                    'real_time', '--duration', '12', '--domain-id', str(did),
+                    'real_time', '--duration', '18', '--domain-id', str(did),
                     '--bags-dir', str(tmp_path), '--bag', 'bad']
         bad_cmd = ['python', str(graph_util.ROOT / 'tests' / 'bad_input_publisher.py'),
-                   '--repeat', str(REPEAT), '--after', '1.0', '--hold', '2.5']
+                   '--repeat', str(REPEAT), '--after', '1.0', '--hold', '1.0']
         logs = tmp_path / 'test_logs'
         with graph_util.Spawned(loop_cmd, env, logs, 'run_loop') as loop, \
                 graph_util.Spawned(bad_cmd, env, logs, 'bad_input') as bad:
             assert bad.wait(150) == 0, bad.stderr
+            # Then the observer stalls: the controller's watchdog must answer.
+            observer_proc = _node_process(loop.proc, 'neural_observer')
+            observer_proc.suspend()
+            time.sleep(STALL_S)
+            observer_proc.resume()
             loop.wait(200)
             loop_err = loop.stderr
             sent = bad.stdout
@@ -121,7 +145,7 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
 
     bag_msgs = _read_bag(tmp_path / 'bad')
     state = _assert_published_values_bounded(bag_msgs)
-    assert len(state) >= 1150                         # 12 s at 100 Hz, the plant ran on
+    assert len(state) >= 1750                         # 18 s at 100 Hz, the plant ran on
 
     # What was sent, per reason: the counters of each node must say exactly that.
     want = {}
@@ -146,10 +170,16 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
         log = (tmp_path / 'bad.logs' / f'{node}.log').read_text()
         assert '2 publishers on /plant/state: bad_input, plant_sim' in log, node
     # The injected far-future and backward stamps never became a reference: the
-    # controller answered every real state after them.
+    # controller answered the real states after them, to the end.
     cmd = _real(bag_msgs[topics.COMMAND.topic], topics.COMMAND)
-    assert len(cmd) >= len(state) - 15, (len(cmd), len(state))
     assert cmd[-1, 0] >= state[-1, 0] - 0.05
+    # The observer stall: the watchdog tripped and published the safe command, stamped
+    # with the states that kept coming; after it the loop converged again.
+    ctrl = diags['controller'][-1]
+    assert int(ctrl['watchdog_trips']) >= 1 and int(ctrl['safe_commands']) >= 10, ctrl
+    safe = cmd[cmd[:, 1] == LIMITS['controller'].safe_command]
+    assert len(np.unique(safe[:, 0])) >= 10, safe
+    assert np.all(np.isin(safe[:, 0], state[:, 0]))
     _assert_tail_converged(state[:, :2])
 
 
@@ -191,15 +221,8 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
         assert int(d[-1]['resyncs']) == 1, (node, d[-1])
         log = (tmp_path / 'restart.logs' / f'{node}.log').read_text()
         assert log.count('re-synchronised to /plant/state') == 1, node
-    # While the states were rejected (resync_after_s > input_timeout_s) the controller's
-    # watchdog published the safe command on its own timer, stamped with the newest
-    # state it had accepted (the last one of the old clock).
-    cmd = _real(bag_msgs[topics.COMMAND.topic], topics.COMMAND)
-    ctrl = diags['controller'][-1]
-    assert int(ctrl['watchdog_trips']) >= 1 and int(ctrl['safe_commands']) >= 5, ctrl
-    safe = cmd[(cmd[:, 0] == state[back[0], 0])]
-    assert len(safe) >= 5 and np.all(safe[1:, 1] == LIMITS['controller'].safe_command), safe
     # The controller answered the new clock: commands stamped on it, up to the end.
+    cmd = _real(bag_msgs[topics.COMMAND.topic], topics.COMMAND)
     assert np.sum(np.isin(cmd[:, 0], after[:, 0])) >= len(after) - 100
     assert math.isclose(cmd[-1, 0], after[-1, 0], abs_tol=0.1)
     # Bounded follow: the first command on the new clock within resync_after_s plus a

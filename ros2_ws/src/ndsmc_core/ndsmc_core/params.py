@@ -590,9 +590,9 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'loops), take it as the new reference and reset the integrators [s]; a '
               'persistent change is followed within this plus one period. 0: never.',
               'finite and >= 0', nonnegative=True, read_only=True),
-    ParamSpec('max_interval_s', 'float', 0.25,
-              'Never integrate over an interval longer than this [s] (25 periods; a loaded '
-              'machine stalls a process for 0.1 s now and then): a longer gap between two '
+    ParamSpec('max_interval_s', 'float', 0.5,
+              'Never integrate over an interval longer than this [s] (50 periods; a loaded '
+              'machine stalls a process for 0.1-0.3 s now and then): a longer gap between two '
               'steps (a stalled driver) restarts the integrators cleanly instead of one '
               'huge Euler step.', 'finite and > 0', positive=True, read_only=True),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
@@ -674,10 +674,12 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
     ) + _GATE_SPECS + (_ESTIMATE_LIMIT, _COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
         _ESTIMATE_LIMIT,
-        ParamSpec('input_timeout_s', 'float', 0.25,
+        ParamSpec('input_timeout_s', 'float', 0.5,
                   'Watchdog (real time only): when no state/estimate pair was usable for '
                   'this long, publish safe_command on a steady timer and freeze the '
-                  'controller states; on return re-initialise bumplessly [s]. 0: off.',
+                  'controller states; on return re-initialise bumplessly [s] (0.5 s like '
+                  "ros2_controllers' cmd_vel_timeout; a loaded machine stalls a process for "
+                  '0.1-0.3 s now and then). 0: off.',
                   'finite and >= 0', nonnegative=True, read_only=True),
         ParamSpec('safe_command', 'float', 0.0,
                   'The command v the watchdog publishes while inputs are stale.',
