@@ -56,10 +56,12 @@ controller:
     state_limit: [1000.0, 1000.0]
     # Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot,
     # g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140,
-    # 14,500, 14,500). controller: an estimate beyond it is dropped; neural_observer:
-    # an own estimate beyond it is not published and the observer restarts (diverged).
+    # 14,500, 14,500; a jittered driver's short intervals make the derivatives, one-
+    # step differences, reach 1e7 in a normal run). controller: an estimate beyond it
+    # is dropped; neural_observer: an own estimate beyond it is not published and the
+    # observer restarts (diverged).
     # rule: eight finite numbers > 0 (|field| above its limit drops the message)
-    estimate_limit: [1000.0, 1000.0, 1000.0, 1000.0, 100000.0, 100000.0, 10000000.0, 10000000.0]
+    estimate_limit: [1000.0, 1000.0, 10000.0, 10000.0, 100000000.0, 100000000.0, 1000000000000.0, 1000000000000.0]
     # Watchdog (real time only): when no state/estimate pair was usable for this long,
     # publish safe_command on a steady timer and freeze the controller states; on
     # return re-initialise bumplessly [s] (0.5 s like ros2_controllers'

@@ -610,11 +610,13 @@ _COMMAND_LIMIT = ParamSpec(
     'finite and > 0', positive=True, read_only=True)
 
 _ESTIMATE_LIMIT = ParamSpec(
-    'estimate_limit', 'float_array', [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
+    'estimate_limit', 'float_array', [1000.0, 1000.0, 1e4, 1e4, 1e8, 1e8, 1e12, 1e12],
     'Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot, '
     'g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140, '
-    '14,500, 14,500). controller: an estimate beyond it is dropped; neural_observer: an '
-    'own estimate beyond it is not published and the observer restarts (diverged).',
+    "14,500, 14,500; a jittered driver's short intervals make the derivatives, one-step "
+    'differences, reach 1e7 in a normal run). controller: an estimate beyond it is '
+    'dropped; neural_observer: an own estimate beyond it is not published and the '
+    'observer restarts (diverged).',
     _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True)
 
 _QOS_SPECS: Tuple[ParamSpec, ...] = (
