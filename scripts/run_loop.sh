@@ -77,6 +77,43 @@ for e in plant_sim neural_observer controller recorder; do
   [ ${#launcher[@]} -gt 0 ] || [ -x "$prefix/$e" ] || die "$prefix/$e is missing; run 'make setup' (or scripts/build.sh)"
 done
 
+sim_time=()
+[ "$timing" = lockstep ] && sim_time=(-p use_sim_time:=true)
+common=(--params-file "$params_dir/common.yaml")
+user_p=()
+for p in "${extra[@]+"${extra[@]}"}"; do user_p+=(-p "$p"); done
+
+# Each loop node's ROS arguments (what it is started with, and what the pre-flight checks).
+# dsmc_ltro: the controller does not wait for the observer; in lockstep the plant does,
+# so that the observer keeps pace and both estimates are recorded step by step.
+ltro_sync=()
+[ "$mode" = dsmc_ltro ] && ltro_sync=(-p "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
+wf="'neural_observer','controller'"
+[ "$record" = 1 ] && wf+=",'recorder'"
+args_controller=(--ros-args "${common[@]}" --params-file "$params_dir/controller.yaml"
+  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+args_neural_observer=(--ros-args "${common[@]}" --params-file "$params_dir/neural_observer.yaml"
+  "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+args_plant_sim=(--ros-args "${common[@]}" --params-file "$params_dir/plant_sim.yaml"
+  -p "plant_sim:timing:=$timing" -p "plant_sim:duration:=$duration_f" -p "plant_sim:wait_for:=[$wf]"
+  -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")"
+  "${ltro_sync[@]+"${ltro_sync[@]}"}" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+
+# --- pre-flight (issue 10) -------------------------------------------------------------
+# Every parameter of every node to be started is checked with the core's rules
+# (python -m ndsmc_core.preflight) before anything starts: a refused value exits 2 with
+# the node's own one-line message, and no node runs and no bag or log folder is written.
+preflight() {
+  local pf=(--node controller "${args_controller[@]}" --node neural_observer "${args_neural_observer[@]}")
+  [ "$sim" = 1 ] && pf+=(--node plant_sim "${args_plant_sim[@]}")
+  python -m ndsmc_core.preflight "${pf[@]}" || {
+    echo "run_loop: pre-flight refused the parameters above; nothing was started" >&2
+    exit 2
+  }
+}
+preflight
+# --- end of pre-flight -------------------------------------------------------------------
+
 [ -n "$bag" ] || bag="${mode}_${timing}$([ "$sim" = 1 ] || echo _hw)_$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$bags_dir"
 bags_dir="$(cd "$bags_dir" && pwd)"
@@ -84,12 +121,6 @@ bag_dir="$bags_dir/$bag"
 log_dir="$bags_dir/$bag.logs"
 [ ! -e "$bag_dir" ] || die "$bag_dir exists already; choose another --bag"
 mkdir -p "$log_dir"
-
-sim_time=()
-[ "$timing" = lockstep ] && sim_time=(-p use_sim_time:=true)
-common=(--params-file "$params_dir/common.yaml")
-user_p=()
-for p in "${extra[@]+"${extra[@]}"}"; do user_p+=(-p "$p"); done
 
 # Job control: every node in its own process group, so that a Ctrl-C on the terminal
 # reaches this script only and the nodes are stopped in order below. Signals go to the
@@ -104,7 +135,6 @@ start() {  # start NAME CMD...
 }
 alive() { kill -0 "$1" 2>/dev/null; }
 
-wait_for=()
 if [ "$record" = 1 ]; then
   pfiles="'$params_dir/common.yaml'"
   for n in plant_sim neural_observer controller; do pfiles+=",'$params_dir/$n.yaml'"; done
@@ -112,27 +142,14 @@ if [ "$record" = 1 ]; then
   start recorder "${EXE[@]}" --ros-args -p "output:=$bag_dir" \
     -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']" \
     -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
-  wait_for+=(recorder)
 fi
 exe_of controller
-start controller "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/controller.yaml" \
-  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
+start controller "${EXE[@]}" "${args_controller[@]}"
 exe_of neural_observer
-start neural_observer "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/neural_observer.yaml" \
-  "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
-# dsmc_ltro: the controller does not wait for the observer; in lockstep the plant does,
-# so that the observer keeps pace and both estimates are recorded step by step.
-ltro_sync=()
-[ "$mode" = dsmc_ltro ] && ltro_sync=(-p "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
+start neural_observer "${EXE[@]}" "${args_neural_observer[@]}"
 if [ "$sim" = 1 ]; then
-  wf="'neural_observer','controller'"
-  for n in "${wait_for[@]+"${wait_for[@]}"}"; do wf+=",'$n'"; done
   exe_of plant_sim
-  start plant_sim "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/plant_sim.yaml" \
-    -p "plant_sim:timing:=$timing" -p "plant_sim:duration:=$duration_f" -p "plant_sim:wait_for:=[$wf]" \
-    -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")" \
-    "${ltro_sync[@]+"${ltro_sync[@]}"}" \
-    "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
+  start plant_sim "${EXE[@]}" "${args_plant_sim[@]}"
 fi
 
 echo "run_loop: $mode, $timing, ${duration_f%0000} s$([ "$sim" = 1 ] || echo ', hardware driver (--no-sim)'), ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $log_dir"

@@ -1,0 +1,371 @@
+"""Pre-flight check of the loop nodes' parameters, before any node starts (ROS-free).
+
+``scripts/run_loop.sh`` builds each node's ROS arguments (``--params-file`` files and
+``-p [node:]name:=value`` overrides), hands all of them to this module and starts
+nothing if a value is refused: the same rules as the nodes (:data:`params.SPECS`,
+:meth:`ParamSpec.validate` and the builders :func:`params.common_params`,
+:func:`params.plant_params`, :func:`params.observer_params`,
+:func:`params.controller_params`), the same checks in the same order, and the same
+one-line message a node logs before it exits with status 2::
+
+    python -m ndsmc_core.preflight --node controller --ros-args --params-file common.yaml \\
+        --params-file controller.yaml -p controller:h1:=-3.0 --node plant_sim --ros-args ...
+
+prints ``preflight: controller: invalid parameters: command line (-p h1:=...): parameter
+'h1' = -3.0 is refused: not positive (rule: finite and > 0)`` on stderr and exits 2.
+Exit 0 when every node's parameters pass (warnings, for a ``/**`` value no node of that
+name takes, go to stderr as the nodes log them).
+
+What a node checks, in its order (see ``ndsmc.params_ros``):
+
+1. every declared parameter has the declared ROS type (an integer where a double is
+   declared is refused, as rclpy does: ``not a double (write numbers with a decimal
+   point, e.g. 2.0)``);
+2. the core rules of its values (validate + the builders, e.g. ``not positive``);
+3. a name set for this node (its own params-file section or ``-p node:name:=``) that it
+   does not declare is refused (``unknown parameter of NODE (known: ...)``); a name
+   from a ``/**`` section or an unqualified ``-p`` is only warned about.
+
+Values given with ``-p`` are typed as rcl types them (``3`` integer, ``3.0`` double,
+``true`` bool, ``[1.0, 2.0]`` double array, anything else a string).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import yaml
+
+from ndsmc_core import params
+
+__all__ = ['NodeArgs', 'parse_value', 'ros_type_of', 'parse_node_args', 'check_node',
+           'node_specs', 'main']
+
+#: ROS parameters every node has; never refused.
+ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
+#: Exit status of a refused pre-flight (that of a node refusing its parameters).
+EXIT_BAD_PARAMETERS = 2
+
+# Node-level (ROS-only) settings that the nodes of this commit declare outside
+# params.SPECS. They are used only for names SPECS does not have yet; once every node
+# setting is a ParamSpec of params.SPECS (the node-side work of the same issue) this
+# table is empty in effect and can go.
+_P = params.ParamSpec
+_QOS = (
+    _P('qos_depth', 'int', 10, 'History depth of the data subscriptions.', 'an integer >= 1',
+       positive=True, read_only=True),
+    _P('qos_publisher_depth', 'int', 1000, 'History depth of the data publishers.',
+       'an integer >= 1', positive=True, read_only=True),
+    _P('qos_reliability', 'str', 'reliable', 'Reliability of the data topics.',
+       'one of best_effort, reliable', choices=('best_effort', 'reliable'), read_only=True),
+)
+_DIAG = _P('diagnostics_period_s', 'float', 1.0, 'Period of /diagnostics [s].',
+           'finite and > 0', positive=True)
+_NOT_YET_IN_SPECS: Dict[str, Tuple[params.ParamSpec, ...]] = {
+    'plant_sim': (
+        _P('wait_for', 'str_array', ['neural_observer', 'controller'],
+           'Nodes that must subscribe /plant/state before step 0.', 'a list of node names'),
+        _P('wait_for_recorder', 'str', '', 'Record-everything node to wait for.',
+           'a node name or empty'),
+        _P('wait_timeout_s', 'float', 60.0, 'Give up if the graph is not ready [s].',
+           'finite and >= 0.0', nonnegative=True),
+        _P('settle_s', 'float', 1.5, 'Graph unchanged this long before step 0 [s].',
+           'finite and >= 0.0', nonnegative=True),
+        _P('command_timeout_s', 'float', 0.05, 'A held command older than this is stale [s].',
+           'finite and > 0', positive=True),
+        _P('stale_command', 'str', 'hold', 'Stale command: hold or zero.', 'one of hold, zero',
+           choices=('hold', 'zero')),
+        _P('lockstep_sync', 'str_array', ['/controller/command'],
+           'Lockstep: topics stamped t_k needed before step k+1.', 'ndsmc topics'),
+        _P('lockstep_timeout_s', 'float', 10.0, 'Lockstep: abort after this long [s].',
+           'finite and > 0', positive=True),
+        _DIAG) + _QOS,
+    'neural_observer': (
+        _P('sync', 'str', 'auto', 'Command pairing of the observer.',
+           'one of auto, real_time, lockstep', choices=('auto', 'real_time', 'lockstep')),
+        _DIAG) + _QOS,
+    'controller': (_DIAG,) + _QOS,
+}
+
+_BUILDERS = {
+    'plant_sim': params.plant_params,
+    'neural_observer': params.observer_params,
+    'controller': params.controller_params,
+}
+
+#: Spec type -> the ROS type name a node's refusal uses (rclpy's names).
+_TYPE_WORDS = {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
+               'float_array': 'double array', 'int_array': 'integer array',
+               'str_array': 'string array', 'bool_array': 'bool array'}
+
+
+class PreflightError(ValueError):
+    """A node's parameters are refused; the message is the node's own."""
+
+
+@dataclass
+class NodeArgs:
+    """The parameter arguments one node is started with."""
+
+    node: str
+    files: List[str] = field(default_factory=list)
+    #: (name, value, qualified for this node), in command-line order.
+    overrides: List[Tuple[str, Any, bool]] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------- value typing
+
+_INT = re.compile(r'^[-+]?[0-9]+$')
+_TRUE = ('true', 'True', 'TRUE', 'yes', 'Yes', 'YES', 'on', 'On', 'ON')
+_FALSE = ('false', 'False', 'FALSE', 'no', 'No', 'NO', 'off', 'Off', 'OFF')
+
+
+def _scalar(text: str) -> Any:
+    text = text.strip()
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    if _INT.match(text):
+        return int(text)
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    if len(text) >= 2 and text[0] == text[-1] and text[0] in '\'"':
+        return text[1:-1]
+    return text
+
+
+def parse_value(text: str) -> Any:
+    """Type a ``-p name:=value`` value as rcl does (bool, integer, double, string, arrays).
+
+    >>> parse_value('3'), parse_value('3.0'), parse_value('[1.0, 2.0]'), parse_value('a')
+    (3, 3.0, [1.0, 2.0], 'a')
+    """
+    s = text.strip()
+    if s.startswith('[') and s.endswith(']'):
+        try:
+            items = yaml.safe_load(s)
+        except yaml.YAMLError:
+            return text
+        if isinstance(items, list):
+            return items
+    return _scalar(text)
+
+
+def ros_type_of(value: Any) -> Optional[str]:
+    """The spec type name (``float``, ``int``, ``str_array``, ...) of a ROS value, or None
+    when rcl would not accept it as a parameter value (a mixed list, a mapping)."""
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, int):
+        return 'int'
+    if isinstance(value, float):
+        return 'float'
+    if isinstance(value, str):
+        return 'str'
+    if isinstance(value, (list, tuple)):
+        kinds = {ros_type_of(v) for v in value}
+        if len(kinds) == 1 and next(iter(kinds)) in ('bool', 'int', 'float', 'str'):
+            return next(iter(kinds)) + '_array'
+        if not value:
+            return 'empty_array'
+    return None
+
+
+# ------------------------------------------------------------------ argument parsing
+
+def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
+    """The ``--params-file`` files and the ``-p`` overrides that apply to ``node``."""
+    out = NodeArgs(node)
+    args = list(ros_args)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == '--params-file' and i + 1 < len(args):
+            out.files.append(args[i + 1])
+            i += 2
+            continue
+        if a in ('-p', '--param') and i + 1 < len(args) and ':=' in args[i + 1]:
+            lhs, value = args[i + 1].split(':=', 1)
+            target, _, name = lhs.rpartition(':')
+            target = target.strip('/')
+            if not target or target == '**' or target == node:
+                out.overrides.append((name, parse_value(value), bool(target)
+                                      and target != '**'))
+            i += 2
+            continue
+        i += 1
+    return out
+
+
+# ------------------------------------------------------------------------ the check
+
+def node_specs(node: str) -> Tuple[params.ParamSpec, ...]:
+    """Every parameter ``node`` declares: params.SPECS, then the node-level rest."""
+    specs = tuple(params.SPECS[node])
+    names = {s.name for s in specs}
+    return specs + tuple(s for s in _NOT_YET_IN_SPECS.get(node, ()) if s.name not in names)
+
+
+def _validate_node_level(spec: params.ParamSpec, value: Any, where: str) -> None:
+    """A node-level setting, with the words the nodes of this commit use for it."""
+    if spec in _NOT_YET_IN_SPECS.get('plant_sim', ()) + _NOT_YET_IN_SPECS.get(
+            'neural_observer', ()) + _NOT_YET_IN_SPECS.get('controller', ()):
+        if spec.choices is not None and value not in spec.choices:
+            raise params.ParameterError(
+                f"{where}: parameter '{spec.name}' = {value!r} is refused: unknown value "
+                f"(rule: one of {', '.join(spec.choices)})")
+        if spec.type == 'float' and not (
+                math.isfinite(value) and (value > 0 if spec.positive else value >= 0)):
+            raise params.ParameterError(
+                f"{where}: parameter '{spec.name}' = {value!r} is refused (rule: {spec.rule})")
+        if spec.name == 'lockstep_sync':
+            from ndsmc_core import topics
+            unknown = [tp for tp in value if tp and tp not in topics.LAYOUTS]
+            if unknown:
+                raise params.ParameterError(
+                    f"{where}: parameter 'lockstep_sync' = {unknown!r} is refused: not "
+                    f"ndsmc topics (rule: among {sorted(topics.LAYOUTS)})")
+        return
+    spec.validate(value, where)
+
+
+def _source_text(a: NodeArgs) -> str:
+    parts = []
+    if a.files:
+        parts.append('params files ' + ', '.join(a.files))
+    if a.overrides:
+        parts.append('-p overrides of ' + ', '.join(n for n, _v, _q in a.overrides))
+    return ' and '.join(parts) if parts else 'built-in defaults'
+
+
+def _effective(a: NodeArgs):
+    """(values, origin, names that apply to every node), as params_ros.check_unknown."""
+    own = params.load(a.files, a.node) if a.files else params.ParamValues()
+    shared = set(params.load(a.files, params.COMMON_SECTION)) if a.files else set()
+    values: Dict[str, Any] = dict(own)
+    origin: Dict[str, str] = dict(own.origin)
+    for name, value, qualified in a.overrides:
+        values[name] = value
+        origin[name] = f'command line (-p {name}:=...)'
+        if not qualified:
+            shared.add(name)
+    return values, origin, shared
+
+
+def check_node(a: NodeArgs) -> List[str]:
+    """Check one node's parameters as the node does at start-up.
+
+    Returns
+    -------
+    list of str
+        Warnings (names for every node that this node does not take).
+
+    Raises
+    ------
+    PreflightError
+        With the node's refusal message (first failing check, in the node's order).
+    """
+    if a.node not in _BUILDERS:
+        raise PreflightError(f'unknown node {a.node!r} (one of {", ".join(_BUILDERS)})')
+    try:
+        values, origin, shared = _effective(a)
+    except params.ParameterError as exc:
+        raise PreflightError(str(exc)) from None
+    src = _source_text(a)
+    specs = node_specs(a.node)
+    core = {s.name for s in params.SPECS[a.node]}
+    checked = params.ParamValues()
+    # 1. declared types (rclpy refuses a value of another ROS type at declaration)
+    for spec in specs:
+        if spec.name not in values:
+            continue
+        value = values[spec.name]
+        got = ros_type_of(value)
+        ok = got == spec.type or (got == 'empty_array' and spec.type.endswith('_array'))
+        if not ok:
+            want = _TYPE_WORDS.get(spec.type, spec.type)
+            hint = (' (write numbers with a decimal point, e.g. 2.0)'
+                    if want.startswith('double') else '')
+            raise PreflightError(f"{origin.get(spec.name, src)}: parameter '{spec.name}' = "
+                                 f"{value!r} is refused: not a {want}{hint}")
+        if spec.name in core:
+            checked[spec.name] = value
+            checked.origin[spec.name] = origin.get(spec.name, src)
+    # 2. the core rules, through the same builders the node calls
+    if a.node == 'plant_sim' and checked.get('duration') == 0:
+        # duration 0 = run until stopped (plant_sim takes it as the default for the core)
+        checked['duration'] = params.defaults('plant_sim')['duration']
+    try:
+        params.common_params(checked, src)
+        _BUILDERS[a.node](checked, src)
+        for spec in specs:
+            if spec.name in values and spec.name not in core:
+                _validate_node_level(spec, values[spec.name], origin.get(spec.name, src))
+    except params.ParameterError as exc:
+        raise PreflightError(str(exc)) from None
+    # 3. names the node does not declare
+    known = {s.name for s in specs}
+    warnings = []
+    for name in values:
+        if name in known or name in ROS_BUILTIN or name.startswith('qos_overrides.'):
+            continue
+        if name in shared:
+            warnings.append(f"{origin.get(name, src)}: parameter '{name}' (for every node) "
+                            f"is not one of {a.node}'s; ignored here")
+            continue
+        raise PreflightError(
+            f"{origin.get(name, src)}: parameter '{name}' is refused: unknown parameter of "
+            f"{a.node} (known: {', '.join(sorted(known))})")
+    return warnings
+
+
+def _split(argv: Sequence[str]) -> List[NodeArgs]:
+    groups: List[NodeArgs] = []
+    node = None
+    chunk: List[str] = []
+    argv = list(argv)
+    i = 0
+    while i < len(argv):
+        if argv[i] == '--node' and i + 1 < len(argv):
+            if node is not None:
+                groups.append(parse_node_args(node, chunk))
+            node, chunk = argv[i + 1], []
+            i += 2
+            continue
+        chunk.append(argv[i])
+        i += 1
+    if node is not None:
+        groups.append(parse_node_args(node, chunk))
+    return groups
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m ndsmc_core.preflight --node NODE --ros-args ... [--node NODE ...]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        print(__doc__)
+        return 0 if argv else EXIT_BAD_PARAMETERS
+    groups = _split(argv)
+    if not groups:
+        print('preflight: expected --node NODE --ros-args ...', file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
+    status = 0
+    for g in groups:
+        try:
+            for w in check_node(g):
+                print(f'preflight: {g.node}: warning: {w}', file=sys.stderr)
+        except PreflightError as exc:
+            print(f'preflight: {g.node}: invalid parameters: {exc}', file=sys.stderr)
+            status = EXIT_BAD_PARAMETERS
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

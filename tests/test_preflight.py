@@ -1,0 +1,117 @@
+"""The pre-flight check (ndsmc_core.preflight), ROS-free: it refuses what the nodes refuse,
+with their messages, and passes what they accept."""
+
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from ndsmc_core import preflight
+
+import graph_util
+
+CONFIG = graph_util.CONFIG
+
+
+def node_args(node, *over, files=None):
+    files = files or [CONFIG / 'common.yaml', CONFIG / f'{node}.yaml']
+    args = []
+    for f in files:
+        args += ['--params-file', str(f)]
+    for o in over:
+        args += ['-p', o]
+    return preflight.parse_node_args(node, args)
+
+
+def refusal(node, *over, files=None):
+    with pytest.raises(preflight.PreflightError) as exc:
+        preflight.check_node(node_args(node, *over, files=files))
+    return str(exc.value)
+
+
+@pytest.mark.parametrize('node', ['plant_sim', 'neural_observer', 'controller'])
+def test_the_shipped_config_passes(node):
+    assert preflight.check_node(node_args(node)) == []
+
+
+def test_what_run_loop_passes_passes():
+    a = node_args('plant_sim', 'plant_sim:timing:=lockstep', 'plant_sim:duration:=0.0',
+                  "plant_sim:wait_for:=['neural_observer','controller','recorder']",
+                  "plant_sim:wait_for_recorder:=''", 'use_sim_time:=true',
+                  "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
+    assert preflight.check_node(a) == []
+
+
+@pytest.mark.parametrize('text,value', [
+    ('3', 3), ('-3.0', -3.0), ('1e3', 1000.0), ('true', True), ('False', False),
+    ('[1.0, 2.0]', [1.0, 2.0]), ('[1, 2]', [1, 2]), ("['a','b']", ['a', 'b']),
+    ('hold', 'hold'), ("''", ''), ('nan', float('nan'))])
+def test_values_are_typed_as_rcl_types_them(text, value):
+    got = preflight.parse_value(text)
+    if value != value:
+        assert got != got
+    else:
+        assert got == value and type(got) is type(value)
+
+
+def test_a_bad_value_is_refused_with_origin_value_and_rule():
+    msg = refusal('controller', 'controller:h1:=-3.0')
+    assert msg == ("command line (-p h1:=...): parameter 'h1' = -3.0 is refused: not "
+                   'positive (rule: finite and > 0)')
+
+
+def test_an_integer_for_a_double_is_refused_as_rclpy_refuses_it():
+    assert refusal('controller', 'controller:h1:=3').endswith(
+        "parameter 'h1' = 3 is refused: not a double (write numbers with a decimal point, "
+        'e.g. 2.0)')
+
+
+def test_an_unknown_name_for_the_node_is_refused_and_one_for_every_node_warned():
+    msg = refusal('controller', 'controller:etaa:=2.0')
+    assert "parameter 'etaa' is refused: unknown parameter of controller (known: " in msg
+    warnings = preflight.check_node(node_args('controller', 'etaa:=2.0'))
+    assert len(warnings) == 1 and "'etaa' (for every node)" in warnings[0]
+
+
+def test_an_override_for_another_node_is_not_this_nodes():
+    assert preflight.check_node(node_args('controller', 'neural_observer:eta:=-1.0')) == []
+    assert 'eta' in refusal('neural_observer', 'neural_observer:eta:=-1.0')
+
+
+def test_core_cross_rules_and_lengths():
+    assert 'wrong length 2, expected 3' in refusal('controller', 'controller:dsmc.k:=[1.0,2.0]')
+    assert "'mode' = 'pid'" in refusal('controller', 'controller:mode:=pid')
+    assert "'a1'" in refusal('controller', 'a1:=-1.0')
+    assert "'x0'" in refusal('plant_sim', 'plant_sim:x0:=[1.0]')
+
+
+def test_a_bad_value_in_a_params_file_names_the_file(tmp_path):
+    shutil.copy(CONFIG / 'common.yaml', tmp_path / 'common.yaml')
+    text = (CONFIG / 'neural_observer.yaml').read_text()
+    assert 'eta: 2.0' in text
+    (tmp_path / 'neural_observer.yaml').write_text(text.replace('eta: 2.0', 'eta: -2.0'))
+    files = [tmp_path / 'common.yaml', tmp_path / 'neural_observer.yaml']
+    msg = refusal('neural_observer', files=files)
+    assert msg.startswith(f"{tmp_path / 'neural_observer.yaml'}: parameter 'eta' = -2.0")
+
+
+def test_plant_duration_zero_means_run_until_stopped():
+    assert preflight.check_node(node_args('plant_sim', 'plant_sim:duration:=0.0')) == []
+    assert "'duration'" in refusal('plant_sim', 'plant_sim:duration:=-1.0')
+
+
+def test_cli_exits_2_with_one_line_per_refused_node():
+    cmd = [sys.executable, '-m', 'ndsmc_core.preflight',
+           '--node', 'controller', '--ros-args', '--params-file', str(CONFIG / 'common.yaml'),
+           '--params-file', str(CONFIG / 'controller.yaml'), '-p', 'controller:h1:=-3.0',
+           '--node', 'neural_observer', '--ros-args', '--params-file',
+           str(CONFIG / 'common.yaml'), '--params-file', str(CONFIG / 'neural_observer.yaml')]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert lines == ["preflight: controller: invalid parameters: command line (-p h1:=...): "
+                     "parameter 'h1' = -3.0 is refused: not positive (rule: finite and > 0)"]
+    ok = subprocess.run(cmd[:cmd.index('-p')] + cmd[cmd.index('-p') + 2:],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
