@@ -185,6 +185,7 @@ class Listener:
         from std_msgs.msg import Float64MultiArray
         from rclpy.signals import SignalHandlerOptions
         self.rclpy = rclpy
+        self.name = name
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=did,

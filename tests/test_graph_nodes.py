@@ -1,7 +1,9 @@
 """Single nodes on the real graph: parameter validation and input validation.
 
 - Invalid parameters (from a file or -p): the node exits with status 2, its message
-  names the parameter, and it publishes nothing.
+  names the parameter, and it publishes nothing: a listener spins for as long as the
+  refused node lives (and a little after), and the same listener, spun the same way,
+  then receives a healthy plant_sim's states, so the "nothing" is an observation.
 - Non-finite, wrong-size or wrongly labelled input is dropped (and warned about); no
   output ever carries a NaN, and valid input keeps being served.
 """
@@ -32,6 +34,27 @@ def _bad_yaml(tmp_path, node, body):
     return path
 
 
+def _spin_while_alive(listener, sp, timeout=60.0):
+    """Spin ``listener`` until the process of ``sp`` has ended (then 0.5 s more)."""
+    assert listener.spin_for(timeout, lambda: sp.proc.poll() is not None), 'node did not end'
+    listener.spin_for(0.5)
+    return sp.proc.returncode
+
+
+def _assert_listener_sees_a_healthy_node(listener, ros_domain, tmp_path):
+    """The control of a "publishes nothing": a plant_sim that does publish (0.3 s of real
+    time, waiting for the listener only) is heard by the same listener spun the same way."""
+    env = rosgraph.ros_env(ros_domain)
+    cmd = graph_util.node_cmd('plant_sim', '-p', f"plant_sim:wait_for:=['{listener.name}']",
+                              '-p', 'plant_sim:settle_s:=0.2', '-p', 'plant_sim:duration:=0.3')
+    with graph_util.Spawned(cmd, env, tmp_path / 'healthy', 'plant_sim') as sp:
+        rc = _spin_while_alive(listener, sp)
+        err = sp.stderr
+    assert rc == 0, err
+    states = listener.got[topics.STATE.topic]
+    assert len(states) >= 1 and states[0][0] == 0.0, (len(states), err[-2000:])
+
+
 CASES = [
     # (executable, extra ros args, what the message must name)
     ('plant_sim', ['-p', 'dt:=-0.01'], "'dt'"),
@@ -49,12 +72,12 @@ def test_invalid_parameter_exits_2_naming_it_and_publishes_nothing(
         listener, ros_domain, tmp_path, exe, args, named):
     env = rosgraph.ros_env(ros_domain)
     with graph_util.Spawned(graph_util.node_cmd(exe, *args), env, tmp_path, exe) as sp:
-        rc = sp.wait(60)
+        rc = _spin_while_alive(listener, sp)
         err = sp.stderr
-    listener.spin_for(0.5)
     assert rc == 2, err
     assert named in err, err
     assert all(not v for v in listener.got.values()), listener.got
+    _assert_listener_sees_a_healthy_node(listener, ros_domain, tmp_path)
 
 
 def test_invalid_value_in_a_params_file_names_the_file(listener, ros_domain, tmp_path):
@@ -62,11 +85,12 @@ def test_invalid_value_in_a_params_file_names_the_file(listener, ros_domain, tmp
     env = rosgraph.ros_env(ros_domain)
     cmd = graph_util.node_cmd('neural_observer', '--params-file', str(bad))
     with graph_util.Spawned(cmd, env, tmp_path, 'obs') as sp:
-        rc = sp.wait(60)
+        rc = _spin_while_alive(listener, sp)
         err = sp.stderr
     assert rc == 2, err
     assert "'rho'" in err and str(bad) in err, err
-    assert all(not v for v in listener.got.values())
+    assert all(not v for v in listener.got.values()), listener.got
+    _assert_listener_sees_a_healthy_node(listener, ros_domain, tmp_path)
 
 
 def _pub(listener, layout, data, label=None):
