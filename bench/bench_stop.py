@@ -94,39 +94,54 @@ def one_cycle(i: int, src: pathlib.Path, hang_s: float, keep: pathlib.Path,
             [str(src / 'ndsmc'), str(src / 'ndsmc_core'), env.get('PYTHONPATH', '')])
         procs = {}
         files = []
-        for exe in NODES:
-            fh = open(logs / f'{exe}.log', 'w')
-            files.append(fh)
-            procs[exe] = subprocess.Popen(node_cmd(src, exe, mode, timing), env=env,
-                                          stdout=fh, stderr=subprocess.STDOUT,
-                                          start_new_session=True)
-        time.sleep(run_s)
-        t_int = time.monotonic()
-        for p in procs.values():
-            if p.poll() is None:
-                os.killpg(p.pid, getattr(signal, signame))
-        ended = {}
-        while time.monotonic() - t_int < hang_s and len(ended) < len(procs):
-            for exe, p in procs.items():
-                if exe not in ended and p.poll() is not None:
-                    ended[exe] = time.monotonic() - t_int
-            time.sleep(0.01)
-        hung = [exe for exe in procs if exe not in ended]
+        try:
+            return _cycle(rec, procs, files, logs, src, env, hang_s, keep)
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait()
+            for fh in files:
+                fh.close()
+            shutil.rmtree(logs, ignore_errors=True)
+
+
+def _cycle(rec, procs, files, logs, src, env, hang_s, keep) -> Dict:
+    """Start, signal and watch the nodes of one cycle (``procs``/``files`` filled in)."""
+    mode, timing, signame, run_s = rec['mode'], rec['timing'], rec['signal'], rec['run_s']
+    for exe in NODES:
+        fh = open(logs / f'{exe}.log', 'w')
+        files.append(fh)
+        procs[exe] = subprocess.Popen(node_cmd(src, exe, mode, timing), env=env,
+                                      stdout=fh, stderr=subprocess.STDOUT,
+                                      start_new_session=True)
+    time.sleep(run_s)
+    t_int = time.monotonic()
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, getattr(signal, signame))
+    ended = {}
+    while time.monotonic() - t_int < hang_s and len(ended) < len(procs):
+        for exe, p in procs.items():
+            if exe not in ended and p.poll() is not None:
+                ended[exe] = time.monotonic() - t_int
+        time.sleep(0.01)
+    hung = [exe for exe in procs if exe not in ended]
+    for exe in hung:
+        os.killpg(procs[exe].pid, signal.SIGTERM)
+    term_ok = {}
+    t_term = time.monotonic()
+    while hung and time.monotonic() - t_term < 2.0 and len(term_ok) < len(hung):
         for exe in hung:
-            os.killpg(procs[exe].pid, signal.SIGTERM)
-        term_ok = {}
-        t_term = time.monotonic()
-        while hung and time.monotonic() - t_term < 2.0 and len(term_ok) < len(hung):
-            for exe in hung:
-                if exe not in term_ok and procs[exe].poll() is not None:
-                    term_ok[exe] = True
-            time.sleep(0.01)
-        for exe in hung:
-            if procs[exe].poll() is None:
-                os.killpg(procs[exe].pid, signal.SIGKILL)
-            procs[exe].wait()
-        for fh in files:
-            fh.close()
+            if exe not in term_ok and procs[exe].poll() is not None:
+                term_ok[exe] = True
+        time.sleep(0.01)
+    for exe in hung:
+        if procs[exe].poll() is None:
+            os.killpg(procs[exe].pid, signal.SIGKILL)
+        procs[exe].wait()
+    for fh in files:
+        fh.flush()
     for exe, p in procs.items():
         text = (logs / f'{exe}.log').read_text(errors='replace')
         watchdog = WATCHDOG_TEXT in text
@@ -138,10 +153,9 @@ def one_cycle(i: int, src: pathlib.Path, hang_s: float, keep: pathlib.Path,
             'hang': exe in hung or watchdog, 'traceback': traceback,
             'sigterm_ended_it': term_ok.get(exe, False) if exe in hung else None}
     if any(n['hang'] for n in rec['nodes'].values()):
-        dest = keep / f'cycle{i:04d}_{mode}_{timing}'
+        dest = keep / f'cycle{rec["cycle"]:04d}_{mode}_{timing}_{signame}'
         shutil.copytree(logs, dest, dirs_exist_ok=True)
         rec['logs'] = str(dest)
-    shutil.rmtree(logs, ignore_errors=True)
     return rec
 
 
@@ -182,6 +196,11 @@ def main(argv=None) -> int:
                     print(f'  {len(records)}/{a.cycles} cycles, '
                           f'{time.monotonic() - t0:.0f} s', flush=True)
 
+    def no_more(_signum, _frame):  # finish the cycles under way, leave no node behind
+        with lock:
+            todo.clear()
+    signal.signal(signal.SIGTERM, no_more)
+    signal.signal(signal.SIGINT, no_more)
     threads = [threading.Thread(target=worker, args=(a.seed * 100 + j,))
                for j in range(a.jobs)]
     for t in threads:

@@ -16,9 +16,11 @@ from typing import Callable, Dict, Optional
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor, IntegerRange
+from rclpy.signals import SignalHandlerOptions
 
 from ndsmc.params_ros import ConfigError
 
@@ -71,73 +73,156 @@ def declare_qos_parameters(node):
     return profile(pub_depth), profile(depth)
 
 
+#: How often the spin loop looks at a stop request at the latest [s] (a steady timer).
+STOP_POLL_S = 0.1
+
+
+class StopSignals:
+    """SIGINT/SIGTERM as a stop request that the node's own spin loop polls.
+
+    Why not rclpy's handlers (``rclpy.init`` installs them by default): they end a spin
+    only through rclpy's deferred signal thread, which first wakes the executor and only
+    then shuts the context down. The woken executor can find the context still valid,
+    build a new wait set and wait again with no timeout; if the shutdown lands between
+    the wait set and the wait, nothing wakes it again (a node that receives no messages
+    and has no wall-clock timer, like the observer or controller at the end of a run,
+    then sleeps forever), and if it lands just before, the wait set refuses the invalid
+    context with an RCLError (exit 1). After ``rclpy.try_shutdown`` those handlers also
+    leave SIGTERM without any effect at all, so a node slow in its teardown cannot be
+    terminated, only killed. Measured with bench/bench_stop.py (docs/nodes.md).
+
+    Here a signal only sets :attr:`signum` (plain Python handlers, run by the main thread
+    after at most one bounded wait, see :func:`run_node`); the context is shut down by
+    the main thread itself, once, after spinning. :meth:`arm_exit` is called when the
+    stop begins: from then on SIGTERM (and, with ``second_sigint_kills``, SIGINT) has its
+    default action, which ends the process without Python or the GIL, after
+    faulthandler has dumped every thread's stack into the log.
+    """
+
+    def __init__(self):
+        self.signum: Optional[int] = None
+        #: While True (the node is being built) a signal raises KeyboardInterrupt at
+        #: once, as Python's default SIGINT handler does: building can take seconds.
+        self.interrupts = True
+
+    def install(self) -> 'StopSignals':
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+        # SIGTERM and SIGUSR1 dump every thread's Python stack to stderr (the node's log)
+        # from C, without the GIL, so that a node that hangs shows where.
+        faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
+        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
+        return self
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.signum = signum
+        if self.interrupts:
+            raise KeyboardInterrupt
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def arm_exit(self, second_sigint_kills: bool = True) -> None:
+        """From now on SIGTERM ends the process at once (stack dump first)."""
+        faulthandler.unregister(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
+        if second_sigint_kills:
+            signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
-    """The Jazzy main(): build the node, spin it until it is finished or stopped.
+    """The Jazzy main(): build the node, spin it until it is finished or stopped, exit.
 
     A ``ConfigError`` raised while the node is built (invalid parameters) is logged and
     ends the process with status 2 before anything was published. A node may expose
     ``finished`` (an rclpy Future) and ``exit_code``; spinning ends when the future is
-    done, on SIGINT/SIGTERM or on an external shutdown.
+    done or on SIGINT/SIGTERM (:class:`StopSignals`).
+
+    Stopping is bounded by construction: the executor's waits are bounded by a steady
+    timer of :data:`STOP_POLL_S` (so a stop request is seen within that time whatever
+    the node's traffic), the context is shut down by this thread only, and the teardown
+    (close, destroy, context shutdown and fini) runs under two exit watchdogs, a Python
+    one that exits with the node's status and, should the GIL be held by a stuck C call,
+    faulthandler's C thread (:data:`_HARD_EXIT_S`, stack dump, status 1). The process
+    then ends with ``os._exit``: the interpreter's finalisation (module teardown, C++
+    static destructors of the middleware) has nothing left to do for a node and is
+    where no watchdog can reach.
     """
-    rclpy.init(args=args)
-    # SIGTERM and SIGUSR1 first dump every thread's Python stack to stderr (the node's
-    # log), from C and without the GIL, so a node that hangs shows where; SIGTERM then
-    # goes on to rclpy's handler.
-    faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
-    faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
-    # A stop request (SIGINT/SIGTERM, or the node finishing) must end the process even if
-    # rclpy or DDS hangs while tearing down (seen once in ~100 graph runs: a controller
-    # that neither left spin nor died on SIGTERM). The watchdog is armed when the context
-    # shuts down and when spinning ends.
-    holder = {'node': None}
-    rclpy.get_default_context().on_shutdown(
-        lambda: _arm_exit_watchdog(lambda: getattr(holder['node'], 'exit_code', 0)))
+    stop = StopSignals().install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    code = 0
     try:
         node = factory()
     except ConfigError as exc:
         rclpy.logging.get_logger(getattr(factory, 'node_name', 'ndsmc')).fatal(
             f'invalid parameters: {exc}')
-        rclpy.try_shutdown()
-        sys.exit(EXIT_BAD_PARAMETERS)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return
-    holder['node'] = node
-    code = 0
-    try:
-        finished = getattr(node, 'finished', None)
-        if finished is not None:
-            rclpy.spin_until_future_complete(node, finished)
-        else:
-            rclpy.spin(node)
+        code = EXIT_BAD_PARAMETERS
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    finally:
-        code = getattr(node, 'exit_code', 0)
+    stop.interrupts = False
+    if node is not None:
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        poll = node.create_timer(STOP_POLL_S, lambda: None,
+                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+        finished = getattr(node, 'finished', None)
+        try:
+            while not stop.requested and (finished is None or not finished.done()):
+                executor.spin_once()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            stop.arm_exit()
+            code = getattr(node, 'exit_code', 0)
+            _arm_exit_watchdog(lambda: code)
+            closer = getattr(node, 'close', None)
+            if closer is not None:
+                try:
+                    closer()
+                except Exception as exc:  # a failing close must not hide the exit status
+                    node.get_logger().error(f'while closing: {exc}')
+            node.destroy_timer(poll)
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+    else:
+        stop.arm_exit()
         _arm_exit_watchdog(lambda: code)
-        closer = getattr(node, 'close', None)
-        if closer is not None:
-            try:
-                closer()
-            except Exception as exc:  # a failing close must not hide the exit status
-                node.get_logger().error(f'while closing: {exc}')
-        node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    _end_process(code)
+
+
+def _end_process(code: int) -> None:
+    """Shut the context down and fini it, then end the process with ``code``."""
+    context = rclpy.get_default_context()
+    rclpy.try_shutdown()
+    try:
+        context.destroy()  # rmw context fini: the DDS participant says goodbye
+    except Exception:  # noqa: BLE001 - already destroyed, or in use: the exit follows anyway
+        pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 _EXIT_GRACE_S = 5.0
+#: faulthandler's GIL-free exit (status 1, every thread's stack dumped) [s].
+_HARD_EXIT_S = 8.0
 _watchdog_armed = False
 
 
 def _arm_exit_watchdog(code_of) -> None:
-    """After _EXIT_GRACE_S, end the process with ``code_of()`` whatever it is doing."""
+    """After _EXIT_GRACE_S, end the process with ``code_of()`` whatever it is doing; after
+    _HARD_EXIT_S, from C even if the GIL is never released again."""
     global _watchdog_armed
     if _watchdog_armed:
         return
     _watchdog_armed = True
+    faulthandler.dump_traceback_later(_HARD_EXIT_S, exit=True)
 
     def fire():
         code = code_of()
