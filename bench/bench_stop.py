@@ -13,7 +13,8 @@ exit status. A node **hangs** when it has not ended ``--hang-s`` (default 4 s) a
 signal, or when it ended only through the exit watchdog of node_support (its log says
 "shutdown did not finish"): the watchdog is a safety net, not a stop. A hung node is
 then sent SIGTERM (its faulthandler dump of every thread's stack lands in its log) and,
-2 s later, SIGKILL; the logs of every hung cycle are kept in ``--keep DIR``.
+2 s later, SIGKILL; the logs of every cycle with a hang, a traceback or an exit
+status other than 0 or death by the signal are kept in ``--keep DIR``.
 
 The nodes are run from ``--src`` (a ``ros2_ws/src`` tree, default this worktree's),
 ``python -c 'from ndsmc.<node>_node import main; main()'`` with that tree first on
@@ -148,15 +149,39 @@ def _cycle(rec, procs, files, logs, src, env, hang_s, keep) -> Dict:
         # A traceback at the stop (e.g. rclpy's "failed to initialize wait set: the given
         # context is not valid") is an unclean stop, not a hang; counted apart.
         traceback = 'Traceback (most recent call last)' in text and p.returncode != -2
+        outcome = _outcome(p.returncode, text, traceback, exe in hung or watchdog)
         rec['nodes'][exe] = {
             'stop_s': ended.get(exe), 'rc': p.returncode, 'watchdog': watchdog,
-            'hang': exe in hung or watchdog, 'traceback': traceback,
+            'hang': exe in hung or watchdog, 'traceback': traceback, 'outcome': outcome,
             'sigterm_ended_it': term_ok.get(exe, False) if exe in hung else None}
-    if any(n['hang'] for n in rec['nodes'].values()):
+    if any(n['hang'] or n['traceback'] or n['rc'] not in (0, -2, -15)
+           for n in rec['nodes'].values()):
         dest = keep / f'cycle{rec["cycle"]:04d}_{mode}_{timing}_{signame}'
         shutil.copytree(logs, dest, dirs_exist_ok=True)
         rec['logs'] = str(dest)
     return rec
+
+
+#: How a node ended, worst first (the summary counts each).
+OUTCOMES = {
+    'hang': 'did not end within --hang-s, or only through the exit watchdog',
+    'runtime_error': 'a traceback or an abort once the node was running or being built',
+    'import_interrupted': 'the signal came while Python was still importing (status 1)',
+    'signal_default': 'ended by the signal itself (default action, before the node ran)',
+    'clean': 'exit status 0',
+}
+
+
+def _outcome(rc, text, traceback, hang) -> str:
+    if hang:
+        return 'hang'
+    if rc == 0 and not traceback:
+        return 'clean'
+    if rc in (-2, -15) and not traceback:
+        return 'signal_default'
+    if traceback and 'run_node' not in text and 'in <module>' in text:
+        return 'import_interrupted'
+    return 'runtime_error'
 
 
 def main(argv=None) -> int:
@@ -219,8 +244,10 @@ def main(argv=None) -> int:
     stops = np.array([n['stop_s'] for r in records for n in r['nodes'].values()
                       if n['stop_s'] is not None])
     bad_rc = sum(1 for r in records for n in r['nodes'].values()
-                 if n['stop_s'] is not None and n['rc'] not in (0, 1, 130, -2))
+                 if n['stop_s'] is not None and n['rc'] not in (0, -2, -15))
     tb = sum(1 for r in records for n in r['nodes'].values() if n['traceback'])
+    outcomes = {k: sum(1 for r in records for n in r['nodes'].values() if n['outcome'] == k)
+                for k in OUTCOMES}
     summary = {
         'label': a.label, 'src': str(src), 'cycles': len(records), 'jobs': a.jobs,
         'hang_s': a.hang_s, 'cycles_with_a_hang': hangs, 'hangs_per_node': per_node,
@@ -229,6 +256,7 @@ def main(argv=None) -> int:
         'stop_s_p99': float(np.percentile(stops, 99)) if stops.size else None,
         'stop_s_max': float(stops.max()) if stops.size else None,
         'unexpected_exit_status': bad_rc, 'stops_with_traceback': tb,
+        'node_outcomes': outcomes,
         'wall_s': time.monotonic() - t0,
         'machine': 'shared 2-core box, other helpers running (noisy)',
     }
@@ -241,7 +269,7 @@ def main(argv=None) -> int:
     if stops.size:
         print(f'  stop time after the signal: p50 {summary["stop_s_p50"]:.3f} s, '
               f'p99 {summary["stop_s_p99"]:.3f} s, max {summary["stop_s_max"]:.3f} s')
-    print(f'  exit statuses other than 0/1/130: {bad_rc}; stops with a traceback: {tb}')
+    print(f'  node stops by outcome: {outcomes}')
     out = ROOT / 'bench' / 'results' / f'bench_stop_{a.label}_{stamp}.json'
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({'summary': summary, 'cycles': records}, indent=1))

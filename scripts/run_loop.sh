@@ -258,11 +258,14 @@ if [ "$record" = 1 ] && [ -f "$bag_dir/metadata.yaml" ]; then
       python - "$bag_dir/metrics.json" <<'EOF'
 import json, sys
 m = json.load(open(sys.argv[1]))
+rejected = m.pop('messages_rejected', {})
 width = max(len(k) for k in m)
 print('metrics (definitions: docs/metrics.md):')
 for k, v in m.items():
     v = 'null' if v is None else f'{v:.6g}' if isinstance(v, float) else v
     print(f'  {k:<{width}}  {v}')
+for topic, reasons in rejected.items():
+    print(f'  messages rejected on {topic}: ' + ', '.join(f'{r} {c}' for r, c in reasons.items()))
 EOF
     fi
   else

@@ -29,7 +29,8 @@ from ruamel.yaml import YAML
 
 from ndsmc_core import topics
 
-__all__ = ['TimingModel', 'SynthBag', 'write_bag', 'MSGTYPE', 'DATA_QOS', 'serialize_rows']
+__all__ = ['TimingModel', 'SynthBag', 'write_bag', 'MSGTYPE', 'DATA_QOS', 'serialize_rows',
+           'raw_message']
 
 MSGTYPE = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -102,6 +103,20 @@ def _prefix(layout: topics.Layout) -> bytes:
     return raw[:-len(tail)]
 
 
+def raw_message(values, label: Optional[str] = None, size: Optional[int] = None,
+                data_offset: int = 0) -> bytes:
+    """CDR bytes of one Float64MultiArray with any content (malformed on purpose): no
+    dimension when ``label`` is None, else one labelled dimension."""
+    f64 = _TYPESTORE.types[MSGTYPE]
+    lay = _TYPESTORE.types['std_msgs/msg/MultiArrayLayout']
+    dim = _TYPESTORE.types['std_msgs/msg/MultiArrayDimension']
+    data = np.asarray(values, dtype=float)
+    dims = [] if label is None else [dim(label=label, size=size if size is not None
+                                         else data.size, stride=data.size)]
+    msg = f64(layout=lay(dim=dims, data_offset=data_offset), data=data)
+    return bytes(_TYPESTORE.serialize_cdr(msg, MSGTYPE))
+
+
 def serialize_rows(layout: topics.Layout, rows: np.ndarray) -> List[bytes]:
     """Serialize an (n, size) array into Float64MultiArray CDR messages of ``layout``.
 
@@ -156,8 +171,9 @@ def _write_part(path: Path, streams, custom_data: Mapping[str, str], clock: bool
             writer.set_custom_data(key, value)
         conns = {}
         for topic, msgtype, _, _ in streams:
-            conns[topic] = writer.add_connection(topic, msgtype, typestore=_TYPESTORE,
-                                                 offered_qos_profiles=[DATA_QOS])
+            if topic not in conns:   # extra messages of a topic share its connection
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=_TYPESTORE,
+                                                     offered_qos_profiles=[DATA_QOS])
         # Merge all streams by log time (stable: within one ns the graph's order).
         order_ns = np.concatenate([s[2] for s in streams])
         which = np.concatenate([np.full(len(s[2]), i) for i, s in enumerate(streams)])
@@ -178,7 +194,8 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
               clock: bool = True,
               split_steps: Optional[int] = None,
               drop: Mapping[str, Sequence[int]] = None,
-              record_mode: bool = True) -> SynthBag:
+              record_mode: bool = True,
+              extra: Optional[Mapping[str, Sequence[tuple]]] = None) -> SynthBag:
     """Write a rosbag2 MCAP bag (version 9) holding the run ``signals``.
 
     Parameters
@@ -210,6 +227,9 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
         Messages not to write (lost messages).
     record_mode : bool
         Write ``mode`` into ``custom_data`` (False: a bag that does not say its mode).
+    extra : mapping of topic to list of (log_ns, raw CDR bytes), optional
+        More messages to write as they are (e.g. malformed ones, see ``raw_message``);
+        not in ``counts``.
 
     Returns
     -------
@@ -263,6 +283,9 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
         streams.insert(0, ('/clock', CLOCK_TYPE, state_ns - 1, raws))
         log_ns['/clock'] = state_ns - 1
 
+    for topic, items in (extra or {}).items():
+        ns = np.asarray([int(k) for k, _ in items], dtype=np.int64)
+        streams.append((topic, MSGTYPE, ns, [bytes(r) for _, r in items]))
     cdata = {'mode': mode} if record_mode else {}
     cdata.update({'dt': repr(float(dt)), 'source': 'tests/synth.py'})
     cdata.update({k: str(v) for k, v in (custom_data or {}).items()})

@@ -54,7 +54,8 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
     assert analyze.main([str(bag.path), '-q']) == 0
 
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     assert got == _expected_metrics(bag, STEP_TOPICS)
     # Independent of compute_metrics: what was put into the bag.
     s = samples[mode]
@@ -111,7 +112,8 @@ def test_hardware_bag_gives_null_ghat_error_and_numbers_for_the_rest(tmp_path, s
                           omit=(topics.UNCERTAINTY.topic, topics.PLANT_TIMING.topic))
     assert analyze.main([str(bag.path), '-q']) == 0
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     assert got['ghat_err_tail_rms'] is None
     assert [k for k, v in got.items() if v is None] == ['ghat_err_tail_rms']
     # Latency from the log times of state and command with equal stamps.
@@ -135,6 +137,7 @@ def test_comparison_of_three_runs(tmp_path, samples):
     assert analyze.main([str(b.path) for b in bags] + ['--out', str(out), '-q']) == 0
     for b in bags:
         got = json.loads((out / b.path.name / 'metrics.json').read_text())
+        assert got.pop('messages_rejected') == {}
         assert got == _expected_metrics(b, STEP_TOPICS)
         assert not (b.path / 'metrics.json').exists(), '--out leaves the bag alone'
     report = (out / 'report.md').read_text()

@@ -192,7 +192,8 @@ def test_state_and_command_only_gives_what_it_can(tmp_path, run_samples):
     bag = synth.write_bag(tmp_path / 'sc', run_samples, 'dsmc', omit=omit)
     assert analyze.main([str(bag.path), '-q']) == 0
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     nulls = {k for k, v in got.items() if v is None}
     assert nulls == {'s1_tail_max', 's2_tail_max', 'reach_time_s1', 'reach_time_s2',
                      'u_tail_tv', 'obs_err_tail_max', 'ghat_err_tail_rms'}

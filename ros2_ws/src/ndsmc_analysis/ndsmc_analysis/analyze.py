@@ -31,16 +31,19 @@ from typing import Dict, List, Optional, Sequence
 
 from ndsmc_core import metrics as core_metrics
 
-from . import export, report
+from . import export, outages, report
 from .figures import figures_for
 from .figures import compare as compare_figs
-from .figures.common import MODE_NAMES, save
+from .figures.common import MODE_NAMES, save, shade_spans
 from .signals import MODES, BagError, Run, read_run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
 
 FIG_DIR = 'figures'
+#: metrics.json key, after the metrics.md keys: messages left out of the analysis,
+#: topic -> reason (signals.REJECT_REASONS) -> count; {} for a clean bag.
+REJECTED_KEY = 'messages_rejected'
 CSV_NAME = 'signals.csv'
 LAYOUT_NAME = 'plotjuggler_layout.xml'
 
@@ -91,12 +94,18 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     fig_dir.mkdir(parents=True, exist_ok=True)
     _clean(fig_dir)
     m = run_metrics(run, t_tail)
-    (out_dir / 'metrics.json').write_text(json.dumps(m, indent=2, allow_nan=False) + '\n')
-
+    doc = dict(m)
+    doc[REJECTED_KEY] = run.rejected
+    (out_dir / 'metrics.json').write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
+    gaps = outages.find_gaps(run)
+    outs = outages.find_outages(run, outages.read_events(run.path))
+    shade = outages.spans(gaps, outs, float(run.signals['t'][-1]))
     figures = []
     for spec in figures_for(run.mode):
         number = spec.number(run.mode)
         fig = spec.draw(run, number, m)
+        if fig is not None and shade:
+            shade_spans(fig, shade)
         title = _title(number, run.mode, spec.what)
         if fig is None:
             figures.append({'key': spec.key, 'number': number, 'title': title, 'file': None,
@@ -110,7 +119,7 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     export.write_plotjuggler_layout(out_dir / LAYOUT_NAME, CSV_NAME, cols,
                                     (run.signals['t'][0], run.signals['t'][-1]))
     rep = report.run_report(out_dir, run, m, figures, CSV_NAME, LAYOUT_NAME,
-                            export.foxglove_paths(run), t_tail)
+                            export.foxglove_paths(run), t_tail, gaps=gaps, outages=outs)
     return {'metrics': m, 'figures': figures, 'report': rep, 'out_dir': out_dir}
 
 

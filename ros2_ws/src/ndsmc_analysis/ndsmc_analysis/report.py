@@ -92,8 +92,48 @@ def _rel(path: Path, start: Path) -> str:
     return Path(os.path.relpath(path, start)).as_posix()
 
 
+def _rejected_section(rejected: Dict[str, Dict[str, int]]) -> List[str]:
+    from .signals import REJECT_REASONS
+    lines = ['## Messages rejected', '',
+             'Left out of the analysis (also in metrics.json, `messages_rejected`); the '
+             'metrics and figures are those of the other messages.', '',
+             '| topic | reason | count | meaning |', '| --- | --- | ---: | --- |']
+    for topic, reasons in rejected.items():
+        for reason, count in reasons.items():
+            lines.append(f'| `{topic}` | `{reason}` | {count} | '
+                         f'{_md(REJECT_REASONS.get(reason, ""))} |')
+    return lines + ['']
+
+
+def _outage_section(gaps: Sequence[dict], outages: Sequence[dict]) -> List[str]:
+    lines = ['## Gaps and outages', '']
+    if outages:
+        lines += ['Node outages (from `events.json` of `run_loop.sh --respawn`); shaded red '
+                  'on the time-series figures.', '',
+                  '| node | died at t | how | restarted | came back at t |',
+                  '| --- | ---: | --- | --- | ---: |']
+        for o in outages:
+            how = o.get('signal') or f'exit status {o.get("exit_status")}'
+            restarted = _utc(int(o['restarted_wall'] * 1e9)) if isinstance(
+                o.get('restarted_wall'), (int, float)) else 'no'
+            lines.append(f'| {o["node"]} | {fmt(o["t_died"])} s | {_md(how)} | {restarted} | '
+                         f'{fmt(o["t_back"]) + " s" if o["back"] else "never"} |')
+        lines.append('')
+    if gaps:
+        lines += ['Gaps found in the stamps themselves (at least 3 steps without a message); '
+                  'shaded orange on the time-series figures.', '',
+                  '| topic | last stamp before | first stamp after | steps missing |',
+                  '| --- | ---: | ---: | ---: |']
+        for g in gaps:
+            lines.append(f'| `{g["topic"]}` | {g["t_from"]:g} s | {g["t_to"]:g} s | '
+                         f'{g["steps"]} |')
+        lines.append('')
+    return lines
+
+
 def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name: str,
-               layout_name: Optional[str], foxglove: Sequence[tuple], t_tail) -> Path:
+               layout_name: Optional[str], foxglove: Sequence[tuple], t_tail,
+               gaps: Sequence[dict] = (), outages: Sequence[dict] = ()) -> Path:
     """Write ``out_dir/report.md`` for one run."""
     mode = run.mode
     lines = [f'# Run `{run.name}`: {MODE_NAMES.get(mode, mode)}', '']
@@ -134,6 +174,10 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
     lines += ['', f'Expected: one message per step on every ndsmc topic over the '
                   f'{run.counts["steps"]} steps from the first to the last stamp; other '
                   f'topics are listed with their counts only.', '']
+    if run.rejected:
+        lines += _rejected_section(run.rejected)
+    if gaps or outages:
+        lines += _outage_section(gaps, outages)
     report = run.custom_data.get('ndsmc.recording_report')
     if report:
         lines += _recorder_report(report)

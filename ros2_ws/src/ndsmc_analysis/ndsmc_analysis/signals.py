@@ -38,7 +38,7 @@ from rosbags.typesys import Stores, get_typestore
 from ndsmc_core import topics
 
 __all__ = ['BagError', 'TopicData', 'Run', 'read_run', 'STEP_TOPICS', 'MSGTYPE',
-           'timing_from_log_times', 'MODES']
+           'timing_from_log_times', 'MODES', 'REJECT_REASONS']
 
 MSGTYPE = 'std_msgs/msg/Float64MultiArray'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
@@ -125,6 +125,8 @@ class Run:
     counts: Dict[str, object]
     bag: Dict[str, object]
     warnings: List[str] = field(default_factory=list)
+    #: Messages left out: topic -> reason (REJECT_REASONS) -> count.
+    rejected: Dict[str, Dict[str, int]] = field(default_factory=dict)
 
     @property
     def has_truth(self) -> bool:
@@ -176,23 +178,59 @@ def _open_reader(p: Path) -> Reader:
     return reader
 
 
-def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str]
-            ) -> Tuple[topics.Layout, np.ndarray, np.ndarray]:
-    """Decode all raw messages of one topic; see the module docstring."""
+#: Why a message is left out of the analysis (metrics.json ``messages_rejected``).
+REJECT_REASONS = {
+    'undecodable': 'does not deserialize as std_msgs/msg/Float64MultiArray',
+    'data_offset': 'layout.data_offset is not 0',
+    'unknown_label': 'layout label is not one of ndsmc_core.topics for this topic',
+    'no_label': 'no layout label, and its size fits no single layout of the topic',
+    'wrong_size': 'number of values differs from what its label says',
+    'other_layout': 'a valid layout, but not the one the rest of the topic has',
+    'non_finite': 'a NaN or infinite value',
+    'stamp_outlier': 'stamp far outside the run (e.g. 1e12 among stamps of seconds)',
+}
+
+
+class _Rejected(Exception):
+    """One message fails the layout check; ``reason`` is a key of REJECT_REASONS."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(detail)
+        self.reason = reason
+
+
+def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
+            rejected: Dict[str, int]):
+    """Decode all raw messages of one topic; see the module docstring.
+
+    Messages that fail the layout check, carry a non-finite value or an outlying stamp
+    are left out and counted in ``rejected`` (reason -> count). Returns ``(layout,
+    log_ns, rows)`` of the good messages in log-time order, or None if none is good.
+    """
     n = len(raws)
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
-    rows_out: Optional[np.ndarray] = None
-    layout_seen: Optional[topics.Layout] = None
+    lay_of: List[Optional[topics.Layout]] = [None] * n
+    data_of: Dict[int, np.ndarray] = {}
+    blocks = []   # (indices, layout, rows) decoded in one vectorised step
+    first_detail: Dict[str, str] = {}
+
+    def one(i):
+        try:
+            lay_of[i], data_of[i] = _decode_one(topic, raws[i], warn)
+        except _Rejected as rej:
+            rejected[rej.reason] = rejected.get(rej.reason, 0) + 1
+            first_detail.setdefault(rej.reason, str(rej))
+
     for length in np.unique(lengths):
         idx = np.flatnonzero(lengths == length)
-        first = raws[idx[0]]
-        layout, data = _decode_one(topic, first, warn)
-        if layout_seen is not None and layout is not layout_seen:
-            raise BagError(f'{topic}: messages with two layouts ({layout_seen.label!r} and '
-                           f'{layout.label!r}); expected one layout per run')
-        layout_seen = layout
-        if rows_out is None:
-            rows_out = np.empty((n, layout.size))
+        i0 = int(idx[0])
+        one(i0)
+        layout = lay_of[i0]
+        if layout is None or idx.size == 1:
+            for i in idx[1:]:
+                one(int(i))
+            continue
+        first = raws[i0]
         nbytes = 8 * layout.size
         head = int(length) - nbytes
         buf = np.frombuffer(b''.join(raws[i] for i in idx), dtype=np.uint8)
@@ -200,53 +238,117 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str]
         same = np.all(buf[:, :head] == buf[0, :head], axis=1)
         dtype = '<f8' if first[1] == 1 else '>f8'
         good = idx[same]
-        rows_out[good] = np.ascontiguousarray(buf[same, head:]).view(dtype).reshape(-1, layout.size)
+        rows = np.ascontiguousarray(buf[same, head:]).view(dtype).reshape(-1, layout.size)
+        blocks.append((good, layout, rows.astype(float)))
+        for i in good:
+            lay_of[int(i)] = layout
+        data_of.pop(i0, None)
         for i in idx[~same]:
-            lay_i, data_i = _decode_one(topic, raws[i], warn)
-            if lay_i is not layout:
-                raise BagError(f'{topic}: messages with two layouts ({layout.label!r} and '
-                               f'{lay_i.label!r}); expected one layout per run')
-            rows_out[i] = data_i
-    order = np.argsort(np.asarray(log_ns, dtype=np.int64), kind='stable')
-    log = np.asarray(log_ns, dtype=np.int64)[order]
-    rows = rows_out[order]
-    bad = ~np.isfinite(rows)
+            one(int(i))
+    # The topic's layout: the one most of its messages carry (ties: the first logged).
+    votes: Dict[str, List[int]] = {}
+    order_log = np.argsort(np.asarray(log_ns, dtype=np.int64), kind='stable')
+    for i in order_log:
+        lay = lay_of[int(i)]
+        if lay is not None:
+            votes.setdefault(lay.label, []).append(int(i))
+    if not votes:
+        _warn_rejected(topic, rejected, first_detail, warn)
+        return None
+    label = max(votes, key=lambda k: (len(votes[k]), -votes[k][0]))
+    layout = next(lay_of[i] for i in votes[label])
+    other = sum(len(v) for k, v in votes.items() if k != label)
+    if other:
+        rejected['other_layout'] = rejected.get('other_layout', 0) + other
+        first_detail.setdefault('other_layout', f'{topic}: layouts {sorted(votes)}; '
+                                                f'{label!r} kept')
+    keep = np.zeros(n, dtype=bool)
+    rows_out = np.full((n, layout.size), np.nan)
+    for idx_b, lay_b, rows_b in blocks:
+        if lay_b is layout:
+            rows_out[idx_b] = rows_b
+            keep[idx_b] = True
+    for i, data in data_of.items():
+        if lay_of[i] is layout:
+            rows_out[i] = data
+            keep[i] = True
+    finite = np.isfinite(rows_out).all(axis=1)
+    bad = keep & ~finite
     if bad.any():
-        cols = sorted({layout_seen.fields[j] for j in np.flatnonzero(bad.any(axis=0))})
-        warn.append(f'{topic}: {int(bad.any(axis=1).sum())} message(s) with non-finite '
-                    f'values in {cols}; those steps are left out of the signals')
-    return layout_seen, log, rows
+        rejected['non_finite'] = rejected.get('non_finite', 0) + int(bad.sum())
+        cols = sorted({layout.fields[j] for j in np.flatnonzero(
+            (~np.isfinite(rows_out[bad])).any(axis=0))})
+        first_detail.setdefault('non_finite', f'{topic}: non-finite values in {cols}')
+    keep &= finite
+    out = _stamp_outliers(rows_out[:, 0], keep)
+    if out.any():
+        rejected['stamp_outlier'] = rejected.get('stamp_outlier', 0) + int(out.sum())
+        first_detail.setdefault('stamp_outlier', f'{topic}: stamp '
+                                                 f'{rows_out[np.flatnonzero(out)[0], 0]:g} s')
+    keep &= ~out
+    _warn_rejected(topic, rejected, first_detail, warn)
+    if not keep.any():
+        return None
+    sel = np.flatnonzero(keep)
+    log = np.asarray(log_ns, dtype=np.int64)[sel]
+    order = np.argsort(log, kind='stable')
+    return layout, log[order], rows_out[sel][order]
+
+
+def _stamp_outliers(t: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Stamps far outside the bulk of the topic's stamps (robust: 1st-99th percentile,
+    then a margin of that span, at least 1 s); a run with a gap or a restarted clock
+    keeps all its stamps, a lone 1e12 among seconds does not."""
+    out = np.zeros(t.size, dtype=bool)
+    if keep.sum() < 10:
+        return out
+    lo, hi = np.percentile(t[keep], [1.0, 99.0])
+    margin = max(1.0, hi - lo)
+    out[keep] = (t[keep] < lo - margin) | (t[keep] > hi + margin)
+    return out
+
+
+def _warn_rejected(topic, rejected, detail, warn) -> None:
+    if rejected:
+        parts = ', '.join(f'{k} {v}' for k, v in sorted(rejected.items()))
+        eg = '; '.join(detail[k] for k in sorted(detail))
+        warn.append(f'{topic}: {sum(rejected.values())} message(s) rejected ({parts}) and '
+                    f'left out of the analysis; e.g. {eg}')
 
 
 def _decode_one(topic: str, raw: bytes, warn: List[str]) -> Tuple[topics.Layout, np.ndarray]:
+    """Deserialize one message and check its layout; raise _Rejected if it fails."""
     try:
         msg = _TYPESTORE.deserialize_cdr(raw, MSGTYPE)
     except Exception as exc:
-        raise BagError(f'{topic}: a message does not deserialize as {MSGTYPE} ({exc})') from None
+        raise _Rejected('undecodable', f'{topic}: a message does not deserialize as '
+                                       f'{MSGTYPE} ({exc})') from None
     data = np.asarray(msg.data, dtype=float)
     dims = msg.layout.dim
     if msg.layout.data_offset != 0:
-        raise BagError(f'{topic}: data_offset {msg.layout.data_offset}; expected 0')
-    if dims:
+        raise _Rejected('data_offset', f'{topic}: data_offset {msg.layout.data_offset}; '
+                                       f'expected 0')
+    if dims and dims[0].label:
         try:
             layout = topics.layout_for_label(topic, dims[0].label)
         except topics.LayoutError as exc:
-            raise BagError(f'{exc}; the bag was written by another version of the topic '
-                           f'contract (ndsmc_core.topics)') from None
+            raise _Rejected('unknown_label', str(exc)) from None
     else:
         # A hand-written publisher without a label: accepted when the size is unambiguous.
         fits = [lay for lay in (*topics.LAYOUTS.values(), topics.INTERNALS_LTRO)
                 if lay.topic == topic and lay.size == data.size]
         if len(fits) != 1:
-            raise BagError(f'{topic}: message without layout label and {data.size} values; '
-                           f'expected the label of ndsmc_core.topics')
+            raise _Rejected('no_label', f'{topic}: message without layout label and '
+                                        f'{data.size} values; expected the label of '
+                                        f'ndsmc_core.topics')
         layout = fits[0]
         msg_ = f'{topic}: messages carry no layout label; read by size as {layout.label!r}'
         if msg_ not in warn:
             warn.append(msg_)
     if data.size != layout.size:
-        raise BagError(f'{topic}: label says {layout.size} fields ({layout.label}) but the '
-                       f'message has {data.size} values')
+        raise _Rejected('wrong_size', f'{topic}: label says {layout.size} fields '
+                                      f'({layout.label}) but the message has {data.size} '
+                                      f'values')
     return layout, data
 
 
@@ -414,16 +516,28 @@ def read_run(path, mode: Optional[str] = None) -> Run:
     bag_info['end_ns'] = int(max(ends)) if ends else None
 
     tdata: Dict[str, TopicData] = {}
+    rejected: Dict[str, Dict[str, int]] = {}
     for topic in _NDSMC_TOPICS:
         if topic in per_topic_raw:
-            layout, log, rows = _decode(topic, per_topic_ns.pop(topic),
-                                        per_topic_raw.pop(topic), warn)
-            tdata[topic] = TopicData(layout=layout, msgtype=msgtypes[topic], log_ns=log,
-                                     rows=rows)
+            rej: Dict[str, int] = {}
+            got = _decode(topic, per_topic_ns.pop(topic), per_topic_raw.pop(topic), warn,
+                          rej)
+            if rej:
+                rejected[topic] = dict(sorted(rej.items()))
+            if got is not None:
+                layout, log, rows = got
+                tdata[topic] = TopicData(layout=layout, msgtype=msgtypes[topic], log_ns=log,
+                                         rows=rows)
 
     missing = [tp for tp in REQUIRED_TOPICS if tp not in tdata]
     if missing:
         present = sorted(set(tdata) | set(other))
+        unusable = [tp for tp in missing if tp in rejected]
+        if unusable:
+            why = ' '.join(w for w in warn if any(w.startswith(f'{tp}: ') and 'rejected' in w
+                                                  for tp in unusable))
+            raise BagError(f'{path}: no usable message on {unusable}, every one was rejected: '
+                           f'{why}; an ndsmc run needs {list(REQUIRED_TOPICS)}')
         raise BagError(f'{path}: missing topic(s) {missing} (no messages); an ndsmc run needs '
                        f'{list(REQUIRED_TOPICS)}; the bag has {present or "no topics"}')
 
@@ -451,7 +565,7 @@ def read_run(path, mode: Optional[str] = None) -> Run:
     return Run(path=path, name=name, mode=run_mode, dt=dt, custom_data=custom,
                topics=tdata, other_topics=other, signals=signals,
                signals_log_ns=signals_log, timing=timing, timing_source=timing_source,
-               counts=counts, bag=bag_info, warnings=warn)
+               counts=counts, bag=bag_info, warnings=warn, rejected=rejected)
 
 
 def _storage_files(path: Path, paths: Sequence[Path], is_dir_bag: bool) -> List[Path]:

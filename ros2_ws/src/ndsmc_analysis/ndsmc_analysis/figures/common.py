@@ -116,3 +116,26 @@ def inset_zoom(ax, t: np.ndarray, series: Sequence, t0: float, *, label: str = '
     ins.tick_params(labelsize=7)
     ins.grid(True, alpha=0.3)
     return ins
+
+
+def shade_spans(fig, spans) -> None:
+    """Shade gaps and outages (``outages.spans``) on every time axis of ``fig``.
+
+    An outage (a node died) is red, a gap in the stamps orange; each kind is labelled
+    once per axis, so the legend says what the shading is.
+    """
+    colours = {'outage': ('tab:red', 0.18), 'gap': ('tab:orange', 0.22)}
+    for ax in fig.axes:
+        if ax.get_xlabel() != 't [s]':
+            continue
+        seen = set()
+        for sp in spans:
+            colour, alpha = colours.get(sp['kind'], ('0.5', 0.2))
+            label = None
+            if sp['kind'] not in seen:
+                label = 'node outage' if sp['kind'] == 'outage' else 'gap in the stamps'
+                seen.add(sp['kind'])
+            t1 = max(sp['t_to'], sp['t_from'] + 1e-3)
+            ax.axvspan(sp['t_from'], t1, color=colour, alpha=alpha, lw=0, label=label)
+        if seen:
+            legend(ax)
