@@ -4,6 +4,7 @@
 #   scripts/run_loop.sh [--mode smc|dsmc|dsmc_ltro] [--duration S] [--timing real_time|lockstep]
 #                       [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
 #                       [--bag NAME] [--bags-dir DIR] [--param NODE:NAME:=VALUE ...]
+#                       [--respawn [--respawn-delay S] [--respawn-max N]]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
 # plant simulator (unless --no-sim: then a hardware driver publishes /plant/state and
@@ -24,11 +25,12 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-usage() { sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_loop: $*" >&2; exit 2; }
 
 mode=dsmc; duration=10; timing=real_time; params_dir="$root/config"; sim=1
 domain_id="${ROS_DOMAIN_ID:-0}"; record=1; bag=''; bags_dir="$root/bags"; extra=()
+respawn=0; respawn_delay=1.0; respawn_max=3
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="${2:?}"; shift 2 ;;
@@ -41,6 +43,9 @@ while [ $# -gt 0 ]; do
     --bag) bag="${2:?}"; shift 2 ;;
     --bags-dir) bags_dir="${2:?}"; shift 2 ;;
     --param) extra+=("${2:?}"); shift 2 ;;
+    --respawn) respawn=1; shift ;;
+    --respawn-delay) respawn_delay="${2:?}"; shift 2 ;;
+    --respawn-max) respawn_max="${2:?}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
   esac
@@ -50,6 +55,8 @@ case "$timing" in real_time|lockstep) ;; *) die "--timing must be real_time or l
 [[ "$domain_id" =~ ^[0-9]+$ ]] && [ "$domain_id" -le 232 ] || die "--domain-id must be 0..232, not '$domain_id'"
 [[ "$duration" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--duration must be a number of seconds >= 0, not '$duration'"
 [ "$sim" = 1 ] || [ "$timing" = real_time ] || die "--no-sim needs --timing real_time (a hardware driver owns its time)"
+[[ "$respawn_delay" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--respawn-delay must be a number of seconds >= 0, not '$respawn_delay'"
+[[ "$respawn_max" =~ ^[0-9]+$ ]] || die "--respawn-max must be a whole number >= 0, not '$respawn_max'"
 for f in common plant_sim neural_observer controller; do
   [ -f "$params_dir/$f.yaml" ] || die "missing parameter file $params_dir/$f.yaml"
 done
@@ -191,6 +198,54 @@ stop_all() {  # SIGINT the loop nodes, then the recorder (it closes the bag); es
   done
 }
 
+# --- respawn (issue 10) ------------------------------------------------------------------
+# With --respawn a controller or neural_observer that dies is restarted after
+# --respawn-delay seconds with the same command (like launch's respawn=True), at most
+# --respawn-max times per node; the recorder keeps recording and the run is not failed by
+# a death that was followed by a restart. The plant (it owns the run's time) and the
+# recorder (it owns the bag) are not restarted: their death ends the run as without
+# --respawn. Every death and restart is an event in LOGS/events.json (the analysis
+# marks the outages from it, docs/analysis.md), appended to the node's log too.
+events_file="$log_dir/events.json"
+events=()
+respawns=(); died_rc=()
+for ((i = 0; i < ${#names[@]}; i++)); do respawns+=(0); died_rc+=(''); done
+event() {  # event NODE EVENT [JSON-FIELDS]: append one event and rewrite events.json
+  local now
+  now=$(date +%s.%N)
+  events+=("{\"node\": \"$1\", \"event\": \"$2\", \"wall_time\": $now${3:+, $3}}")
+  { printf '{"version": 1, "events": [\n'
+    local j
+    for ((j = 0; j < ${#events[@]}; j++)); do
+      printf '  %s%s\n' "${events[$j]}" "$([ $j -lt $((${#events[@]} - 1)) ] && echo ,)"
+    done
+    printf ']}\n'; } >"$events_file.tmp" && mv "$events_file.tmp" "$events_file"
+}
+respawn_node() {  # respawn_node INDEX: the node died; restart it if allowed (status 0)
+  local i=$1 name=${names[$1]} rc=0 sig=''
+  wait "${pids[$i]}" 2>/dev/null || rc=$?
+  died_rc[i]=$rc
+  [ "$rc" -gt 128 ] && sig="SIG$(kill -l $((rc - 128)) 2>/dev/null || echo $((rc - 128)))"
+  event "$name" died "\"exit_status\": $rc${sig:+, \"signal\": \"$sig\"}"
+  [ "$respawn" = 1 ] || return 1
+  case "$name" in controller|neural_observer) ;; *) return 1 ;; esac
+  if [ "${respawns[$i]}" -ge "$respawn_max" ]; then
+    echo "run_loop: $name died again (exit status $rc${sig:+, $sig}); --respawn-max $respawn_max reached" >&2
+    return 1
+  fi
+  respawns[i]=$((respawns[i] + 1))
+  echo "run_loop: $name died (exit status $rc${sig:+, $sig}); restarting it in $respawn_delay s (${respawns[$i]}/$respawn_max)" >&2
+  sleep "$respawn_delay"
+  exe_of "$name"
+  local -n node_args="args_$name"
+  echo "=== run_loop: $name restarted (${respawns[$i]}/$respawn_max) at $(date -u +%Y-%m-%dT%H:%M:%S.%NZ) ===" >>"$log_dir/$name.log"
+  "${EXE[@]}" "${node_args[@]}" >>"$log_dir/$name.log" 2>&1 &
+  pids[i]=$!; died_rc[i]=''
+  event "$name" restarted "\"attempt\": ${respawns[$i]}"
+  return 0
+}
+# --- end of respawn ------------------------------------------------------------------------
+
 interrupted=0
 trap 'interrupted=1' INT TERM
 
@@ -205,7 +260,7 @@ while [ $interrupted = 0 ]; do
   now=$(date +%s)
   for ((i = 0; i < ${#pids[@]}; i++)); do
     [ "$i" = "$plant_i" ] && continue
-    alive "${pids[$i]}" || { died="${names[$i]}"; break; }
+    alive "${pids[$i]}" || respawn_node "$i" || { died="${names[$i]}"; break; }
   done
   [ -z "$died" ] || break
   if [ "$plant_i" -ge 0 ]; then
@@ -236,6 +291,7 @@ stop_all
 status=0
 for ((i = 0; i < ${#pids[@]}; i++)); do
   rc=0; wait "${pids[$i]}" 2>/dev/null || rc=$?
+  [ -z "${died_rc[$i]}" ] || rc=${died_rc[$i]}   # reaped already (respawn_node)
   name=${names[$i]}
   [ "$i" = "$plant_i" ] && [ "${stopped[$i]}" = 0 ] && rc=$plant_rc
   if [ "${stopped[$i]}" = 0 ] && [ "$i" != "$plant_i" ]; then
@@ -247,6 +303,9 @@ for ((i = 0; i < ${#pids[@]}; i++)); do
     tail -n 5 "$log_dir/$name.log" | sed 's/^/    /' >&2
     status=1
   fi
+done
+for ((i = 0; i < ${#pids[@]}; i++)); do   # respawn: say what happened, not a failure
+  [ "${respawns[$i]}" = 0 ] || echo "run_loop: ${names[$i]} died and was restarted ${respawns[$i]} time(s) during the run (--respawn: not a failure); events in $events_file"
 done
 # Ctrl-C ends an open-ended run (--duration 0) normally; a finite run it cuts short.
 if [ $interrupted = 1 ] && [ "$duration_f" != 0.000000 ]; then status=130; fi

@@ -102,3 +102,100 @@ def test_a_preflight_refusal_starts_nothing_and_says_what_the_node_says(
     # the very message the node itself gives for the same value
     assert lines[0].split('invalid parameters: ', 1)[1] == _node_refusal(
         exe, override, ros_domain, tmp_path)
+
+
+def _loop_t(log):
+    """The plant's last progress t (it logs 'progress t=...' once a second)."""
+    import re
+    found = re.findall(r'progress t=([0-9.]+)', log.read_text() if log.exists() else '')
+    return float(found[-1]) if found else -1.0
+
+
+def _node_proc(run_loop_pid, exe):
+    """The live processes of ``exe`` that run_loop started (a killed one not yet reaped is
+    a zombie: not listed)."""
+    out = []
+    for p in psutil.Process(run_loop_pid).children():
+        try:
+            if p.status() != psutil.STATUS_ZOMBIE and any(
+                    a.endswith(f'/{exe}') for a in p.cmdline()):
+                out.append(p)
+        except psutil.Error:
+            pass
+    return out
+
+
+@pytest.mark.slow
+def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_domain):
+    """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 26 s real-time
+    --respawn run: each comes back and rejoins the running loop, the run succeeds, the
+    bag holds every message of the topics nobody killed, the killed node's output stops
+    and resumes, and the analysis marks both outages."""
+    import json as _json
+    import numpy as np
+    from ndsmc_core import topics
+    env = rosgraph.ros_env(ros_domain)
+    bags = tmp_path / 'bags'
+    cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'real_time',
+           '--duration', '26', '--respawn', '--respawn-delay', '0.5', '--domain-id',
+           str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp']
+    plant_log = bags / 'resp.logs' / 'plant_sim.log'
+    killed = {}
+    with graph_util.Spawned(cmd, env, tmp_path / 'test_logs', 'run_loop') as sp:
+        for exe, at in (('controller', 4.0), ('neural_observer', 9.0)):
+            end = time.monotonic() + 120
+            while time.monotonic() < end and _loop_t(plant_log) < at:
+                assert sp.proc.poll() is None, sp.stderr
+                time.sleep(0.05)
+            victims = _node_proc(sp.proc.pid, exe)
+            assert len(victims) == 1, exe
+            killed[exe] = (victims[0].pid, _loop_t(plant_log))
+            victims[0].kill()
+            end = time.monotonic() + 60   # wait until it is back (a new process)
+            while time.monotonic() < end and not any(
+                    p.pid != killed[exe][0] for p in _node_proc(sp.proc.pid, exe)):
+                time.sleep(0.1)
+        rc = sp.wait(240)
+        out, err = sp.stdout, sp.stderr
+    assert rc == 0, out + err
+    for exe in killed:
+        assert f'{exe} died and was restarted 1 time(s)' in out, out
+    events = _json.loads((bags / 'resp.logs' / 'events.json').read_text())['events']
+    assert [(e['node'], e['event']) for e in events] == [
+        ('controller', 'died'), ('controller', 'restarted'),
+        ('neural_observer', 'died'), ('neural_observer', 'restarted')]
+    assert events[0]['signal'] == 'SIGKILL'
+    bag = bags / 'resp'
+    n = 2600
+    from bag_helpers import rosbags_stamps
+    state_t = np.array(rosbags_stamps(bag, topics.STATE.topic))
+    assert state_t.size == n and np.allclose(np.diff(state_t), 0.01)   # every state
+    t_first = killed['controller'][1]
+    for topic, exe in ((topics.COMMAND.topic, 'controller'),
+                       (topics.ESTIMATE.topic, 'neural_observer')):
+        t = np.unique(rosbags_stamps(bag, topic))
+        # every message up to the first kill, a silence at the node's own kill, and
+        # every message again over the last 4 s
+        before = t[t < t_first]
+        assert np.allclose(before, state_t[:before.size]), topic
+        assert before[-1] >= t_first - 1.1, topic
+        end = state_t[state_t >= 22.0]
+        assert np.isin(np.round(end, 6), np.round(t, 6)).all(), topic
+        t_kill = killed[exe][1]
+        d = np.diff(t)
+        holes = t[:-1][d > 0.3]
+        assert np.any(np.abs(holes - t_kill) < 1.5), (topic, holes, t_kill)
+    metrics = graph_util.metrics(bag)
+    assert metrics['messages_rejected'] == {}
+    # converged again: the last 4 s (a restarted observer learns from W = 0 again, which
+    # takes the loop about as long as its start from t = 0)
+    sig = graph_util.read_signals(bag)
+    t, y = np.asarray(sig['t']), np.abs(np.asarray(sig['x1']))
+    last = t >= 22.0
+    assert np.median(y[last]) <= 0.01 and y[last].max() <= 0.1, (np.median(y[last]),
+                                                                   y[last].max())
+    assert np.all(np.isfinite(np.asarray(sig['v'])))
+    report = (bag / 'report.md').read_text()
+    assert '## Gaps and outages' in report
+    assert '| controller |' in report and '| neural_observer |' in report
+    assert 'SIGKILL' in report and 'never' not in report

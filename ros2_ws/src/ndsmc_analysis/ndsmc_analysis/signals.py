@@ -272,7 +272,11 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
         if lay_of[i] is layout:
             rows_out[i] = data
             keep[i] = True
-    finite = np.isfinite(rows_out).all(axis=1)
+    if layout is topics.PLANT_TIMING:
+        # NaN is a value of /plant/timing: the arrival of a command that never came.
+        finite = np.isfinite(rows_out[:, 0])
+    else:
+        finite = np.isfinite(rows_out).all(axis=1)
     bad = keep & ~finite
     if bad.any():
         rejected['non_finite'] = rejected.get('non_finite', 0) + int(bad.sum())
