@@ -91,9 +91,10 @@ class StopSignals:
     leave SIGTERM without any effect at all, so a node slow in its teardown cannot be
     terminated, only killed. Measured with bench/bench_stop.py (docs/nodes.md).
 
-    Here a signal only sets :attr:`signum` (plain Python handlers, run by the main thread
-    after at most one bounded wait, see :func:`run_node`); the context is shut down by
-    the main thread itself, once, after spinning. :meth:`arm_exit` is called when the
+    Here, once the node is built (:meth:`while_building` before), a signal only sets
+    :attr:`signum` (plain Python handlers, run by the main thread after at most one
+    bounded wait, see :func:`run_node`); the context is shut down by the main thread
+    itself, once, after spinning. :meth:`arm_exit` is called when the
     stop begins: from then on SIGTERM (and, with ``second_sigint_kills``, SIGINT) has its
     default action, which ends the process without Python or the GIL, after
     faulthandler has dumped every thread's stack into the log.
@@ -101,23 +102,32 @@ class StopSignals:
 
     def __init__(self):
         self.signum: Optional[int] = None
-        #: While True (the node is being built) a signal raises KeyboardInterrupt at
-        #: once, as Python's default SIGINT handler does: building can take seconds.
-        self.interrupts = True
+
+    @staticmethod
+    def while_building() -> None:
+        """Until the node is built, SIGINT and SIGTERM end the process at once (default
+        actions; nothing has been published yet, so nothing is lost). An exception
+        raised into the middle of rclpy's C++ calls instead (Python's KeyboardInterrupt)
+        was seen to abort the process (status -6), and rclpy's handlers shut the context
+        down under the constructor (an RCLError, then a hang in the final garbage
+        collection that no signal ended)."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_DFL)
+        faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
+        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
 
     def install(self) -> 'StopSignals':
+        """SIGINT and SIGTERM only request the stop from now on."""
+        faulthandler.unregister(signal.SIGTERM)
         signal.signal(signal.SIGINT, self._on_signal)
         signal.signal(signal.SIGTERM, self._on_signal)
         # SIGTERM and SIGUSR1 dump every thread's Python stack to stderr (the node's log)
         # from C, without the GIL, so that a node that hangs shows where.
         faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
-        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
         return self
 
     def _on_signal(self, signum, _frame) -> None:
         self.signum = signum
-        if self.interrupts:
-            raise KeyboardInterrupt
 
     @property
     def requested(self) -> bool:
@@ -150,8 +160,9 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
     static destructors of the middleware) has nothing left to do for a node and is
     where no watchdog can reach.
     """
-    stop = StopSignals().install()
+    StopSignals.while_building()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopSignals()
     node = None
     code = 0
     try:
@@ -160,10 +171,8 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         rclpy.logging.get_logger(getattr(factory, 'node_name', 'ndsmc')).fatal(
             f'invalid parameters: {exc}')
         code = EXIT_BAD_PARAMETERS
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    stop.interrupts = False
     if node is not None:
+        stop.install()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         poll = node.create_timer(STOP_POLL_S, lambda: None,
