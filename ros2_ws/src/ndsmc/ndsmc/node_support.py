@@ -73,6 +73,20 @@ def declare_qos_parameters(node):
     return profile(pub_depth), profile(depth)
 
 
+def qos_profiles(publisher_depth: int, depth: int, reliability: str):
+    """``(publisher_qos, subscription_qos)`` from settings validated by the core.
+
+    The values are the ``qos_publisher_depth``, ``qos_depth`` and ``qos_reliability``
+    parameters of ``ndsmc_core.params.SPECS`` (see :func:`declare_qos_parameters` for
+    why the publisher history is longer).
+    """
+    def profile(n):
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(n),
+                          reliability=_RELIABILITY[reliability],
+                          durability=DurabilityPolicy.VOLATILE)
+    return profile(publisher_depth), profile(depth)
+
+
 #: How often the spin loop looks at a stop request at the latest [s] (a steady timer).
 STOP_POLL_S = 0.1
 
