@@ -2,11 +2,9 @@
 
 ``scripts/run_loop.sh`` builds each node's ROS arguments (``--params-file`` files and
 ``-p [node:]name:=value`` overrides), hands all of them to this module and starts
-nothing if a value is refused: the same rules as the nodes (:data:`params.SPECS`,
-:meth:`ParamSpec.validate` and the builders :func:`params.common_params`,
-:func:`params.plant_params`, :func:`params.observer_params`,
-:func:`params.controller_params`), the same checks in the same order, and the same
-one-line message a node logs before it exits with status 2::
+nothing if a value is refused: the same rules as the nodes (the declared types of
+:data:`params.SPECS`, then :func:`params.validate_node`, then the unknown names), in
+the same order, and the same one-line message a node logs before it exits with status 2::
 
     python -m ndsmc_core.preflight --node controller --ros-args --params-file common.yaml \\
         --params-file controller.yaml -p controller:h1:=-3.0 --node plant_sim --ros-args ...
@@ -21,7 +19,8 @@ What a node checks, in its order (see ``ndsmc.params_ros``):
 1. every declared parameter has the declared ROS type (an integer where a double is
    declared is refused, as rclpy does: ``not a double (write numbers with a decimal
    point, e.g. 2.0)``);
-2. the core rules of its values (validate + the builders, e.g. ``not positive``);
+2. the core rules of its values (:func:`params.validate_node`: the common and the
+   node's parameters and its graph settings, e.g. ``not positive``);
 3. a name set for this node (its own params-file section or ``-p node:name:=``) that it
    does not declare is refused (``unknown parameter of NODE (known: ...)``); a name
    from a ``/**`` section or an unqualified ``-p`` is only warned about.
@@ -32,7 +31,6 @@ Values given with ``-p`` are typed as rcl types them (``3`` integer, ``3.0`` dou
 
 from __future__ import annotations
 
-import math
 import re
 import sys
 from dataclasses import dataclass, field
@@ -50,52 +48,7 @@ ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
 #: Exit status of a refused pre-flight (that of a node refusing its parameters).
 EXIT_BAD_PARAMETERS = 2
 
-# Node-level (ROS-only) settings that the nodes of this commit declare outside
-# params.SPECS. They are used only for names SPECS does not have yet; once every node
-# setting is a ParamSpec of params.SPECS (the node-side work of the same issue) this
-# table is empty in effect and can go.
-_P = params.ParamSpec
-_QOS = (
-    _P('qos_depth', 'int', 10, 'History depth of the data subscriptions.', 'an integer >= 1',
-       positive=True, read_only=True),
-    _P('qos_publisher_depth', 'int', 1000, 'History depth of the data publishers.',
-       'an integer >= 1', positive=True, read_only=True),
-    _P('qos_reliability', 'str', 'reliable', 'Reliability of the data topics.',
-       'one of best_effort, reliable', choices=('best_effort', 'reliable'), read_only=True),
-)
-_DIAG = _P('diagnostics_period_s', 'float', 1.0, 'Period of /diagnostics [s].',
-           'finite and > 0', positive=True)
-_NOT_YET_IN_SPECS: Dict[str, Tuple[params.ParamSpec, ...]] = {
-    'plant_sim': (
-        _P('wait_for', 'str_array', ['neural_observer', 'controller'],
-           'Nodes that must subscribe /plant/state before step 0.', 'a list of node names'),
-        _P('wait_for_recorder', 'str', '', 'Record-everything node to wait for.',
-           'a node name or empty'),
-        _P('wait_timeout_s', 'float', 60.0, 'Give up if the graph is not ready [s].',
-           'finite and >= 0.0', nonnegative=True),
-        _P('settle_s', 'float', 1.5, 'Graph unchanged this long before step 0 [s].',
-           'finite and >= 0.0', nonnegative=True),
-        _P('command_timeout_s', 'float', 0.05, 'A held command older than this is stale [s].',
-           'finite and > 0', positive=True),
-        _P('stale_command', 'str', 'hold', 'Stale command: hold or zero.', 'one of hold, zero',
-           choices=('hold', 'zero')),
-        _P('lockstep_sync', 'str_array', ['/controller/command'],
-           'Lockstep: topics stamped t_k needed before step k+1.', 'ndsmc topics'),
-        _P('lockstep_timeout_s', 'float', 10.0, 'Lockstep: abort after this long [s].',
-           'finite and > 0', positive=True),
-        _DIAG) + _QOS,
-    'neural_observer': (
-        _P('sync', 'str', 'auto', 'Command pairing of the observer.',
-           'one of auto, real_time, lockstep', choices=('auto', 'real_time', 'lockstep')),
-        _DIAG) + _QOS,
-    'controller': (_DIAG,) + _QOS,
-}
-
-_BUILDERS = {
-    'plant_sim': params.plant_params,
-    'neural_observer': params.observer_params,
-    'controller': params.controller_params,
-}
+_NODES = ('plant_sim', 'neural_observer', 'controller')
 
 #: Spec type -> the ROS type name a node's refusal uses (rclpy's names).
 _TYPE_WORDS = {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
@@ -207,33 +160,8 @@ def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
 # ------------------------------------------------------------------------ the check
 
 def node_specs(node: str) -> Tuple[params.ParamSpec, ...]:
-    """Every parameter ``node`` declares: params.SPECS, then the node-level rest."""
-    specs = tuple(params.SPECS[node])
-    names = {s.name for s in specs}
-    return specs + tuple(s for s in _NOT_YET_IN_SPECS.get(node, ()) if s.name not in names)
-
-
-def _validate_node_level(spec: params.ParamSpec, value: Any, where: str) -> None:
-    """A node-level setting, with the words the nodes of this commit use for it."""
-    if spec in _NOT_YET_IN_SPECS.get('plant_sim', ()) + _NOT_YET_IN_SPECS.get(
-            'neural_observer', ()) + _NOT_YET_IN_SPECS.get('controller', ()):
-        if spec.choices is not None and value not in spec.choices:
-            raise params.ParameterError(
-                f"{where}: parameter '{spec.name}' = {value!r} is refused: unknown value "
-                f"(rule: one of {', '.join(spec.choices)})")
-        if spec.type == 'float' and not (
-                math.isfinite(value) and (value > 0 if spec.positive else value >= 0)):
-            raise params.ParameterError(
-                f"{where}: parameter '{spec.name}' = {value!r} is refused (rule: {spec.rule})")
-        if spec.name == 'lockstep_sync':
-            from ndsmc_core import topics
-            unknown = [tp for tp in value if tp and tp not in topics.LAYOUTS]
-            if unknown:
-                raise params.ParameterError(
-                    f"{where}: parameter 'lockstep_sync' = {unknown!r} is refused: not "
-                    f"ndsmc topics (rule: among {sorted(topics.LAYOUTS)})")
-        return
-    spec.validate(value, where)
+    """Every parameter ``node`` declares (params.SPECS: the math and the graph settings)."""
+    return tuple(params.SPECS[node])
 
 
 def _source_text(a: NodeArgs) -> str:
@@ -272,15 +200,14 @@ def check_node(a: NodeArgs) -> List[str]:
     PreflightError
         With the node's refusal message (first failing check, in the node's order).
     """
-    if a.node not in _BUILDERS:
-        raise PreflightError(f'unknown node {a.node!r} (one of {", ".join(_BUILDERS)})')
+    if a.node not in _NODES:
+        raise PreflightError(f'unknown node {a.node!r} (one of {", ".join(_NODES)})')
     try:
         values, origin, shared = _effective(a)
     except params.ParameterError as exc:
         raise PreflightError(str(exc)) from None
     src = _source_text(a)
     specs = node_specs(a.node)
-    core = {s.name for s in params.SPECS[a.node]}
     checked = params.ParamValues()
     # 1. declared types (rclpy refuses a value of another ROS type at declaration)
     for spec in specs:
@@ -295,19 +222,12 @@ def check_node(a: NodeArgs) -> List[str]:
                     if want.startswith('double') else '')
             raise PreflightError(f"{origin.get(spec.name, src)}: parameter '{spec.name}' = "
                                  f"{value!r} is refused: not a {want}{hint}")
-        if spec.name in core:
-            checked[spec.name] = value
-            checked.origin[spec.name] = origin.get(spec.name, src)
-    # 2. the core rules, through the same builders the node calls
-    if a.node == 'plant_sim' and checked.get('duration') == 0:
-        # duration 0 = run until stopped (plant_sim takes it as the default for the core)
-        checked['duration'] = params.defaults('plant_sim')['duration']
+        checked[spec.name] = value
+        checked.origin[spec.name] = origin.get(spec.name, src)
+    # 2. every core rule the node applies (common, the node's builder, its graph
+    #    settings), on the declared values as the node has them
     try:
-        params.common_params(checked, src)
-        _BUILDERS[a.node](checked, src)
-        for spec in specs:
-            if spec.name in values and spec.name not in core:
-                _validate_node_level(spec, values[spec.name], origin.get(spec.name, src))
+        params.validate_node(a.node, checked, src)
     except params.ParameterError as exc:
         raise PreflightError(str(exc)) from None
     # 3. names the node does not declare
