@@ -192,13 +192,18 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         poll = node.create_timer(STOP_POLL_S, lambda: None,
                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         finished = getattr(node, 'finished', None)
+        memory = _MemoryTrace.from_env(node)
         try:
             while not stop.requested and (finished is None or not finished.done()):
                 executor.spin_once()
+                if memory is not None:
+                    memory.tick()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
             stop.arm_exit()
+            if memory is not None:
+                memory.report()
             code = getattr(node, 'exit_code', 0)
             _arm_exit_watchdog(lambda: code)
             closer = getattr(node, 'close', None)
@@ -214,6 +219,45 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         stop.arm_exit()
         _arm_exit_watchdog(lambda: code)
     _end_process(code)
+
+
+class _MemoryTrace:
+    """Opt-in (``NDSMC_TRACEMALLOC=SECONDS``): where Python memory grows while spinning.
+
+    tracemalloc's snapshot SECONDS after the start is compared with the one at the stop;
+    the top growths (file:line, size, count) go to the node's log. Used to find what
+    accumulates in a long run (bench/bench_soak.py); off by default (it slows Python).
+    """
+
+    def __init__(self, node, after_s: float):
+        import tracemalloc
+        self._tm = tracemalloc
+        self._node = node
+        self._at = time.monotonic() + after_s
+        self._base = None
+        tracemalloc.start(8)
+
+    @classmethod
+    def from_env(cls, node) -> Optional['_MemoryTrace']:
+        value = os.environ.get('NDSMC_TRACEMALLOC')
+        return cls(node, float(value)) if value else None
+
+    def tick(self) -> None:
+        if self._base is None and time.monotonic() >= self._at:
+            self._base = self._tm.take_snapshot()
+
+    def report(self, top: int = 12) -> None:
+        if self._base is None:
+            return
+        stats = self._tm.take_snapshot().compare_to(self._base, 'traceback')
+        lines = [f'tracemalloc: Python memory {self._tm.get_traced_memory()[0] / 2**20:.1f} '
+                 'MiB now; largest growths since the first snapshot:']
+        for st in stats[:top]:
+            frames = ' <- '.join(f'{f.filename.rsplit("/", 2)[-1]}:{f.lineno}'
+                                 for f in st.traceback[:4])
+            lines.append(f'  {st.size_diff / 1024:+.1f} KiB ({st.count_diff:+d} blocks) '
+                         f'{frames}')
+        sys.stderr.write('\n'.join(lines) + '\n')
 
 
 def _end_process(code: int) -> None:
