@@ -578,15 +578,21 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'since the last accepted message [s] (5 periods); a bigger forward jump '
               '(e.g. a stamp of 1e12) is dropped and never becomes the reference.',
               'finite and > 0', positive=True, read_only=True),
+    ParamSpec('max_stamp_skip', 'float', 1.0,
+              'Lost messages look like a forward jump: a jump of at most this [s] is taken '
+              'once 3 consistent messages continue it and nothing else was accepted '
+              'meanwhile (the 2 dropped before count as skip, not jump). A stray stream '
+              'beside a live one never qualifies. 0: never.',
+              'finite and >= 0', nonnegative=True, read_only=True),
     ParamSpec('resync_after_s', 'float', 0.5,
               'Re-synchronisation: when nothing was accepted for this long and the rejected '
               'stamps form one consistent stream (a driver restarted its clock, a bag '
               'loops), take it as the new reference and reset the integrators [s]; a '
               'persistent change is followed within this plus one period. 0: never.',
               'finite and >= 0', nonnegative=True, read_only=True),
-    ParamSpec('max_interval_s', 'float', 0.25,
-              'Never integrate over an interval longer than this [s] (25 periods; a loaded '
-              'machine stalls a process for 0.1 s now and then): a longer gap between two '
+    ParamSpec('max_interval_s', 'float', 0.5,
+              'Never integrate over an interval longer than this [s] (50 periods; a loaded '
+              'machine stalls a process for 0.1-0.3 s now and then): a longer gap between two '
               'steps (a stalled driver) restarts the integrators cleanly instead of one '
               'huge Euler step.', 'finite and > 0', positive=True, read_only=True),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
@@ -602,6 +608,14 @@ _COMMAND_LIMIT = ParamSpec(
     'Magnitude gate of /controller/command: a command with |v| beyond it is dropped '
     '(paper runs: |v| <= 126; the controller saturates at v_max).',
     'finite and > 0', positive=True, read_only=True)
+
+_ESTIMATE_LIMIT = ParamSpec(
+    'estimate_limit', 'float_array', [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
+    'Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot, '
+    'g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140, '
+    '14,500, 14,500). controller: an estimate beyond it is dropped; neural_observer: an '
+    'own estimate beyond it is not published and the observer restarts (diverged).',
+    _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True)
 
 _QOS_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('qos_depth', 'int', 10,
@@ -657,18 +671,15 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'lockstep when use_sim_time is true (the lockstep plant is the sim-time '
                   'source).', 'one of auto, real_time, lockstep',
                   choices=('auto', 'real_time', 'lockstep'), read_only=True),
-    ) + _GATE_SPECS + (_COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
+    ) + _GATE_SPECS + (_ESTIMATE_LIMIT, _COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
-        ParamSpec('estimate_limit', 'float_array',
-                  [1000.0, 1000.0, 1000.0, 1000.0, 1e5, 1e5, 1e7, 1e7],
-                  'Magnitude gate of /observer/estimate [x1hat, x2hat, g1hat, g2hat, '
-                  'g1hat_dot, g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, '
-                  "4.9, 4.9, 140, 140, 14,500, 14,500).",
-                  _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True),
-        ParamSpec('input_timeout_s', 'float', 0.25,
+        _ESTIMATE_LIMIT,
+        ParamSpec('input_timeout_s', 'float', 0.5,
                   'Watchdog (real time only): when no state/estimate pair was usable for '
                   'this long, publish safe_command on a steady timer and freeze the '
-                  'controller states; on return re-initialise bumplessly [s]. 0: off.',
+                  'controller states; on return re-initialise bumplessly [s] (0.5 s like '
+                  "ros2_controllers' cmd_vel_timeout; a loaded machine stalls a process for "
+                  '0.1-0.3 s now and then). 0: off.',
                   'finite and >= 0', nonnegative=True, read_only=True),
         ParamSpec('safe_command', 'float', 0.0,
                   'The command v the watchdog publishes while inputs are stale.',
