@@ -156,6 +156,24 @@ class StopSignals:
             signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def spin_until_stopped(executor, stopped: Callable[[], bool], finished=None,
+                       each: Optional[Callable[[], None]] = None) -> None:
+    """Execute callbacks one at a time until ``stopped()`` or ``finished`` is done.
+
+    Not ``executor.spin_until_future_complete``: rclpy 7.1.6's SingleThreadedExecutor
+    adds a new done-callback (``lambda x: self.wake()``) to the future on every
+    ``spin_once_until_future_complete``, that is once per executed callback, and keeps
+    them until the future completes. plant_sim (the one node that spins on a future)
+    grew by about 3 MB a minute at 100 Hz that way (issue 10: 75 -> 103 MB in 9 min).
+    Here the future is only polled. The waits are bounded by the caller's steady timer
+    (:data:`STOP_POLL_S`), so ``stopped`` is looked at within that time.
+    """
+    while not stopped() and (finished is None or not finished.done()):
+        executor.spin_once()
+        if each is not None:
+            each()
+
+
 def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
     """The Jazzy main(): build the node, spin it until it is finished or stopped, exit.
 
@@ -194,10 +212,8 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         finished = getattr(node, 'finished', None)
         memory = _MemoryTrace.from_env(node)
         try:
-            while not stop.requested and (finished is None or not finished.done()):
-                executor.spin_once()
-                if memory is not None:
-                    memory.tick()
+            spin_until_stopped(executor, lambda: stop.requested, finished,
+                               memory.tick if memory is not None else None)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
