@@ -276,7 +276,9 @@ def test_pause_resume_split_services(ros_domain, tmp_path):
     procs = bh.Procs(ros_domain, tmp_path / 'logs')
     try:
         rec = record(procs, bag, 'start_paused:=true', 'rotate_s:=0.0')
-        pub = procs.python('publisher', PUBLISHER, '--steps', '1200')
+        # 24 s of publishing: each service call below starts a Python process, which
+        # takes seconds on a loaded 2-core machine; the pause must come before the end.
+        pub = procs.python('publisher', PUBLISHER, '--steps', '2400')
         procs.wait_log(pub, 'start')
         time.sleep(0.5)
         calls = [('/recorder/is_paused', 'True'), ('/recorder/resume', 'True')]
@@ -306,7 +308,7 @@ def test_pause_resume_split_services(ros_domain, tmp_path):
     assert bag_cli.verify(bag) == []
     stamps = bh.rosbags_stamps(bag, '/plant/state')
     # One contiguous stretch, starting after step 0 and ending before the last step.
-    assert 0.5 < stamps[0] and stamps[-1] < 11.9 and len(stamps) > 50
+    assert 0.5 < stamps[0] and stamps[-1] < 23.9 and len(stamps) > 50
     assert stamps == pytest.approx([stamps[0] + k * DT for k in range(len(stamps))],
                                    abs=1e-9)
     report = json.loads((bag / bagmeta.REPORT_FILE).read_text())
