@@ -197,5 +197,10 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     assert np.all(np.isfinite(np.asarray(sig['v'])))
     report = (bag / 'report.md').read_text()
     assert '## Gaps and outages' in report
-    assert '| controller |' in report and '| neural_observer |' in report
-    assert 'SIGKILL' in report and 'never' not in report
+    rows = [ln for ln in report.splitlines()
+            if ln.startswith('| controller |') or ln.startswith('| neural_observer |')]
+    assert len(rows) == 2, rows
+    for row in rows:   # | node | died at t | how | restarted | came back at t |
+        cells = [c.strip() for c in row.strip('|').split('|')]
+        assert cells[2] == 'SIGKILL' and cells[4] != 'never', row
+        assert float(cells[1].split()[0]) < float(cells[4].split()[0]), row
