@@ -127,7 +127,7 @@ def _node_proc(run_loop_pid, exe):
 
 @pytest.mark.slow
 def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_domain):
-    """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 26 s real-time
+    """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 30 s real-time
     --respawn run: each comes back and rejoins the running loop, the run succeeds, the
     bag holds every message of the topics nobody killed, the killed node's output stops
     and resumes, and the analysis marks both outages."""
@@ -137,7 +137,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     env = rosgraph.ros_env(ros_domain)
     bags = tmp_path / 'bags'
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'real_time',
-           '--duration', '26', '--respawn', '--respawn-delay', '0.5', '--domain-id',
+           '--duration', '30', '--respawn', '--respawn-delay', '0.5', '--domain-id',
            str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp']
     plant_log = bags / 'resp.logs' / 'plant_sim.log'
     killed = {}
@@ -166,7 +166,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         ('neural_observer', 'died'), ('neural_observer', 'restarted')]
     assert events[0]['signal'] == 'SIGKILL'
     bag = bags / 'resp'
-    n = 2600
+    n = 3000
     from bag_helpers import rosbags_stamps
     state_t = np.array(rosbags_stamps(bag, topics.STATE.topic))
     assert state_t.size == n and np.allclose(np.diff(state_t), 0.01)   # every state
@@ -179,7 +179,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         before = t[t < t_first]
         assert np.allclose(before, state_t[:before.size]), topic
         assert before[-1] >= t_first - 1.1, topic
-        end = state_t[state_t >= 22.0]
+        end = state_t[state_t >= 26.0]
         assert np.isin(np.round(end, 6), np.round(t, 6)).all(), topic
         t_kill = killed[exe][1]
         d = np.diff(t)
@@ -191,7 +191,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     # takes the loop about as long as its start from t = 0)
     sig = graph_util.read_signals(bag)
     t, y = np.asarray(sig['t']), np.abs(np.asarray(sig['x1']))
-    last = t >= 22.0
+    last = t >= 26.0
     assert np.median(y[last]) <= 0.01 and y[last].max() <= 0.1, (np.median(y[last]),
                                                                    y[last].max())
     assert np.all(np.isfinite(np.asarray(sig['v'])))
