@@ -151,13 +151,17 @@ class ObserverNode(Node):
             self._exec.busy(time.monotonic() - began)
             self._pairing.commit(t, v_prev)
             data = est.to_message(t)
-            if np.any(np.abs(data[1:]) > self._est_limit):
+            over = np.abs(data[1:]) > self._est_limit
+            if over.any():
                 # Diverged (finite nonsense the controller would drop anyway): restart
                 # cleanly at the measurement rather than publish it and stay there.
+                i = int(np.flatnonzero(over)[0])
                 self.observer.reinitialize(x)
                 self.divergence_resets += 1
-                self._throttle.warn('diverged', f'observer estimate at t={t!r} beyond '
-                                    'estimate_limit, not published; observer restarted '
+                self._throttle.warn('diverged', f'observer estimate at t={t!r}: '
+                                    f'{topics.ESTIMATE.fields[i + 1]} = {data[i + 1]!r} '
+                                    f'beyond estimate_limit {float(self._est_limit[i])!r}, not '
+                                    'published; observer restarted '
                                     f'[{self.divergence_resets} so far]')
                 continue
             self._pub_est.publish(messages.to_msg(topics.ESTIMATE, data))
