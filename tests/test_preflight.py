@@ -88,9 +88,11 @@ def test_core_cross_rules_and_lengths():
 
 def test_a_bad_value_in_a_params_file_names_the_file(tmp_path):
     shutil.copy(CONFIG / 'common.yaml', tmp_path / 'common.yaml')
+    import re
     text = (CONFIG / 'neural_observer.yaml').read_text()
-    assert 'eta: 2.0' in text
-    (tmp_path / 'neural_observer.yaml').write_text(text.replace('eta: 2.0', 'eta: -2.0'))
+    bad, n = re.subn(r'(?m)^(\s+eta:) [0-9.]+$', r'\1 -2.0', text)
+    assert n == 1, 'the shipped file sets eta once'
+    (tmp_path / 'neural_observer.yaml').write_text(bad)
     files = [tmp_path / 'common.yaml', tmp_path / 'neural_observer.yaml']
     msg = refusal('neural_observer', files=files)
     assert msg.startswith(f"{tmp_path / 'neural_observer.yaml'}: parameter 'eta' = -2.0")
