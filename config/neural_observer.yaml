@@ -57,3 +57,60 @@ neural_observer:
     # paper).
     # rule: finite and >= 0
     ghat_ddot_max: 0.0
+    # lockstep: always wait for the previous step's command; real_time: or step with
+    # the latest command when the next state arrives first; auto: lockstep when
+    # use_sim_time is true (the lockstep plant is the sim-time source).
+    # rule: one of auto, real_time, lockstep
+    sync: auto
+    # Stamp gate: a stamp may advance by at most this plus the steady time elapsed
+    # since the last accepted message [s] (5 periods); a bigger forward jump (e.g. a
+    # stamp of 1e12) is dropped and never becomes the reference.
+    # rule: finite and > 0
+    max_stamp_gap: 0.05
+    # Lost messages look like a forward jump: a jump of at most this [s] is taken once
+    # 3 consistent messages continue it and nothing else was accepted meanwhile (the 2
+    # dropped before count as skip, not jump). A stray stream beside a live one never
+    # qualifies. 0: never.
+    # rule: finite and >= 0
+    max_stamp_skip: 1.0
+    # Re-synchronisation: when nothing was accepted for this long and the rejected
+    # stamps form one consistent stream (a driver restarted its clock, a bag loops),
+    # take it as the new reference and reset the integrators [s]; a persistent change
+    # is followed within this plus one period. 0: never.
+    # rule: finite and >= 0
+    resync_after_s: 0.5
+    # Never integrate over an interval longer than this [s] (50 periods; a loaded
+    # machine stalls a process for 0.1-0.3 s now and then): a longer gap between two
+    # steps (a stalled driver) restarts the integrators cleanly instead of one huge
+    # Euler step.
+    # rule: finite and > 0
+    max_interval_s: 0.5
+    # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
+    # runs: |x1| <= 1.13, |x2| <= 7.7).
+    # rule: two finite numbers > 0 (|field| above its limit drops the message)
+    state_limit: [1000.0, 1000.0]
+    # Magnitude limit of /observer/estimate [x1hat, x2hat, g1hat, g2hat, g1hat_dot,
+    # g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, 4.9, 4.9, 140, 140,
+    # 14,500, 14,500; a jittered driver's short intervals make the derivatives, one-
+    # step differences, reach 1e7 in a normal run). controller: an estimate beyond it
+    # is dropped; neural_observer: an own estimate beyond it is not published and the
+    # observer restarts (diverged).
+    # rule: eight finite numbers > 0 (|field| above its limit drops the message)
+    estimate_limit: [1000.0, 1000.0, 10000.0, 10000.0, 100000000.0, 100000000.0, 1000000000000.0, 1000000000000.0]
+    # Magnitude gate of /controller/command: a command with |v| beyond it is dropped
+    # (paper runs: |v| <= 126; the controller saturates at v_max).
+    # rule: finite and > 0
+    command_limit: 10000.0
+    # Period of /diagnostics [s].
+    # rule: finite and > 0
+    diagnostics_period_s: 1.0
+    # History depth (keep last N) of the data topic subscriptions.
+    # rule: an integer > 0
+    qos_depth: 10
+    # History depth (keep last N) of the data topic publishers: how many
+    # unacknowledged messages a reliable writer keeps for a slow reader.
+    # rule: an integer > 0
+    qos_publisher_depth: 1000
+    # Reliability of the data topics (best_effort for a driver that offers only that).
+    # rule: one of reliable, best_effort
+    qos_reliability: reliable
