@@ -391,6 +391,13 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
             u = z['u'] + h * z['udot']
         else:
             xd2, xd2d, u = z['xd2'], z['xd2d'], z['u']
+        # anti-windup under v_max (Controller._clamp_u): u within the band where
+        # v = -a1 x1 - a2 x2 + u is within +-v_max
+        aw = p.v_max > 0.0
+        if aw.any():
+            base = a1 * x1 + a2 * x2
+            u_hi, u_lo = base + p.v_max, base - p.v_max
+            u = np.where(aw & (u > u_hi), u_hi, np.where(aw & (u < u_lo), u_lo, u))
         k1, k2, k3 = p.k[:, 0], p.k[:, 1], p.k[:, 2]
         lam1, lam2 = p.lam[:, 0], p.lam[:, 1]
         if p.mode == 'dsmc':
@@ -431,12 +438,19 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
                        X2d=np.stack([X21 + L2[:, 0] * r2, known + udot + L2[:, 1] * r2]))
             out = {'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12, 'X2hat0': X20,
                    'X2hat1': X21}
-        new.update(xd2=xd2, xd2d=xd2d, u=u, xd2dd=xd2dd, udot=udot)
+        udot_state = udot
+        if aw.any():
+            # Controller._freeze_udot: at the band's edge u' stops integrating outwards
+            stop = aw & (((u >= u_hi) & (udot > 0.0)) | ((u <= u_lo) & (udot < 0.0)))
+            udot_state = np.where(stop, 0.0, udot)
+        new.update(xd2=xd2, xd2d=xd2d, u=u, xd2dd=xd2dd, udot=udot_state)
         out = dict({'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
                     's1': s1, 's2': s2}, **out)
     v = -a1 * x1 - a2 * x2 + u
-    v = np.where(p.v_max > 0.0, np.clip(v, -p.v_max, p.v_max), v)
-    out['v'] = v
+    # finiteness is judged before the saturation (Controller._output): v_max must not
+    # turn an inf into a command
+    out['v_unsaturated'] = v
+    out['v'] = np.where(p.v_max > 0.0, np.clip(v, -p.v_max, p.v_max), v)
     return new, out
 
 
