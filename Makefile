@@ -11,9 +11,12 @@ MODE     ?= dsmc
 DURATION ?= 10
 TIMING   ?= real_time
 
-.PHONY: setup build run test bench clean
+.PHONY: setup venv build run test test-container bench clean
 
 setup: $(STAMP) build
+
+# The venv alone (the container image builds it in a layer of its own).
+venv: $(STAMP)
 
 # With a system Jazzy sourced, the venv sees its rclpy (system site packages) and only
 # the non-ROS requirements are installed into it.
@@ -37,3 +40,10 @@ bench: setup
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log
+
+# The image, built and run: docker/build.sh (docker or podman; where the official ROS
+# base cannot be pulled, a local Debian base), a 5 s lockstep DSMC loop in the container
+# whose bag, metrics.json and report.md must land in ./bags/ on the host, then the test
+# suite inside the image. Times and the image size are printed.
+test-container:
+	bash docker/test_container.sh

@@ -18,7 +18,11 @@ def test_dockerfile_passes_hadolint():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-@pytest.mark.parametrize('script', sorted((ROOT / 'scripts').glob('*.sh')), ids=lambda p: p.name)
+SHELL_SCRIPTS = (sorted((ROOT / 'scripts').glob('*.sh')) + sorted((ROOT / 'docker').glob('*.sh'))
+                 + [ROOT / '.ci' / 'run'])
+
+
+@pytest.mark.parametrize('script', SHELL_SCRIPTS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_shell_scripts_pass_shellcheck(script):
     res = subprocess.run(['shellcheck', '-x', '-s', 'bash', str(script)],
                          capture_output=True, text=True, cwd=ROOT)
