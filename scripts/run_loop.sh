@@ -4,6 +4,8 @@
 #   scripts/run_loop.sh [--mode smc|dsmc|dsmc_ltro] [--duration S] [--timing real_time|lockstep]
 #                       [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
 #                       [--bag NAME] [--bags-dir DIR] [--param NODE:NAME:=VALUE ...]
+#                       [--discovery-range LOCALHOST|SUBNET|SYSTEM_DEFAULT]
+#                       [--static-peers ADDR[,ADDR...]] [--nodes NODE[,NODE...]]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
 # plant simulator (unless --no-sim: then a hardware driver publishes /plant/state and
@@ -21,6 +23,14 @@
 # are: the bag in BAGS/NAME/, the node logs in BAGS/NAME.logs/.
 # DDS stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on an explicit
 # ROS_DOMAIN_ID (--domain-id, else $ROS_DOMAIN_ID, else 0).
+#
+# Several hosts (README.md, "Other hosts"): --discovery-range SUBNET (or --static-peers
+# with the other hosts' addresses) lets DDS find nodes on other computers, and --nodes
+# starts only the named nodes here (plant_sim, neural_observer, controller, recorder),
+# the rest running on the other hosts with the same --mode, --timing and --domain-id.
+# The plant still waits for the whole graph, wherever it runs; a host without the
+# plant runs for --duration seconds (0: until Ctrl-C or SIGTERM); the bag, its analysis
+# and the metrics are made on the host that runs the recorder.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -29,6 +39,9 @@ die() { echo "run_loop: $*" >&2; exit 2; }
 
 mode=dsmc; duration=10; timing=real_time; params_dir="$root/config"; sim=1
 domain_id="${ROS_DOMAIN_ID:-0}"; record=1; bag=''; bags_dir="$root/bags"; extra=()
+# --- hosts (deploy): defaults of --discovery-range, --static-peers, --nodes ---
+discovery=LOCALHOST; static_peers=''; only_nodes=''
+# --- end hosts ---
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="${2:?}"; shift 2 ;;
@@ -41,6 +54,11 @@ while [ $# -gt 0 ]; do
     --bag) bag="${2:?}"; shift 2 ;;
     --bags-dir) bags_dir="${2:?}"; shift 2 ;;
     --param) extra+=("${2:?}"); shift 2 ;;
+    # --- hosts (deploy) ---
+    --discovery-range) discovery="${2:?}"; shift 2 ;;
+    --static-peers) static_peers="${2:?}"; shift 2 ;;
+    --nodes) only_nodes="${2:?}"; shift 2 ;;
+    # --- end hosts ---
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
   esac
@@ -50,6 +68,27 @@ case "$timing" in real_time|lockstep) ;; *) die "--timing must be real_time or l
 [[ "$domain_id" =~ ^[0-9]+$ ]] && [ "$domain_id" -le 232 ] || die "--domain-id must be 0..232, not '$domain_id'"
 [[ "$duration" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--duration must be a number of seconds >= 0, not '$duration'"
 [ "$sim" = 1 ] || [ "$timing" = real_time ] || die "--no-sim needs --timing real_time (a hardware driver owns its time)"
+# --- hosts (deploy): validate, and want NAME: is node NAME started on this host ---
+case "$discovery" in LOCALHOST|SUBNET|SYSTEM_DEFAULT) ;;
+  *) die "--discovery-range must be LOCALHOST, SUBNET or SYSTEM_DEFAULT, not '$discovery'" ;; esac
+if [ -n "$static_peers" ]; then
+  IFS=, read -r -a _peers <<<"$static_peers"
+  for a in "${_peers[@]}"; do
+    [[ "$a" =~ ^[A-Za-z0-9.:_-]+$ ]] || die "--static-peers takes addresses separated by commas, not '$static_peers'"
+  done
+fi
+want_nodes=" plant_sim neural_observer controller recorder "
+if [ -n "$only_nodes" ]; then
+  want_nodes=' '
+  IFS=, read -r -a _names <<<"$only_nodes"
+  for n in "${_names[@]}"; do
+    [ "$n" = observer ] && n=neural_observer
+    case "$n" in plant_sim|neural_observer|controller|recorder) want_nodes+="$n " ;;
+      *) die "--nodes takes plant_sim, neural_observer, controller, recorder (comma-separated), not '$n'" ;; esac
+  done
+fi
+want() { [[ "$want_nodes" == *" $1 "* ]]; }
+# --- end hosts ---
 for f in common plant_sim neural_observer controller; do
   [ -f "$params_dir/$f.yaml" ] || die "missing parameter file $params_dir/$f.yaml"
 done
@@ -60,6 +99,10 @@ duration_f="$(awk -v d="$duration" 'BEGIN { printf "%.6f", d }')"
 # shellcheck source=/dev/null
 source "$root/scripts/env.sh"
 export ROS_DOMAIN_ID="$domain_id" ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PYTHONUNBUFFERED=1
+# --- hosts (deploy): discovery beyond localhost; Jazzy separates static peers by ';' ---
+export ROS_AUTOMATIC_DISCOVERY_RANGE="$discovery"
+if [ -n "$static_peers" ]; then export ROS_STATIC_PEERS="${static_peers//,/;}"; fi
+# --- end hosts ---
 
 # ros2 run when ros2cli is there; else what it runs, from the install prefix.
 prefix="$root/ros2_ws/install/ndsmc/lib/ndsmc"
@@ -98,6 +141,7 @@ set -m
 names=(); pids=(); stopped=()
 start() {  # start NAME CMD...
   local name=$1; shift
+  want "$name" || return 0   # hosts (deploy): --nodes, the node runs on another host
   echo "$*" >"$log_dir/$name.cmd"
   "$@" >"$log_dir/$name.log" 2>&1 &
   names+=("$name"); pids+=($!); stopped+=(0)
@@ -135,6 +179,11 @@ if [ "$sim" = 1 ]; then
     "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
 fi
 
+# --- hosts (deploy): the bag, its analysis and metrics belong to the recorder's host ---
+if ! want recorder; then record=0; fi
+[ "$want_nodes" = " plant_sim neural_observer controller recorder " ] \
+  || echo "run_loop: on this host:${want_nodes% }; discovery $ROS_AUTOMATIC_DISCOVERY_RANGE${ROS_STATIC_PEERS:+, static peers $ROS_STATIC_PEERS}"
+# --- end hosts ---
 echo "run_loop: $mode, $timing, ${duration_f%0000} s$([ "$sim" = 1 ] || echo ', hardware driver (--no-sim)'), ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $log_dir"
 
 signal_and_wait() {  # signal_and_wait SECONDS WHICH(others|recorder): SIGINT, then wait
