@@ -1,0 +1,282 @@
+#!/usr/bin/env python3
+"""A minimal hardware driver for the ndsmc graph: copy it, fill in your device.
+
+The driver owns the plant's side of the topic contract (docs/hardware.md):
+
+- it samples the rig on its own steady-clock timer (``rate_hz``, default 100 Hz) and
+  publishes ``/plant/state`` = [t, x1, x2], label ``t,x1,x2``, t = its own sampling time
+  in seconds since the driver started;
+- it takes ``/controller/command`` = [t, v], the input for the state it stamped t, and
+  writes v to the actuator after the gate below;
+- a watchdog writes ``safe_output`` when no valid command has arrived for
+  ``command_timeout_s``, and at start-up and shutdown.
+
+Your hardware I/O is a class with three methods, named by the ``device`` parameter as
+``module:Class`` (importable from PYTHONPATH) and built without arguments::
+
+    class MyRig:
+        def read(self) -> tuple:          # (x1, x2) now, in the plant's units
+        def write(self, v: float) -> None  # apply the plant input v now, hold it
+        def close(self) -> None
+
+Run it next to the graph (the simulator off)::
+
+    bash scripts/run_loop.sh --no-sim --duration 0 &
+    python3 examples/hardware_driver.py --ros-args -p device:=my_rig:MyRig
+
+The command gate and the watchdog are plain classes (:class:`CommandGate`,
+:class:`Watchdog`), tested without ROS in tests/test_graph_driver_template.py, which
+also closes the real loop with this node on a simulated rig.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import sys
+import time
+from typing import Optional, Sequence, Tuple
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+STATE_LABEL = 't,x1,x2'      # ndsmc_core.topics: the /plant/state layout
+COMMAND_LABEL = 't,v'        # ndsmc_core.topics: the /controller/command layout
+
+
+class CommandGate:
+    """Decide whether a command may reach the actuator.
+
+    A command [t, v] passes when it has two finite values, |v| <= ``v_limit`` (if
+    ``v_limit`` > 0), its stamp t is one this driver published (not in the future) and
+    is newer than the last command that passed, and it is not older than
+    ``max_age_s`` against the newest sample. Anything else is refused with a reason;
+    one bad message never changes what the actuator holds.
+
+    Parameters
+    ----------
+    v_limit : float
+        Largest |v| let through [plant input units]; 0 lets any finite v through.
+    max_age_s : float
+        Oldest stamp accepted, relative to the newest published sample [s].
+    """
+
+    def __init__(self, v_limit: float, max_age_s: float):
+        self.v_limit = float(v_limit)
+        self.max_age_s = float(max_age_s)
+        self.last_sample_t: Optional[float] = None
+        self.last_passed_t: Optional[float] = None
+
+    def sampled(self, t: float) -> None:
+        """Record that a state stamped ``t`` was published."""
+        self.last_sample_t = t
+
+    def check(self, data: Sequence[float]) -> Tuple[Optional[float], str]:
+        """Return ``(v, '')`` for a command that passes, else ``(None, reason)``."""
+        if len(data) != 2:
+            return None, f'expected [t, v] (2 values), got {len(data)}'
+        t, v = float(data[0]), float(data[1])
+        if not (math.isfinite(t) and math.isfinite(v)):
+            return None, f'non-finite value in [t, v] = [{t!r}, {v!r}]'
+        if self.last_sample_t is None:
+            return None, 'no state published yet'
+        if t > self.last_sample_t:
+            return None, (f'stamp {t!r} is later than the newest sample '
+                          f'{self.last_sample_t!r}')
+        if self.last_passed_t is not None and t <= self.last_passed_t:
+            return None, f'stamp {t!r} is not newer than the last command {self.last_passed_t!r}'
+        if self.last_sample_t - t > self.max_age_s:
+            return None, f'stamp {t!r} is older than {self.max_age_s:g} s'
+        if self.v_limit > 0.0 and abs(v) > self.v_limit:
+            return None, f'|v| = {abs(v):g} exceeds v_limit = {self.v_limit:g}'
+        self.last_passed_t = t
+        return v, ''
+
+
+class Watchdog:
+    """Say when the command in force is older than ``timeout_s`` (or there is none yet).
+
+    Parameters
+    ----------
+    timeout_s : float
+        Longest time a command is held [s, steady clock].
+    """
+
+    def __init__(self, timeout_s: float):
+        self.timeout_s = float(timeout_s)
+        self.last_arrival: Optional[float] = None
+
+    def fed(self, now: float) -> None:
+        """Record the arrival of a command that passed the gate at steady time ``now``."""
+        self.last_arrival = now
+
+    def expired(self, now: float) -> bool:
+        """Return True when the actuator must fall back to the safe output."""
+        return self.last_arrival is None or now - self.last_arrival > self.timeout_s
+
+
+def load_device(spec: str):
+    """Build the device named ``module:Class``; ValueError names what is wrong."""
+    if ':' not in spec:
+        raise ValueError(f'parameter device must be "module:Class" of your hardware I/O, '
+                         f'got {spec!r} (docs/hardware.md)')
+    mod_name, cls_name = spec.split(':', 1)
+    try:
+        cls = getattr(importlib.import_module(mod_name), cls_name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f'parameter device={spec!r}: cannot load it ({exc})') from exc
+    dev = cls()
+    for name in ('read', 'write', 'close'):
+        if not callable(getattr(dev, name, None)):
+            raise ValueError(f'parameter device={spec!r}: the device has no {name}()')
+    return dev
+
+
+class HardwareDriver(Node):
+    """The plant side of the graph: sample, publish, gate, actuate, watch."""
+
+    def __init__(self):
+        super().__init__('hardware_driver')
+        p = self.declare_parameter
+        self.rate_hz = float(p('rate_hz', 100.0).value)
+        spec = str(p('device', '').value)
+        v_limit = float(p('v_limit', 0.0).value)
+        timeout = float(p('command_timeout_s', 0.05).value)
+        self.safe_output = float(p('safe_output', 0.0).value)
+        self.duration_s = float(p('duration_s', 0.0).value)
+        self.wait_for_subscribers = int(p('wait_for_subscribers', 0).value)
+        self.settle_s = float(p('settle_s', 1.0).value)
+        reliability = str(p('qos_reliability', 'reliable').value)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise ValueError(f'parameter rate_hz must be > 0 [Hz], got {self.rate_hz!r}')
+        if not (math.isfinite(timeout) and timeout > 0.0):
+            raise ValueError(f'parameter command_timeout_s must be > 0 [s], got {timeout!r}')
+        if not (math.isfinite(v_limit) and v_limit >= 0.0):
+            raise ValueError(f'parameter v_limit must be >= 0 (0: off), got {v_limit!r}')
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0.0):
+            raise ValueError(f'parameter settle_s must be >= 0 [s], got {self.settle_s!r}')
+        if not math.isfinite(self.safe_output):
+            raise ValueError(f'parameter safe_output must be finite, got {self.safe_output!r}')
+        if reliability not in ('reliable', 'best_effort'):
+            raise ValueError("parameter qos_reliability must be 'reliable' or 'best_effort', "
+                             f'got {reliability!r}')
+        if not spec:
+            raise ValueError('parameter device is empty: set -p device:=module:Class, the '
+                             'class reading and writing your rig (docs/hardware.md)')
+        self.device = load_device(spec)
+        self.gate = CommandGate(v_limit, max_age_s=timeout)
+        self.watchdog = Watchdog(timeout)
+        self.stats = {'samples': 0, 'commands': 0, 'refused': 0, 'safe_ticks': 0}
+        self._safe = True
+        self.device.write(self.safe_output)
+
+        # the graph's data QoS: keep last 10, volatile (docs/nodes.md, Parameters)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         durability=DurabilityPolicy.VOLATILE,
+                         reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
+                                      else ReliabilityPolicy.BEST_EFFORT))
+        self.pub = self.create_publisher(Float64MultiArray, '/plant/state', qos)
+        self.create_subscription(Float64MultiArray, '/controller/command', self._on_command,
+                                 qos)
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.t0: Optional[float] = None
+        self._ready_at: Optional[float] = None
+        self.done = False
+        # the sampling timer on the steady clock: wall-clock jumps do not move it
+        self.create_timer(1.0 / self.rate_hz, self._sample, clock=self.steady)
+
+    def _now(self) -> float:
+        return time.monotonic()
+
+    def _sample(self) -> None:
+        now = self._now()
+        if self.t0 is None:
+            # start once the graph listens: wait_for_subscribers on /plant/state and a
+            # command publisher, then settle_s for DDS matching between the other nodes
+            if (self.pub.get_subscription_count() < self.wait_for_subscribers
+                    or self.count_publishers('/controller/command') < 1):
+                self._ready_at = None
+                return
+            if self._ready_at is None:
+                self._ready_at = now + self.settle_s
+            if now < self._ready_at:
+                return
+            self.t0 = now
+            self.get_logger().info(f'sampling at {self.rate_hz:g} Hz')
+        t = now - self.t0
+        if self.duration_s > 0.0 and t >= self.duration_s:
+            self.done = True
+            return
+        if self.watchdog.expired(now) and self.stats['commands'] > 0:
+            if not self._safe:
+                self.get_logger().warning(
+                    f'no valid command for {self.watchdog.timeout_s:g} s: '
+                    f'writing safe_output = {self.safe_output:g}')
+            self.device.write(self.safe_output)
+            self._safe = True
+            self.stats['safe_ticks'] += 1
+        x1, x2 = self.device.read()
+        if not (math.isfinite(x1) and math.isfinite(x2)):
+            # a node never publishes NaN: skip the sample, say so
+            self.get_logger().error(f'device read non-finite state ({x1!r}, {x2!r}); '
+                                    'sample not published',
+                                    throttle_duration_sec=1.0)
+            return
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=STATE_LABEL, size=3, stride=3)]
+        msg.data = [t, float(x1), float(x2)]
+        self.gate.sampled(t)
+        self.pub.publish(msg)
+        self.stats['samples'] += 1
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        v, why = self.gate.check(msg.data)
+        if v is None:
+            self.stats['refused'] += 1
+            self.get_logger().warning(f'command refused: {why}', throttle_duration_sec=1.0)
+            return
+        self.device.write(v)
+        self.watchdog.fed(self._now())
+        self._safe = False
+        self.stats['commands'] += 1
+
+    def shutdown(self) -> None:
+        """Leave the actuator on the safe output and close the device."""
+        try:
+            self.device.write(self.safe_output)
+        finally:
+            self.device.close()
+
+
+def main(argv=None) -> int:
+    """Run the driver until Ctrl-C, SIGTERM or ``duration_s``."""
+    rclpy.init(args=argv)
+    try:
+        node = HardwareDriver()
+    except ValueError as exc:
+        print(f'hardware_driver: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        # let the last command come back and be recorded
+        end = time.monotonic() + 0.3
+        while rclpy.ok() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        print(f'hardware_driver: {node.stats}', file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

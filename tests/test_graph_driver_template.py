@@ -1,0 +1,109 @@
+"""examples/hardware_driver.py: its gate and watchdog, and the real loop closed through it.
+
+The decisions (which command may reach the actuator, when to fall back to the safe
+output) are tested directly; the graph test runs the template as its own process with
+a simulated rig behind its device interface (tests/rig_device.py: wall-clock physics
+of its own, not plant_sim) against ``run_loop.sh --no-sim``, and the loop converges.
+"""
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+import graph_util
+import rosgraph
+
+DRIVER = graph_util.ROOT / 'examples' / 'hardware_driver.py'
+
+
+def _template():
+    spec = importlib.util.spec_from_file_location('hardware_driver', DRIVER)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize('data,why', [
+    ([0.0], '2 values'),
+    ([0.0, 1.0, 2.0], '2 values'),
+    ([0.0, float('nan')], 'non-finite'),
+    ([float('inf'), 1.0], 'non-finite'),
+    ([1e12, 1.0], 'later than the newest sample'),
+    ([0.5, 1e300], 'exceeds v_limit'),
+])
+def test_gate_refuses_bad_commands_and_keeps_the_good_one(data, why):
+    hd = _template()
+    gate = hd.CommandGate(v_limit=100.0, max_age_s=0.05)
+    gate.sampled(0.49)
+    assert gate.check([0.49, 3.0]) == (3.0, '')
+    gate.sampled(0.5)
+    v, reason = gate.check(data)
+    assert v is None and why in reason, reason
+    # the bad one changed nothing: the next good command passes
+    assert gate.check([0.5, 4.0]) == (4.0, '')
+
+
+def test_gate_refuses_repeated_or_older_stamps_and_commands_before_any_state():
+    hd = _template()
+    gate = hd.CommandGate(v_limit=0.0, max_age_s=1.0)
+    assert gate.check([0.0, 1.0])[1] == 'no state published yet'
+    gate.sampled(0.02)
+    assert gate.check([0.02, 1e6]) == (1e6, '')       # v_limit 0: any finite v
+    assert 'not newer' in gate.check([0.02, 1.0])[1]
+    assert 'not newer' in gate.check([0.01, 1.0])[1]
+    fresh = hd.CommandGate(v_limit=0.0, max_age_s=0.05)
+    fresh.sampled(0.5)
+    assert 'older than 0.05 s' in fresh.check([0.2, 1.0])[1]
+
+
+def test_watchdog_expires_without_commands_and_after_the_timeout():
+    hd = _template()
+    wd = hd.Watchdog(0.05)
+    assert wd.expired(10.0)                  # no command yet: safe output
+    wd.fed(10.0)
+    assert not wd.expired(10.04)
+    assert wd.expired(10.06)
+
+
+def test_driver_without_a_device_exits_2_naming_the_parameter():
+    res = subprocess.run([sys.executable, str(DRIVER)], capture_output=True, text=True,
+                         timeout=60, env=rosgraph.ros_env(0))
+    assert res.returncode == 2, res.stderr
+    assert 'parameter device is empty' in res.stderr
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
+    env = rosgraph.ros_env(ros_domain)
+    env['PYTHONPATH'] = os.pathsep.join([str(graph_util.ROOT / 'tests'),
+                                         env.get('PYTHONPATH', '')])
+    loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
+                '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
+                '--bags-dir', str(tmp_path), '--bag', 'driver']
+    # command_timeout_s 0.1: the safe output (v = 0) is no safe state of this chaotic
+    # plant, and a loaded 2-core CI machine delays single commands by tens of ms
+    driver_cmd = [sys.executable, str(DRIVER), '--ros-args', '-p', 'device:=rig_device:RigDevice',
+                  '-p', 'duration_s:=10.0', '-p', 'wait_for_subscribers:=3',
+                  '-p', 'command_timeout_s:=0.1']
+    logs = tmp_path / 'test_logs'
+    with graph_util.Spawned(loop_cmd, env, logs, 'run_loop') as loop, \
+            graph_util.Spawned(driver_cmd, env, logs, 'driver') as driver:
+        assert driver.wait(120) == 0, driver.stderr
+        assert loop.proc.poll() is None, loop.stdout + loop.stderr
+        loop.proc.send_signal(signal.SIGINT)
+        rc = loop.wait(120)
+        out, err = loop.stdout, loop.stderr
+        derr = driver.stderr
+    assert rc == 0, out[-4000:] + err[-4000:]
+    assert 'hardware_driver: {' in derr, derr
+    stats = eval(derr.split('hardware_driver: ', 1)[1].splitlines()[0], {})  # noqa: S307
+    assert stats['samples'] >= 900 and stats['commands'] >= 0.9 * stats['samples'], stats
+    m = graph_util.metrics(tmp_path / 'driver')
+    assert m['samples'] >= 900, m
+    assert m['ghat_err_tail_rms'] is None            # hardware: no ground truth
+    graph_util.assert_converged(tmp_path / 'driver')
