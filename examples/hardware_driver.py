@@ -195,10 +195,9 @@ class HardwareDriver(Node):
     def _sample(self) -> None:
         now = self._now()
         if self.t0 is None:
-            # start once the graph listens: wait_for_subscribers on /plant/state and a
-            # command publisher, then settle_s for DDS matching between the other nodes
-            if (self.pub.get_subscription_count() < self.wait_for_subscribers
-                    or self.count_publishers('/controller/command') < 1):
+            # start once the graph listens (wait_for_subscribers on /plant/state), then
+            # settle_s more: DDS matching between the other nodes can lag what we see
+            if self.pub.get_subscription_count() < self.wait_for_subscribers:
                 self._ready_at = None
                 return
             if self._ready_at is None:
