@@ -127,3 +127,22 @@ def test_installed_ndsmc_finds_its_parameter_files_in_share():
     assert files and sorted(p.name for p in share.glob('*.yaml')) == files
     for name in files:
         assert (share / name).read_bytes() == (ROOT / 'config' / name).read_bytes(), name
+
+
+def test_compose_runs_the_four_nodes_on_one_domain_from_installed_executables():
+    import yaml
+    doc = yaml.safe_load((ROOT / 'docker' / 'compose.yaml').read_text())
+    services = doc['services']
+    assert set(services) == {'recorder', 'controller', 'observer', 'plant'}
+    lib = ROOT / 'ros2_ws' / 'install' / 'ndsmc' / 'lib' / 'ndsmc'
+    domains = set()
+    for name, svc in services.items():
+        exe = pathlib.Path(svc['command'][0])
+        assert exe.parts[:4] == ('ros2_ws', 'install', 'ndsmc', 'lib'), (name, exe)
+        assert (lib / exe.name).is_file(), (name, exe)
+        for i, arg in enumerate(svc['command']):
+            if arg == '--params-file':
+                assert (ROOT / svc['command'][i + 1]).is_file(), (name, svc['command'][i + 1])
+        domains.add(svc['environment']['ROS_DOMAIN_ID'])
+        assert svc['environment']['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert len(domains) == 1, domains
