@@ -63,6 +63,10 @@ ENV ROS_DOMAIN_ID=42 \
     MPLCONFIGDIR=/tmp/matplotlib \
     PYTHONDONTWRITEBYTECODE=1
 
+# The commit the image was built from, for the bags' custom_data (no .git in the image).
+ARG NDSMC_GIT_SHA=
+ENV NDSMC_GIT_SHA=${NDSMC_GIT_SHA}
+
 # Bags (and the node logs, the report, metrics) and the parameter files live outside
 # the image: mount them (docker/run.sh mounts ./bags).
 VOLUME ["/ndsmc/bags", "/ndsmc/config"]

@@ -108,7 +108,10 @@ fi
 # -- the image -------------------------------------------------------------------------
 echo "build.sh: building $tag on $base"
 t_build=$(date +%s)
-"${ENGINE[@]}" build "${BUILD_FLAGS[@]}" -f docker/Dockerfile --build-arg "BASE=$base" -t "$tag" . \
+sha="$(git -C "$root" rev-parse HEAD 2>/dev/null || true)"
+if [ -n "$sha" ] && [ -n "$(git -C "$root" status --porcelain -uno 2>/dev/null)" ]; then sha+=+dirty; fi
+"${ENGINE[@]}" build "${BUILD_FLAGS[@]}" -f docker/Dockerfile --build-arg "BASE=$base" \
+  --build-arg "NDSMC_GIT_SHA=$sha" -t "$tag" . \
   >"$cache/build.log" 2>&1 || { tail -n 30 "$cache/build.log" >&2; die "build failed (log: $cache/build.log)"; }
 t_end=$(date +%s)
 size="$("${ENGINE[@]}" image inspect "$tag" --format '{{.Size}}')"

@@ -47,15 +47,18 @@ from __future__ import annotations
 import datetime
 import json
 import os
+from pathlib import Path
 import re
 import signal
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Dict, Optional
 
+from ndsmc_bag import bagmeta
+from ndsmc_core import __version__ as NDSMC_VERSION
+from ndsmc_core import topics as topic_contract
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -66,10 +69,6 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
 
-from ndsmc_bag import bagmeta
-from ndsmc_core import __version__ as NDSMC_VERSION
-from ndsmc_core import topics as topic_contract
-
 
 def _duration_dict(d) -> dict:
     ns = int(d.nanoseconds)
@@ -77,7 +76,7 @@ def _duration_dict(d) -> dict:
 
 
 def qos_dict(q) -> dict:
-    """An rclpy QoSProfile as a rosbag2 v9 offered_qos_profiles entry."""
+    """Return an rclpy QoSProfile as a rosbag2 v9 offered_qos_profiles entry."""
     return {
         'history': q.history.name.lower(),
         'depth': int(q.depth),
@@ -92,7 +91,10 @@ def qos_dict(q) -> dict:
 
 
 def git_sha(paths) -> Optional[str]:
-    """HEAD of the git checkout holding the first of ``paths`` that is in one, '+dirty' if so."""
+    """Return HEAD of the git checkout holding the first of ``paths``, '+dirty' if so.
+
+    Outside a checkout (a container image): ``$NDSMC_GIT_SHA``, else None.
+    """
     for p in paths:
         p = Path(p)
         d = p if p.is_dir() else p.parent
@@ -106,7 +108,8 @@ def git_sha(paths) -> Optional[str]:
         except (OSError, subprocess.SubprocessError):
             continue
         return sha + ('+dirty' if dirty else '')
-    return None
+    # an image has no checkout: docker/build.sh bakes the commit in as NDSMC_GIT_SHA
+    return os.environ.get('NDSMC_GIT_SHA') or None
 
 
 class _Topic:
@@ -379,7 +382,7 @@ class Recorder(Node):
         return res
 
     def unmatched(self) -> list:
-        """Selected topics whose publishers in the graph are not all matched yet."""
+        """Return the selected topics whose publishers in the graph are not all matched yet."""
         out = []
         for name, types in self.get_topic_names_and_types():
             if not self._selected(name) or len(types) != 1:
