@@ -18,13 +18,12 @@ from __future__ import annotations
 import time
 from typing import Dict
 
+from ndsmc import messages, node_support, params_ros
+from ndsmc_core import controllers, observer, params, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-
-from ndsmc_core import controllers, observer, params, topics
-from ndsmc import messages, node_support, params_ros
 
 NODE_NAME = 'controller'
 _MAX_PENDING = 100

@@ -1,26 +1,27 @@
-"""Plumbing shared by the loop nodes: QoS, the main() runner, loop statistics and
+"""Plumbing shared by the loop nodes.
+
+Plumbing shared by the loop nodes: QoS, the main() runner, loop statistics and
 /diagnostics. No control math here.
 """
 
 from __future__ import annotations
 
+from collections import deque
 import faulthandler
 import os
 import signal
 import sys
 import threading
 import time
-from collections import deque
 from typing import Callable, Dict, Optional
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ndsmc.params_ros import ConfigError
+import numpy as np
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor, IntegerRange
-
-from ndsmc.params_ros import ConfigError
 
 #: Exit status of a node whose parameters are invalid (before it publishes anything).
 EXIT_BAD_PARAMETERS = 2
@@ -72,7 +73,7 @@ def declare_qos_parameters(node):
 
 
 def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
-    """The Jazzy main(): build the node, spin it until it is finished or stopped.
+    """Run the Jazzy main(): build the node, spin it until it is finished or stopped.
 
     A ``ConfigError`` raised while the node is built (invalid parameters) is logged and
     ends the process with status 2 before anything was published. A node may expose
@@ -195,8 +196,11 @@ class PeriodStats:
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus of this node on /diagnostics (like
-    diagnostic_updater, which is not available as a wheel here)."""
+    """Publish one DiagnosticStatus of this node on /diagnostics.
+
+    Publishes one DiagnosticStatus of this node on /diagnostics (like
+    diagnostic_updater, which is not available as a wheel here).
+    """
 
     def __init__(self, node, hardware_id: str = 'ndsmc'):
         self._node = node

@@ -16,16 +16,14 @@ unchanged. States older than the last one used are dropped (out of order). The d
 
 from __future__ import annotations
 
-import time
 from collections import OrderedDict
+import time
 
-import numpy as np
+from ndsmc import messages, node_support, params_ros
+from ndsmc_core import observer, params, topics
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-
-from ndsmc_core import observer, params, topics
-from ndsmc import messages, node_support, params_ros
 
 NODE_NAME = 'neural_observer'
 _MAX_PENDING = 10000
@@ -42,7 +40,7 @@ class ObserverNode(Node):
         self.observer_params = params_ros.build(params.observer_params, values, src)
         self.sync = params_ros.declare_extra(
             self, 'sync', 'auto',
-            'lockstep: always wait for the previous step\'s command; real_time: or step '
+            "lockstep: always wait for the previous step's command; real_time: or step "
             'with the latest command when the next state arrives first; auto: lockstep '
             'when use_sim_time is true (the lockstep plant is the sim-time source).', src,
             choices=('auto', 'real_time', 'lockstep'))
@@ -112,7 +110,7 @@ class ObserverNode(Node):
         self._process()
 
     def _input_for(self, prev_t, newer_state_waiting: bool):
-        """The command applied since the state stamped prev_t, or None to wait."""
+        """Return the command applied since the state stamped prev_t, or None to wait."""
         v = self._commands.get(prev_t)
         if v is not None:
             return v

@@ -30,13 +30,13 @@ class ConfigError(ValueError):
 
 
 def params_files_from_argv(argv: Optional[Sequence[str]] = None) -> List[str]:
-    """The files given after ``--params-file`` in the ROS arguments."""
+    """Return the files given after ``--params-file`` in the ROS arguments."""
     argv = list(sys.argv if argv is None else argv)
     return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
 
 
 def overrides_from_argv(argv: Optional[Sequence[str]] = None,
-                       node_name: Optional[str] = None) -> List[str]:
+                        node_name: Optional[str] = None) -> List[str]:
     """Names of the parameters set with ``-p [node:]name:=value`` / ``--param``.
 
     With ``node_name``, only the overrides that apply to that node: unqualified ones
@@ -59,7 +59,7 @@ def _overrides(argv, node_name):
 
 
 def source_text(argv: Optional[Sequence[str]] = None) -> str:
-    """A human-readable source of the parameter values, for error messages."""
+    """Return a human-readable source of the parameter values, for error messages."""
     files = params_files_from_argv(argv)
     over = overrides_from_argv(argv)
     parts = []
@@ -81,7 +81,7 @@ _TYPE_NAMES = {
 
 
 def _ros_default(spec):
-    """The spec's default as a value of the spec's ROS type."""
+    """Return the spec's default as a value of the spec's ROS type."""
     default = spec.default
     if spec.type == 'float':
         return float(default)

@@ -41,8 +41,11 @@ node exits 0; ``duration`` 0 runs until stopped.
 from __future__ import annotations
 
 import time
-from typing import Dict, List, Optional
+from typing import Dict, Optional
 
+from ndsmc import messages, node_support, params_ros
+from ndsmc.node_support import ConfigError
+from ndsmc_core import params, plant, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -51,10 +54,6 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-
-from ndsmc_core import params, plant, topics
-from ndsmc import messages, node_support, params_ros
-from ndsmc.node_support import ConfigError
 
 NODE_NAME = 'plant_sim'
 _IGNORED_TOPICS = ('/rosout', '/parameter_events')
@@ -106,7 +105,7 @@ class PlantSim(Node):
         unknown = [tp for tp in self.lockstep_sync if tp not in topics.LAYOUTS]
         if unknown:
             raise ConfigError(f"{src}: parameter 'lockstep_sync' = {unknown!r} is refused: "
-                              f"not ndsmc topics (rule: among {sorted(topics.LAYOUTS)})")
+                              f'not ndsmc topics (rule: among {sorted(topics.LAYOUTS)})')
         self.lockstep_timeout = float(params_ros.declare_extra(
             self, 'lockstep_timeout_s', 10.0, 'Lockstep: abort (exit 1) when a command '
             'has not come for this long [s].', src))
@@ -117,13 +116,13 @@ class PlantSim(Node):
                               ('settle_s', self.settle, 0.0)):
             if not (np.isfinite(val) and val >= lo):
                 raise ConfigError(f"{where.get(name, src)}: parameter '{name}' = {val!r} "
-                                  f"is refused (rule: finite and >= {lo})")
+                                  f'is refused (rule: finite and >= {lo})')
         for name, val in (('command_timeout_s', self.command_timeout),
                           ('lockstep_timeout_s', self.lockstep_timeout),
                           ('diagnostics_period_s', self.diag_period)):
             if not (np.isfinite(val) and val > 0):
                 raise ConfigError(f"{where.get(name, src)}: parameter '{name}' = {val!r} "
-                                  f"is refused (rule: finite and > 0)")
+                                  f'is refused (rule: finite and > 0)')
         qos_pub, qos = node_support.declare_qos_parameters(self)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
@@ -240,7 +239,9 @@ class PlantSim(Node):
             self._finish(node_support.EXIT_RUNTIME_ERROR)
 
     def _recorder_ready(self, now: float) -> bool:
-        """Ask the recorder's ``~/is_ready`` whether it is DDS-matched with every
+        """Ask the recorder's ``~/is_ready`` whether it matched every publisher.
+
+        Ask the recorder's ``~/is_ready`` whether it is DDS-matched with every
         publisher (the graph shows endpoints, not matches between two other nodes).
 
         A recorder without that service (``ros2 bag record``) is taken as ready once the

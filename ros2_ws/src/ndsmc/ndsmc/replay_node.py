@@ -21,11 +21,11 @@ recorded ``/clock`` topic is then not replayed. It exits when done, unless ``--l
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import re
 import signal
 import sys
 import time
-from pathlib import Path
 
 import rclpy
 from rclpy.duration import Duration
@@ -92,7 +92,7 @@ def split_ros_args(argv):
 
 
 def publisher_qos(profiles) -> QoSProfile:
-    """QoS of a replay publisher from the bag's offered profiles (first one)."""
+    """Return the QoS of a replay publisher from the bag's offered profiles (first one)."""
     if not profiles:
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH)
     q = profiles[0]

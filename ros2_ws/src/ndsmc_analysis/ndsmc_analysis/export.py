@@ -1,4 +1,6 @@
-"""Exports that other tools open: the aligned signals as CSV (PlotJuggler's "CSV" loader,
+"""Exports that other tools open: CSV and a PlotJuggler layout.
+
+Exports that other tools open: the aligned signals as CSV (PlotJuggler's "CSV" loader,
 pandas, a spreadsheet) and a PlotJuggler layout that plots the paper's signals from it.
 
 The CSV has one row per complete step, column ``t`` (the stamp, s) first, then the
@@ -13,9 +15,8 @@ from pathlib import Path
 from typing import Dict, List, Sequence
 from xml.sax.saxutils import quoteattr
 
-import numpy as np
-
 from ndsmc_core import loop, topics
+import numpy as np
 
 __all__ = ['signal_columns', 'write_csv', 'write_plotjuggler_layout', 'foxglove_paths',
            'PJ_PLOTS']
@@ -54,7 +55,7 @@ _COLOURS = ('#1f77b4', '#d62728', '#9467bd', '#2ca02c')
 
 def write_plotjuggler_layout(path: Path, csv_name: str, columns: Sequence[str],
                              t_range: Sequence[float]) -> Path:
-    """A PlotJuggler (3.x) layout: one tab, the panes of PJ_PLOTS, time axis ``t``.
+    """Return a PlotJuggler (3.x) layout: one tab, the panes of PJ_PLOTS, time axis ``t``.
 
     Open with ``plotjuggler -l <layout> -d <csv>``, or load the layout and accept its
     data file; the CSV path is relative to the layout file.

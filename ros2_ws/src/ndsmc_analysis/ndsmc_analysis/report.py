@@ -1,6 +1,9 @@
-"""report.md of one run and of a comparison: readable on its own (metrics table with
+"""report.md of one run and of a comparison, readable on its own.
+
+report.md of one run and of a comparison: readable on its own (metrics table with
 units and definitions, paper thresholds, message counts, figures linked with their
-paper figure numbers, how to open the data in PlotJuggler and Foxglove)."""
+paper figure numbers, how to open the data in PlotJuggler and Foxglove).
+"""
 
 from __future__ import annotations
 
@@ -116,7 +119,8 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
         lines += ['## Warnings', ''] + [f'- {w}' for w in run.warnings] + ['']
     lines += ['## Metrics', '',
               'Computed by `ndsmc_core.metrics.compute_metrics` (definitions: '
-              '`docs/metrics.md` of the ndsmc repository); also in [metrics.json](metrics.json). The threshold '
+              '`docs/metrics.md` of the ndsmc repository); also in [metrics.json](metrics.json). '
+              'The threshold '
               'column applies to the paper settings (10 s, paper gains) only.', '',
               '| key | value | unit | definition | paper threshold |',
               '| --- | ---: | --- | --- | --- |']
@@ -148,9 +152,9 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
               '`t` first (PlotJuggler: *Data -> Load -> CSV*, time axis `t`; pandas: '
               f'`pd.read_csv("{csv_name}")`).']
     if layout_name:
-        lines.append(f'- [{layout_name}]({layout_name}): PlotJuggler layout of the paper\'s '
+        lines.append(f"- [{layout_name}]({layout_name}): PlotJuggler layout of the paper's "
                      f'signals: `plotjuggler -l {layout_name}` (it loads `{csv_name}`).')
-    lines += ['- Foxglove / PlotJuggler (ROS 2 bag): open the bag\'s `.mcap` file(s) directly; '
+    lines += ["- Foxglove / PlotJuggler (ROS 2 bag): open the bag's `.mcap` file(s) directly; "
               'Float64MultiArray fields are `data[i]`:', '',
               '| signal | message path |', '| --- | --- |']
     lines += [f'| `{name}` | `{path}` |' for name, path in foxglove if name != 't']
@@ -192,12 +196,12 @@ def comparison_report(out_dir: Path, runs: Sequence, metrics: Sequence[Dict],
     """Write ``out_dir/report.md``: the metrics of every run side by side, overlays."""
     names = [r.name for r in runs]
     lines = ['# Comparison of runs', '',
-             f'{len(runs)} runs analysed by `ndsmc-analyze`; each run\'s own report:', '']
+             f"{len(runs)} runs analysed by `ndsmc-analyze`; each run's own report:", '']
     for r, d in zip(runs, run_dirs):
         lines.append(f'- [{r.name}]({_rel(d / "report.md", out_dir)}) '
                      f'({MODE_NAMES.get(r.mode, r.mode)}, bag `{r.path}`)')
     lines += ['', '## Metrics', '',
-              'Per-run values from each run\'s metrics.json (also in '
+              "Per-run values from each run's metrics.json (also in "
               '[comparison_metrics.csv](comparison_metrics.csv)).', '',
               '| key | ' + ' | '.join(f'`{n}`' for n in names) + ' |',
               '| --- |' + ' ---: |' * len(runs)]
@@ -206,7 +210,7 @@ def comparison_report(out_dir: Path, runs: Sequence, metrics: Sequence[Dict],
     lines += ['']
     lines += _chattering_check(runs, metrics)
     lines += ['## Overlays on aligned time', '',
-              'Each run\'s time axis starts at its first step (t - t0).', '']
+              "Each run's time axis starts at its first step (t - t0).", '']
     for f in figures:
         lines += [f'### {f["title"]}', '', f'![{f["title"]}]({f["file"]})', '']
     path = out_dir / 'report.md'
@@ -220,8 +224,8 @@ def _chattering_check(runs, metrics) -> List[str]:
     if not (smc and dsmc):
         return []
     lines = ['## Chattering: SMC against DSMC', '',
-             f'metrics.md (paper settings): SMC\'s `v_tail_tv` at least {SMC_OVER_DSMC_TV:g} x '
-             'DSMC\'s.', '', '| SMC run | DSMC run | ratio | check |', '| --- | --- | ---: | --- |']
+             f"metrics.md (paper settings): SMC's `v_tail_tv` at least {SMC_OVER_DSMC_TV:g} x "
+             "DSMC's.", '', '| SMC run | DSMC run | ratio | check |', '| --- | --- | ---: | --- |']
     for rs, ms in smc:
         for rd, md in dsmc:
             ratio = ms['v_tail_tv'] / md['v_tail_tv']

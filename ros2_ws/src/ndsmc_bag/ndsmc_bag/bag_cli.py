@@ -17,12 +17,12 @@ Commands
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import datetime
 import json
+from pathlib import Path
 import signal
 import sys
-from collections import Counter
-from pathlib import Path
 
 from ndsmc_bag import bagmeta
 
@@ -38,7 +38,7 @@ def _fmt_time(ns: int) -> str:
 
 
 def info_text(bag: Path, show_report: bool = True) -> str:
-    """The text ``ndsmc-bag info`` prints for ``bag``."""
+    """Return the text ``ndsmc-bag info`` prints for ``bag``."""
     bag = Path(bag)
     meta = bagmeta.read_metadata(bag)
     files = meta.get('relative_file_paths') or []

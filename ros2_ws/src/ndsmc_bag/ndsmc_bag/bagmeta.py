@@ -15,12 +15,12 @@ What lives here
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import json
 import os
+from pathlib import Path
 import re
 import struct
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 import yaml
@@ -89,7 +89,7 @@ _STAMP_READERS = {FLOAT64_MULTIARRAY: _float64_multiarray_t, CLOCK: _clock_t}
 
 
 def stamp_of(msgtype: str, data) -> Optional[float]:
-    """The time a message carries (ndsmc step time t, or the /clock value), or None.
+    """Return the time a message carries (ndsmc step time t, or the /clock value), or None.
 
     Parameters
     ----------
@@ -208,7 +208,7 @@ class TopicEntry:
     """One topic of a bag: what ``topics_with_message_count`` lists."""
 
     name: str
-    type: str
+    type: str  # noqa: A003 (rosbag2's metadata field name)
     type_description_hash: str
     offered_qos_profiles: List[dict]
     message_count: int = 0
@@ -246,7 +246,7 @@ class FileEntry:
 
 
 def qos_yaml(profiles: Sequence[dict]) -> str:
-    """The offered_qos_profiles string of an MCAP channel (a YAML list, as rosbag2 v9)."""
+    """Return the offered_qos_profiles string of an MCAP channel (a YAML list, as rosbag2 v9)."""
     if not profiles:
         return ''
     return yaml.safe_dump(list(profiles), default_flow_style=False, sort_keys=False).strip()
@@ -254,7 +254,7 @@ def qos_yaml(profiles: Sequence[dict]) -> str:
 
 def metadata_dict(files: Sequence[FileEntry], topics: Sequence[TopicEntry],
                   custom_data: Dict[str, str], ros_distro: str = 'jazzy') -> dict:
-    """The content of ``rosbag2_bagfile_information`` for the given finished parts."""
+    """Return the content of ``rosbag2_bagfile_information`` for the given finished parts."""
     with_msgs = [f for f in files if f.message_count > 0]
     if with_msgs:
         start = min(f.start_ns for f in with_msgs)
@@ -524,4 +524,3 @@ def human_size(n: float) -> str:
             return f'{n:.1f} {unit}' if unit != 'B' else f'{int(n)} B'
         n /= 1024.0
     return f'{n:.1f} GiB'
-

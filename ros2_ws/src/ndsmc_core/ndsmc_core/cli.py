@@ -36,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
         prog='ndsmc-sim', description='Offline closed loop of ndsmc (plant, neural observer, '
         'controller) with the metrics of metrics.md.')
     p.add_argument('--mode', choices=params.MODES + ('all',), default=None,
-                   help='controller mode (default: the parameter files\' mode, dsmc); '
+                   help="controller mode (default: the parameter files' mode, dsmc); "
                         'all = the three, into OUT/<mode>/')
     p.add_argument('--params', metavar='FILE', nargs='+', action='extend', default=[],
                    help='ROS 2 parameter files, merged in order')

@@ -58,7 +58,7 @@ def _yaml_value(value) -> str:
 
 
 def render(section: str) -> str:
-    """The YAML text of one node's file."""
+    """Return the YAML text of one node's file."""
     specs: Sequence[params.ParamSpec] = (
         params.COMMON_SPECS if section == params.COMMON_SECTION
         else [s for s in params.SPECS[section] if s not in params.COMMON_SPECS])

@@ -13,14 +13,14 @@ parameter, sat(s / boundary_layer) or tanh(s / boundary_layer).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Dict, Optional, Sequence
 
 import numpy as np
 
 from . import topics
-from .errors import NonFiniteError, atomic_step, check_finite
+from .errors import atomic_step, check_finite, NonFiniteError
 from .params import CommonParams, ControllerParams
 
 __all__ = ['Output', 'Controller', 'SMC', 'DSMC', 'DSMCLTRO', 'make_controller',
@@ -45,11 +45,11 @@ class Output:
     mode: str
 
     def command_message(self, t: float) -> list:
-        """Data list of /controller/command: [t, v]."""
+        """Return the data list of /controller/command: [t, v]."""
         return [float(t), float(self.v)]
 
     def internals_message(self, t: float) -> list:
-        """Data list of /controller/internals in the layout of this mode."""
+        """Return the data list of /controller/internals in the layout of this mode."""
         return topics.internals_layout(self.mode).pack(dict(self.internals, t=t))
 
 
@@ -356,5 +356,5 @@ _CLASSES = {'smc': SMC, 'dsmc': DSMC, 'dsmc_ltro': DSMCLTRO}
 
 def make_controller(controller_params: ControllerParams = ControllerParams(),
                     common_params: CommonParams = CommonParams()) -> Controller:
-    """The controller of ``controller_params.mode``."""
+    """Return the controller of ``controller_params.mode``."""
     return _CLASSES[controller_params.mode](controller_params, common_params)

@@ -114,6 +114,6 @@ class ClosedLoop:
 def build(common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
           observer: ObserverParams = ObserverParams(),
           controller: ControllerParams = ControllerParams()) -> ClosedLoop:
-    """A ClosedLoop of DuffingHolmes, NeuralObserver and the controller of ``controller.mode``."""
+    """Return a ClosedLoop: DuffingHolmes, NeuralObserver, the ``controller.mode`` law."""
     return ClosedLoop(common, DuffingHolmes(plant), NeuralObserver(observer, common),
                       make_controller(controller, common))

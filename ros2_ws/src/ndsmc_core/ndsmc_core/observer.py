@@ -45,14 +45,14 @@ Derivatives of ghat for the controllers (docs/method.md, "Estimated uncertainty"
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Optional, Sequence
 
 import numpy as np
 
 from . import topics
-from .errors import NonFiniteError, atomic_step, check_finite
+from .errors import atomic_step, check_finite, NonFiniteError
 from .params import CommonParams, ObserverParams
 
 __all__ = ['Estimate', 'NeuralObserver', 'OracleObserver', 'NonFiniteError', 'sigma',
@@ -91,7 +91,7 @@ class Estimate:
     W: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
 
     def to_message(self, t: float) -> list:
-        """Data list of /observer/estimate (topics.ESTIMATE order)."""
+        """Return the data list of /observer/estimate (topics.ESTIMATE order)."""
         return [float(t), float(self.xhat[0]), float(self.xhat[1]), float(self.ghat[0]),
                 float(self.ghat[1]), float(self.ghat_dot[0]), float(self.ghat_dot[1]),
                 float(self.ghat_ddot[0]), float(self.ghat_ddot[1])]
@@ -105,7 +105,7 @@ class Estimate:
                    np.array([d['g1hat_ddot'], d['g2hat_ddot']]))
 
     def weights_message(self, t: float) -> list:
-        """Data list of /observer/weights (topics.WEIGHTS order, W row-major)."""
+        """Return the data list of /observer/weights (topics.WEIGHTS order, W row-major)."""
         return [float(t)] + [float(w) for w in np.asarray(self.W).reshape(-1)]
 
 
@@ -273,7 +273,7 @@ class OracleObserver:
         self._hprev: Optional[float] = None
 
     def step(self, t: float, x: Sequence[float], v_prev: Optional[float]) -> Estimate:
-        """Same interface as :meth:`NeuralObserver.step`."""
+        """Step with the same interface as :meth:`NeuralObserver.step`."""
         t = float(t)
         vp = 0.0 if v_prev is None else float(v_prev)
         vdot = 0.0

@@ -23,10 +23,10 @@ YAML files use the ROS 2 layout::
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import numbers
 import pathlib
-from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 import yaml
@@ -97,7 +97,7 @@ class ParamSpec:
     """
 
     name: str
-    type: str
+    type: str  # noqa: A003 (the ROS parameter type's name, as in rcl_interfaces)
     default: Any
     description: str
     rule: str
@@ -109,7 +109,7 @@ class ParamSpec:
 
     @property
     def field(self) -> str:
-        """The dataclass field holding this parameter."""
+        """Return the dataclass field holding this parameter."""
         return self.name.replace('.', '_')
 
     @property
@@ -127,7 +127,7 @@ class ParamSpec:
         def fail(why: str) -> ParameterError:
             return ParameterError(
                 f"{source}: parameter '{self.name}' = {value!r} is refused: {why} "
-                f"(rule: {self.rule})")
+                f'(rule: {self.rule})')
 
         t = self.type
         if t == 'float':
@@ -259,10 +259,10 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               "(Eq. 61-77, the controller's own LTR observer).",
               'one of smc, dsmc, dsmc_ltro', choices=MODES, read_only=True),
     ParamSpec('h1', 'float', 2.0,
-              'Reaching law gain h1 of s\' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).',
+              "Reaching law gain h1 of s' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).",
               'finite and > 0', positive=True),
     ParamSpec('h2', 'float', 0.5,
-              'Reaching law gain h2 of s\' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).',
+              "Reaching law gain h2 of s' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).",
               'finite and > 0', positive=True),
     ParamSpec('smc.k', 'float_array', [1.0, 0.1],
               'SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).',
@@ -271,11 +271,11 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               'SMC surface s2 = lam1 (xhat2 - x_d2): [lam1] (Eq. 35).',
               'one finite number > 0', length=1, positive=True),
     ParamSpec('dsmc.k', 'float_array', [10.0, 1.0, 0.1],
-              'DSMC surface s1 = k1 xhat1 + k2 xhat1\' + k3 xhat1\'\': [k1, k2, k3] '
+              "DSMC surface s1 = k1 xhat1 + k2 xhat1' + k3 xhat1'': [k1, k2, k3] "
               '(Eq. 45; also used by dsmc_ltro, Eq. 70).',
               _K_RULE.format(n='three', poly='k3 s^2 + k2 s + k1'), length=3, positive=True),
     ParamSpec('dsmc.lam', 'float_array', [10.0, 1.0],
-              'DSMC surface s2 = lam1 e + lam2 e\', e = xhat2 - x_d2: [lam1, lam2] '
+              "DSMC surface s2 = lam1 e + lam2 e', e = xhat2 - x_d2: [lam1, lam2] "
               '(Eq. 51; also used by dsmc_ltro, Eq. 73).',
               _K_RULE.format(n='two', poly='lam2 s + lam1'), length=2, positive=True),
     ParamSpec('ltro.phi', 'float', 10000.0,
@@ -328,7 +328,7 @@ class CommonParams:
 
     @property
     def A(self) -> Tuple[Tuple[float, float], Tuple[float, float]]:
-        """A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
+        """Return A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
         return ((0.0, 1.0), (-self.a1, -self.a2))
 
 
@@ -391,7 +391,7 @@ _CLASSES = {
 
 
 def defaults(node_name: str) -> Dict[str, Any]:
-    """The paper defaults of a node (including the common ones), by ROS name."""
+    """Return the paper defaults of a node (including the common ones), by ROS name."""
     return {s.name: s.default for s in SPECS[node_name]}
 
 

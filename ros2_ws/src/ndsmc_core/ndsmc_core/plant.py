@@ -20,7 +20,7 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from .errors import NonFiniteError, check_finite
+from .errors import check_finite, NonFiniteError
 from .params import PlantParams
 
 __all__ = ['DuffingHolmes', 'NonFiniteError']
@@ -42,7 +42,7 @@ class DuffingHolmes:
 
     @property
     def x0(self) -> np.ndarray:
-        """Initial state x(0)."""
+        """Return the initial state x(0)."""
         return np.array(self.params.x0, dtype=float)
 
     def _g(self, t: float, x1: float, x2: float) -> Tuple[float, float]:
@@ -51,7 +51,7 @@ class DuffingHolmes:
         return g1, g2
 
     def uncertainty(self, t: float, x: Sequence[float]) -> np.ndarray:
-        """True g = [g1, g2] at (t, x) (Eq. 79)."""
+        """Return the true g = [g1, g2] at (t, x) (Eq. 79)."""
         return np.array(self._g(t, float(x[0]), float(x[1])))
 
     def uncertainty_derivs(self, t: float, x: Sequence[float], xdot: Sequence[float],
@@ -81,7 +81,7 @@ class DuffingHolmes:
         return x2 + g1, v + g2
 
     def deriv(self, t: float, x: Sequence[float], v: float) -> np.ndarray:
-        """x' = f(t, x, v) (Eq. 1 with Eq. 79)."""
+        """Return x' = f(t, x, v) (Eq. 1 with Eq. 79)."""
         return np.array(self._f(t, float(x[0]), float(x[1]), float(v)))
 
     def updfcn(self, t, x, u, params=None) -> np.ndarray:

@@ -64,7 +64,7 @@ class Layout:
 
     @property
     def label(self) -> str:
-        """The string put in ``layout.dim[0].label``."""
+        """Return the string put in ``layout.dim[0].label``."""
         return ','.join(self.fields)
 
     def index(self, name: str) -> int:
@@ -132,8 +132,8 @@ INTERNALS = Layout(
 INTERNALS_LTRO = Layout(
     '/controller/internals',
     _INTERNALS_FIELDS + ('X1hat0', 'X1hat1', 'X1hat2', 'X2hat0', 'X2hat1'),
-    'Controller internals plus the LTRO estimates X1hat = [x1, x1\', x1\'\'] and '
-    'X2hat = [x2, x2\'] (dsmc_ltro mode).')
+    "Controller internals plus the LTRO estimates X1hat = [x1, x1', x1''] and "
+    "X2hat = [x2, x2'] (dsmc_ltro mode).")
 
 PLANT_TIMING = Layout(
     '/plant/timing', ('t', 'state_pub_wall', 'command_arrival_wall', 'command_stamp'),

@@ -98,5 +98,5 @@ del _spec
 
 
 def figures_for(mode: str) -> List[FigureSpec]:
-    """The figure groups that apply to a run of ``mode``, in report order."""
+    """Return the figure groups that apply to a run of ``mode``, in report order."""
     return [spec for spec in FIGURES if spec.applies(mode)]

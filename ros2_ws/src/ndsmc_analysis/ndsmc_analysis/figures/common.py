@@ -27,7 +27,7 @@ TRUE_C, EST_C, REF_C, ALT_C = '#1f77b4', '#d62728', '#2ca02c', '#9467bd'
 
 def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: float = 8.0,
                sharex: bool = True, squeeze: bool = True):
-    """A figure with ``rows`` x ``cols`` axes, sized for reading at 100 %."""
+    """Return a figure with ``rows`` x ``cols`` axes, sized for reading at 100 %."""
     fig, axes = plt.subplots(rows, cols, figsize=(width, 0.6 + height * rows),
                              sharex=sharex, squeeze=squeeze, constrained_layout=True)
     for ax in np.atleast_1d(axes).ravel():
@@ -37,8 +37,11 @@ def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: floa
 
 def heading(fig, number: Optional[object], what: str, run_name: str,
             mode: Optional[str] = None, kind: str = 'Extra', runs: bool = False) -> str:
-    """Set the figure's heading: paper figure (or ``kind`` when the paper has none),
-    mode, what it shows, the run (or runs)."""
+    """Set the figure's heading.
+
+    Set the figure's heading: paper figure (or ``kind`` when the paper has none),
+    mode, what it shows, the run (or runs).
+    """
     if number is None:
         fig_part = kind
     elif isinstance(number, (list, tuple)):
@@ -73,8 +76,11 @@ def save(fig, path: Path) -> Path:
 
 
 def legend(ax, outside: bool = False, **kw):
-    """Legend inside (``loc``) or, with ``outside``, in a row above the axes (figures
-    with an inset, where no corner is free)."""
+    """Draw the legend inside or above the axes.
+
+    Legend inside (``loc``) or, with ``outside``, in a row above the axes (figures
+    with an inset, where no corner is free).
+    """
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return
@@ -86,8 +92,11 @@ def legend(ax, outside: bool = False, **kw):
 
 
 def symlog_for_tail(ax, t: np.ndarray, series: Sequence) -> None:
-    """Symmetric log y-scale whose linear band holds the tail's values, so a large
-    transient and a small steady state are both readable."""
+    """Use a symmetric log y-scale whose linear band holds the tail's values.
+
+    Symmetric log y-scale whose linear band holds the tail's values, so a large
+    transient and a small steady state are both readable.
+    """
     sel = t >= tail_start(t)
     level = max((float(np.nanmax(np.abs(np.asarray(y)[sel]))) for y in series if sel.any()),
                 default=0.0)
@@ -99,7 +108,7 @@ def symlog_for_tail(ax, t: np.ndarray, series: Sequence) -> None:
 
 
 def inset_zoom(ax, t: np.ndarray, series: Sequence, t0: float, *, label: str = 'tail'):
-    """An inset showing the tail of ``series`` ((y, style kwargs) pairs) magnified."""
+    """Return an inset showing the tail of ``series`` ((y, style kwargs) pairs) magnified."""
     sel = t >= t0
     if sel.sum() < 2:
         return None

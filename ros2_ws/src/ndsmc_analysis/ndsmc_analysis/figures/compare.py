@@ -1,5 +1,8 @@
-"""Comparison of several runs: overlays on aligned time (t - t[0] of each run, so runs
-that started at different stamps share one axis) and the chattering bar chart."""
+"""Comparison of several runs: overlays on aligned time, chattering bars.
+
+Comparison of several runs: overlays on aligned time (t - t[0] of each run, so runs
+that started at different stamps share one axis) and the chattering bar chart.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .common import MODE_NAMES, heading, legend, new_figure, plt
+from .common import heading, legend, MODE_NAMES, new_figure, plt
 
 __all__ = ['OVERLAYS', 'overlay', 'tv_bars', 'run_label']
 
@@ -38,7 +41,7 @@ def overlay(runs: Sequence, signal: str, what: str, ylabel: str, title_name: str
     fig, axes = new_figure(2, 1, height=3.0, sharex=False)
     for i, r in enumerate(have):
         t = r.signals['t'] - r.signals['t'][0]
-        kw = dict(color=_COLOURS[i % len(_COLOURS)], lw=0.9, label=run_label(r))
+        kw = {'color': _COLOURS[i % len(_COLOURS)], 'lw': 0.9, 'label': run_label(r)}
         axes[0].plot(t, r.signals[signal], **kw)
         sel = t >= 0.5 * (t[-1] + (t[1] - t[0]))
         axes[1].plot(t[sel], r.signals[signal][sel], **kw)
@@ -62,8 +65,8 @@ def tv_bars(runs: Sequence, metrics: Sequence[dict], title_name: str):
     fig, ax = new_figure(1, 1, height=3.4, width=7.0, sharex=False)
     labels = [run_label(r) for r in runs]
     heights = [v if v is not None else np.nan for v in vals]
-    bars = ax.bar(range(len(runs)), heights, color=[_COLOURS[i % len(_COLOURS)]
-                                                   for i in range(len(runs))])
+    colours = [_COLOURS[i % len(_COLOURS)] for i in range(len(runs))]
+    bars = ax.bar(range(len(runs)), heights, color=colours)
     for b, v in zip(bars, vals):
         if v is not None:
             ax.annotate(f'{v:.3g}', (b.get_x() + b.get_width() / 2, b.get_height()),

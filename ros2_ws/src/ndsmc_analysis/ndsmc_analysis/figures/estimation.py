@@ -1,11 +1,13 @@
-"""Extras: estimation errors of the neural observer (x - xhat, and g - ghat where the
+"""Extras: estimation errors of the neural observer and of the LTRO.
+
+Extras: estimation errors of the neural observer (x - xhat, and g - ghat where the
 true g is recorded) and of the LTRO (dsmc_ltro: x1 - X1hat0, x2 - X2hat0 and the
-derivative estimates against the true x1' = x2 + g1, x2' = v + g2, x1'' by differences)."""
+derivative estimates against the true x1' = x2 + g1, x2' = v + g2, x1'' by differences).
+"""
 
 from __future__ import annotations
 
-from .common import ALT_C, EST_C, TRUE_C, heading, legend, mark_tail, new_figure, \
-    symlog_for_tail
+from .common import ALT_C, EST_C, heading, legend, mark_tail, new_figure, symlog_for_tail, TRUE_C
 from .plant import true_derivative
 
 __all__ = ['observer_errors', 'ltro_errors']

@@ -1,12 +1,14 @@
-"""Figs. 18-20 (the plant input v), 21-22 (u', the DSMC laws' output, Eq. 55 / 77),
-and the amplitude spectrum of v over the tail (chattering in the frequency domain)."""
+"""Figs. 18-22: the plant input v, u', and the spectrum of v.
+
+Figs. 18-20 (the plant input v), 21-22 (u', the DSMC laws' output, Eq. 55 / 77),
+and the amplitude spectrum of v over the tail (chattering in the frequency domain).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .common import EST_C, TRUE_C, heading, inset_zoom, legend, mark_tail, new_figure, \
-    tail_start
+from .common import EST_C, heading, inset_zoom, legend, mark_tail, new_figure, tail_start, TRUE_C
 
 __all__ = ['input_v', 'udot', 'fft_v', 'amplitude_spectrum', 'HF_CUTOFF_HZ']
 
@@ -30,7 +32,7 @@ def input_v(run, number, metrics=None):
     ax.set_ylabel('v, u [-]')
     ax.set_xlabel('t [s]')
     legend(ax, outside=True)
-    inset_zoom(ax, t, [(s['v'], dict(color=TRUE_C, lw=0.8))], tail_start(t))
+    inset_zoom(ax, t, [(s['v'], {'color': TRUE_C, 'lw': 0.8})], tail_start(t))
     heading(fig, number, 'input signal v', run.name, run.mode)
     return fig
 
@@ -47,7 +49,7 @@ def udot(run, number, metrics=None):
     ax.set_ylabel("u' [1/s]")
     ax.set_xlabel('t [s]')
     legend(ax, outside=True)
-    inset_zoom(ax, t, [(s['udot'], dict(color=TRUE_C, lw=0.6))], tail_start(t))
+    inset_zoom(ax, t, [(s['udot'], {'color': TRUE_C, 'lw': 0.6})], tail_start(t))
     heading(fig, number, "derivative u' of the control signal", run.name, run.mode)
     return fig
 

@@ -1,13 +1,16 @@
-"""Figs. 2-5: the plant's phase portrait and the uncertainties g1, g2 with their first
+"""Figs. 2-5: phase portrait, uncertainties and their derivatives.
+
+Figs. 2-5: the plant's phase portrait and the uncertainties g1, g2 with their first
 and second time derivatives, true (simulator: /plant/uncertainty, derivatives by
 central differences of the recorded g) against the neural observer's ghat, ghat',
-ghat'' (/observer/estimate)."""
+ghat'' (/observer/estimate).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .common import ALT_C, EST_C, REF_C, TRUE_C, heading, legend, new_figure, symlog_for_tail
+from .common import ALT_C, EST_C, heading, legend, new_figure, REF_C, symlog_for_tail, TRUE_C
 
 __all__ = ['phase_portrait', 'uncertainties', 'uncertainty_first_derivatives',
            'uncertainty_second_derivatives', 'true_derivative']
@@ -21,7 +24,9 @@ def true_derivative(t: np.ndarray, y: np.ndarray, order: int) -> np.ndarray:
 
 
 def recorded_plant_params(run):
-    """The run's PlantParams from its recorded parameter files (``custom_data``
+    """Return the run's PlantParams.
+
+    The run's PlantParams from its recorded parameter files (``custom_data``
     ``params:<path>``, the recorder's convention), else the paper defaults.
 
     Returns
@@ -53,7 +58,7 @@ def recorded_plant_params(run):
 
 
 def open_loop(plant_params, x0, duration: float, dt: float):
-    """The plant alone (v = 0) from x0: RK4 with ndsmc_core.plant, as plant_sim steps."""
+    """Return the plant alone (v = 0) from x0: RK4 with ndsmc_core.plant, as plant_sim steps."""
     from dataclasses import replace
 
     from ndsmc_core import plant as core_plant
@@ -76,9 +81,12 @@ OPEN_LOOP_S = 60.0
 
 
 def phase_portrait(run, number, metrics=None):
-    """Fig. 2: x2 against x1 over the run (closed loop, start and end marked) and, for a
+    """Fig. 2: the phase portrait x2 against x1.
+
+    Fig. 2: x2 against x1 over the run (closed loop, start and end marked) and, for a
     simulator run, the plant alone (v = 0) from the same x(0), simulated with
-    ndsmc_core.plant and the run's recorded plant parameters."""
+    ndsmc_core.plant and the run's recorded plant parameters.
+    """
     s = run.signals
     sim = run.has_truth
     fig, axes = new_figure(1, 2 if sim else 1, height=5.0, width=11.0 if sim else 6.4,

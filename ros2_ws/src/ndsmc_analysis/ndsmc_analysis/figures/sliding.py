@@ -1,9 +1,12 @@
-"""Figs. 12-14 (s1) and 15-17 (s2): the sliding variables, with the band
-abs(s) <= 0.05 that defines the reach time (metrics.md) and the reach time marked."""
+"""Figs. 12-17: the sliding variables s1 and s2.
+
+Figs. 12-14 (s1) and 15-17 (s2): the sliding variables, with the band
+abs(s) <= 0.05 that defines the reach time (metrics.md) and the reach time marked.
+"""
 
 from __future__ import annotations
 
-from .common import TRUE_C, heading, inset_zoom, legend, mark_tail, new_figure, tail_start
+from .common import heading, inset_zoom, legend, mark_tail, new_figure, tail_start, TRUE_C
 
 __all__ = ['REACH_BAND', 's1', 's2']
 
@@ -27,16 +30,16 @@ def _s_figure(run, number, name: str, metrics):
     ax.set_ylabel(f'{name} [-]')
     ax.set_xlabel('t [s]')
     legend(ax, outside=True)
-    inset_zoom(ax, t, [(s[name], dict(color=TRUE_C, lw=0.8))], tail_start(t))
+    inset_zoom(ax, t, [(s[name], {'color': TRUE_C, 'lw': 0.8})], tail_start(t))
     heading(fig, number, f'sliding variable {name}', run.name, run.mode)
     return fig
 
 
 def s1(run, number, metrics=None):
-    """Figs. 12-14: s1 (Eq. 31 / 47 / 71)."""
+    """Figs. 12-14: the first sliding variable, Eq. 31 / 47 / 71."""
     return _s_figure(run, number, 's1', metrics)
 
 
 def s2(run, number, metrics=None):
-    """Figs. 15-17: s2 (Eq. 36 / 52 / 74)."""
+    """Figs. 15-17: the second sliding variable, Eq. 36 / 52 / 74."""
     return _s_figure(run, number, 's2', metrics)

@@ -1,11 +1,14 @@
-"""Figs. 6-8 (output y = x1 and its estimate) and 9-11 (x2 and its estimate), one figure
+"""Figs. 6-11: y = x1, x2 and their estimates.
+
+Figs. 6-8 (output y = x1 and its estimate) and 9-11 (x2 and its estimate), one figure
 per mode: SMC, DSMC, DSMC-LTRO. The estimate shown first is the one the controller used
-(neural observer in smc/dsmc, the LTRO's X1hat0/X2hat0 in dsmc_ltro)."""
+(neural observer in smc/dsmc, the LTRO's X1hat0/X2hat0 in dsmc_ltro).
+"""
 
 from __future__ import annotations
 
-from .common import ALT_C, EST_C, REF_C, TRUE_C, heading, inset_zoom, legend, mark_tail, \
-    new_figure, tail_start
+from .common import (ALT_C, EST_C, heading, inset_zoom, legend, mark_tail, new_figure, REF_C,
+                     tail_start, TRUE_C)
 
 __all__ = ['used_estimate', 'output_y', 'state_x2']
 
@@ -25,13 +28,13 @@ def _state_figure(run, number, i: int, what: str, extra=None):
     t = s['t']
     fig, ax = new_figure(1, 1, height=3.8)
     (est, est_label), (other, other_label) = used_estimate(run, i)
-    series = [(s[f'x{i}'], dict(color=TRUE_C, lw=1.0))]
+    series = [(s[f'x{i}'], {'color': TRUE_C, 'lw': 1.0})]
     mark_tail(ax, t)
     ax.plot(t, s[f'x{i}'], color=TRUE_C, lw=1.2, label=f'x{i}' + (' = y' if i == 1 else '')
             + ', measured')
     if est is not None:
         ax.plot(t, est, color=EST_C, lw=1.0, ls='--', label=est_label)
-        series.append((est, dict(color=EST_C, lw=1.0, ls='--')))
+        series.append((est, {'color': EST_C, 'lw': 1.0, 'ls': '--'}))
     if other is not None:
         ax.plot(t, other, color=ALT_C, lw=0.8, ls=':', label=other_label)
     if extra is not None:
