@@ -47,7 +47,20 @@ RUN --mount=type=bind,source=.cache/container/wheels,target=/wheels \
     if [ -d /opt/ros/jazzy ]; then export ROS_DISTRO=jazzy; else unset ROS_DISTRO; fi \
     && PIP_NO_INDEX=1 PIP_FIND_LINKS=/wheels PIP_NO_CACHE_DIR=1 make venv
 
-COPY --chown=ndsmc:ndsmc . .
+# The sources, folder by folder: a plain `COPY . .` would also copy the wheelhouse,
+# which has to be in the context for the bind mount above (tests/test_packaging.py
+# checks that every tracked top-level entry is copied here or ignored).
+COPY --chown=ndsmc:ndsmc README.md pytest.ini ./
+COPY --chown=ndsmc:ndsmc .ci/ .ci/
+COPY --chown=ndsmc:ndsmc bags/ bags/
+COPY --chown=ndsmc:ndsmc bench/ bench/
+COPY --chown=ndsmc:ndsmc config/ config/
+COPY --chown=ndsmc:ndsmc docker/ docker/
+COPY --chown=ndsmc:ndsmc docs/ docs/
+COPY --chown=ndsmc:ndsmc examples/ examples/
+COPY --chown=ndsmc:ndsmc scripts/ scripts/
+COPY --chown=ndsmc:ndsmc tests/ tests/
+COPY --chown=ndsmc:ndsmc ros2_ws/ ros2_ws/
 RUN if [ -d /opt/ros/jazzy ]; then set +u; . /opt/ros/jazzy/setup.bash; set -u; \
     else unset ROS_DISTRO; fi \
     && make build \

@@ -146,3 +146,22 @@ def test_compose_runs_the_four_nodes_on_one_domain_from_installed_executables():
         domains.add(svc['environment']['ROS_DOMAIN_ID'])
         assert svc['environment']['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert len(domains) == 1, domains
+
+
+def test_dockerfile_copies_every_tracked_top_level_entry_or_ignores_it():
+    # the Dockerfile copies folder by folder (the wheelhouse must stay out of the
+    # image); a new top-level folder must be added there or to .dockerignore
+    res = subprocess.run(['git', 'ls-files'], capture_output=True, text=True, cwd=ROOT)
+    if res.returncode != 0:
+        pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
+    tracked = {line.split('/')[0] for line in res.stdout.splitlines()}
+    copied = set()
+    for line in (ROOT / 'docker' / 'Dockerfile').read_text().splitlines():
+        if line.startswith('COPY '):
+            srcs = [w for w in line.split()[1:-1] if not w.startswith('--')]
+            copied |= {w.rstrip('/') for w in srcs}
+    ignored = {line.strip().rstrip('/') for line in
+               (ROOT / '.dockerignore').read_text().splitlines()
+               if line.strip() and not line.startswith(('#', '!'))}
+    missing = sorted(tracked - copied - ignored - {'.dockerignore', '.gitignore'})
+    assert not missing, f'neither copied by docker/Dockerfile nor in .dockerignore: {missing}'
