@@ -165,3 +165,12 @@ def test_dockerfile_copies_every_tracked_top_level_entry_or_ignores_it():
                if line.strip() and not line.startswith(('#', '!'))}
     missing = sorted(tracked - copied - ignored - {'.dockerignore', '.gitignore'})
     assert not missing, f'neither copied by docker/Dockerfile nor in .dockerignore: {missing}'
+
+
+def test_no_file_refers_to_docs_outside_the_repository():
+    # the repository carries its own docs (docs/method.md, docs/metrics.md)
+    res = subprocess.run(['git', 'grep', '-n', '-I', '-e', '[.][.]/shared', '-e', '/work/shar[e]d'],
+                         capture_output=True, text=True, cwd=ROOT)
+    if res.returncode == 128:
+        pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
+    assert res.returncode == 1 and not res.stdout, res.stdout
