@@ -2,7 +2,8 @@
 # and plant, each its own container from the image docker/build.sh makes.
 #
 #   bash docker/build.sh
-#   NDSMC_BAG=compose_1 docker compose -f docker/compose.yaml up --abort-on-container-exit
+#   NDSMC_UID=$(id -u) NDSMC_GID=$(id -g) NDSMC_BAG=compose_1 \
+#       docker compose -f docker/compose.yaml up --abort-on-container-exit
 #   bash docker/run.sh -- ndsmc-analyze bags/compose_1      # metrics, figures, report.md
 #
 # The plant runs MODE's loop in real time for DURATION seconds and exits; with
@@ -13,6 +14,8 @@
 # existing name is refused: pick a new one per run).
 x-node: &node
   image: ${NDSMC_IMAGE:-ndsmc:latest}
+  # the bag belongs to the caller (NDSMC_UID/NDSMC_GID), as with docker/run.sh
+  user: "${NDSMC_UID:-1000}:${NDSMC_GID:-1000}"
   environment:
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-42}
     ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
