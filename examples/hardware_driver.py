@@ -170,7 +170,7 @@ class HardwareDriver(Node):
         self.device = load_device(spec)
         self.gate = CommandGate(v_limit, max_age_s=timeout)
         self.watchdog = Watchdog(timeout)
-        self.stats = {'samples': 0, 'commands': 0, 'refused': 0, 'safe_ticks': 0}
+        self.stats = {'samples': 0, 'skipped': 0, 'commands': 0, 'refused': 0, 'safe_ticks': 0}
         self._safe = True
         self.device.write(self.safe_output)
 
@@ -185,6 +185,7 @@ class HardwareDriver(Node):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.t0: Optional[float] = None
         self._ready_at: Optional[float] = None
+        self._last_t: Optional[float] = None
         self.done = False
         # the sampling timer on the steady clock: wall-clock jumps do not move it
         self.create_timer(1.0 / self.rate_hz, self._sample, clock=self.steady)
@@ -207,6 +208,12 @@ class HardwareDriver(Node):
             self.t0 = now
             self.get_logger().info(f'sampling at {self.rate_hz:g} Hz')
         t = now - self.t0
+        # a late timer fires the missed tick right before the next one: two samples a
+        # millisecond apart make the observer's difference quotients noisy, so a tick
+        # within half a period of the last sample is skipped
+        if self._last_t is not None and t - self._last_t < 0.5 / self.rate_hz:
+            self.stats['skipped'] += 1
+            return
         if self.duration_s > 0.0 and t >= self.duration_s:
             self.done = True
             return
@@ -229,6 +236,7 @@ class HardwareDriver(Node):
         msg.layout.dim = [MultiArrayDimension(label=STATE_LABEL, size=3, stride=3)]
         msg.data = [t, float(x1), float(x2)]
         self.gate.sampled(t)
+        self._last_t = t
         self.pub.publish(msg)
         self.stats['samples'] += 1
 

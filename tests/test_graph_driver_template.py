@@ -85,11 +85,12 @@ def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
                 '--bags-dir', str(tmp_path), '--bag', 'driver']
-    # command_timeout_s 0.1: the safe output (v = 0) is no safe state of this chaotic
-    # plant, and a loaded 2-core CI machine delays single commands by tens of ms
+    # command_timeout_s 0.3: the safe output (v = 0) is no safe state of this chaotic
+    # plant, and on a loaded 2-core CI machine single commands arrive up to ~100 ms late
+    # (measured in the image: latency p99 80 ms); the watchdog itself is tested above
     driver_cmd = [sys.executable, str(DRIVER), '--ros-args', '-p', 'device:=rig_device:RigDevice',
                   '-p', 'duration_s:=10.0', '-p', 'wait_for_subscribers:=3',
-                  '-p', 'command_timeout_s:=0.1']
+                  '-p', 'command_timeout_s:=0.3']
     logs = tmp_path / 'test_logs'
     with graph_util.Spawned(loop_cmd, env, logs, 'run_loop') as loop, \
             graph_util.Spawned(driver_cmd, env, logs, 'driver') as driver:
