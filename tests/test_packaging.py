@@ -148,10 +148,18 @@ def test_compose_runs_the_four_nodes_on_one_domain_from_installed_executables():
     assert len(domains) == 1, domains
 
 
+def _git(*args):
+    # the image has neither git nor .git: those checks belong to a checkout
+    try:
+        return subprocess.run(['git', *args], capture_output=True, text=True, cwd=ROOT)
+    except FileNotFoundError:
+        return subprocess.CompletedProcess(['git'], 128, '', 'git is not installed')
+
+
 def test_dockerfile_copies_every_tracked_top_level_entry_or_ignores_it():
     # the Dockerfile copies folder by folder (the wheelhouse must stay out of the
     # image); a new top-level folder must be added there or to .dockerignore
-    res = subprocess.run(['git', 'ls-files'], capture_output=True, text=True, cwd=ROOT)
+    res = _git('ls-files')
     if res.returncode != 0:
         pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
     tracked = {line.split('/')[0] for line in res.stdout.splitlines()}
@@ -169,8 +177,7 @@ def test_dockerfile_copies_every_tracked_top_level_entry_or_ignores_it():
 
 def test_no_file_refers_to_docs_outside_the_repository():
     # the repository carries its own docs (docs/method.md, docs/metrics.md)
-    res = subprocess.run(['git', 'grep', '-n', '-I', '-e', '[.][.]/shared', '-e', '/work/shar[e]d'],
-                         capture_output=True, text=True, cwd=ROOT)
+    res = _git('grep', '-n', '-I', '-e', '[.][.]/shared', '-e', '/work/shar[e]d')
     if res.returncode == 128:
         pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
     assert res.returncode == 1 and not res.stdout, res.stdout
