@@ -18,7 +18,11 @@ def test_dockerfile_passes_hadolint():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-@pytest.mark.parametrize('script', sorted((ROOT / 'scripts').glob('*.sh')), ids=lambda p: p.name)
+SHELL_SCRIPTS = (sorted((ROOT / 'scripts').glob('*.sh')) + sorted((ROOT / 'docker').glob('*.sh'))
+                 + [ROOT / '.ci' / 'run'])
+
+
+@pytest.mark.parametrize('script', SHELL_SCRIPTS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_shell_scripts_pass_shellcheck(script):
     res = subprocess.run(['shellcheck', '-x', '-s', 'bash', str(script)],
                          capture_output=True, text=True, cwd=ROOT)
@@ -123,3 +127,57 @@ def test_installed_ndsmc_finds_its_parameter_files_in_share():
     assert files and sorted(p.name for p in share.glob('*.yaml')) == files
     for name in files:
         assert (share / name).read_bytes() == (ROOT / 'config' / name).read_bytes(), name
+
+
+def test_compose_runs_the_four_nodes_on_one_domain_from_installed_executables():
+    import yaml
+    doc = yaml.safe_load((ROOT / 'docker' / 'compose.yaml').read_text())
+    services = doc['services']
+    assert set(services) == {'recorder', 'controller', 'observer', 'plant'}
+    lib = ROOT / 'ros2_ws' / 'install' / 'ndsmc' / 'lib' / 'ndsmc'
+    domains = set()
+    for name, svc in services.items():
+        exe = pathlib.Path(svc['command'][0])
+        assert exe.parts[:4] == ('ros2_ws', 'install', 'ndsmc', 'lib'), (name, exe)
+        assert (lib / exe.name).is_file(), (name, exe)
+        for i, arg in enumerate(svc['command']):
+            if arg == '--params-file':
+                assert (ROOT / svc['command'][i + 1]).is_file(), (name, svc['command'][i + 1])
+        domains.add(svc['environment']['ROS_DOMAIN_ID'])
+        assert svc['environment']['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert len(domains) == 1, domains
+
+
+def _git(*args):
+    # the image has neither git nor .git: those checks belong to a checkout
+    try:
+        return subprocess.run(['git', *args], capture_output=True, text=True, cwd=ROOT)
+    except FileNotFoundError:
+        return subprocess.CompletedProcess(['git'], 128, '', 'git is not installed')
+
+
+def test_dockerfile_copies_every_tracked_top_level_entry_or_ignores_it():
+    # the Dockerfile copies folder by folder (the wheelhouse must stay out of the
+    # image); a new top-level folder must be added there or to .dockerignore
+    res = _git('ls-files')
+    if res.returncode != 0:
+        pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
+    tracked = {line.split('/')[0] for line in res.stdout.splitlines()}
+    copied = set()
+    for line in (ROOT / 'docker' / 'Dockerfile').read_text().splitlines():
+        if line.startswith('COPY '):
+            srcs = [w for w in line.split()[1:-1] if not w.startswith('--')]
+            copied |= {w.rstrip('/') for w in srcs}
+    ignored = {line.strip().rstrip('/') for line in
+               (ROOT / '.dockerignore').read_text().splitlines()
+               if line.strip() and not line.startswith(('#', '!'))}
+    missing = sorted(tracked - copied - ignored - {'.dockerignore', '.gitignore'})
+    assert not missing, f'neither copied by docker/Dockerfile nor in .dockerignore: {missing}'
+
+
+def test_no_file_refers_to_docs_outside_the_repository():
+    # the repository carries its own docs (docs/method.md, docs/metrics.md)
+    res = _git('grep', '-n', '-I', '-e', '[.][.]/shared', '-e', '/work/shar[e]d')
+    if res.returncode == 128:
+        pytest.skip('not a git checkout (e.g. inside the image): ' + res.stderr.strip())
+    assert res.returncode == 1 and not res.stdout, res.stdout
