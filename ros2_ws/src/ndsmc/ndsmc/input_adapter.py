@@ -12,10 +12,9 @@ from __future__ import annotations
 import time
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
-import numpy as np
-
-from ndsmc_core import inputs
 from ndsmc import messages
+from ndsmc_core import inputs
+import numpy as np
 
 __all__ = ['StreamInput', 'SecondPublisherCheck']
 

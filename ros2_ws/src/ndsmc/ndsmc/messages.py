@@ -19,10 +19,9 @@ import array
 import time
 from typing import Dict, Iterable, Optional, Sequence
 
+from ndsmc_core import inputs, topics
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
-
-from ndsmc_core import inputs, topics
 
 __all__ = ['to_msg', 'check_msg', 'InputGate', 'WarnThrottle']
 

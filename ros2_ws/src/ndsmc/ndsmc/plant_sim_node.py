@@ -43,6 +43,8 @@ from __future__ import annotations
 import time
 from typing import Dict
 
+from ndsmc import input_adapter, messages, node_support, params_ros
+from ndsmc_core import inputs, params, plant, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -51,9 +53,6 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-
-from ndsmc_core import inputs, params, plant, topics
-from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'plant_sim'
 _IGNORED_TOPICS = ('/rosout', '/parameter_events')
@@ -192,8 +191,9 @@ class PlantSim(Node):
             self._finish(node_support.EXIT_RUNTIME_ERROR)
 
     def _recorder_ready(self, now: float) -> bool:
-        """Ask the recorder's ``~/is_ready`` whether it is DDS-matched with every
-        publisher (the graph shows endpoints, not matches between two other nodes).
+        """Ask the recorder's ``~/is_ready`` whether it is DDS-matched with every publisher.
+
+        The graph shows endpoints, not matches between two other nodes.
 
         A recorder without that service (``ros2 bag record``) is taken as ready once the
         graph is, after a warning.

@@ -25,9 +25,8 @@ import json
 from pathlib import Path
 from typing import Dict, List, Optional
 
-import numpy as np
-
 from ndsmc_core import topics
+import numpy as np
 
 __all__ = ['GAP_MIN_STEPS', 'EVENTS_NAME', 'NODE_OUTPUT', 'find_gaps', 'read_events',
            'find_outages', 'spans']
@@ -87,7 +86,7 @@ def find_gaps(run, min_steps: int = GAP_MIN_STEPS) -> List[Dict]:
 
 
 def read_events(bag_path) -> Optional[List[Dict]]:
-    """The events of run_loop.sh for this bag, or None if there is no events file."""
+    """Return the events of run_loop.sh for this bag, or None if there is no events file."""
     p = Path(bag_path)
     if p.is_file():
         p = p.parent if p.name == 'metadata.yaml' else p.with_suffix('')
@@ -104,7 +103,7 @@ def read_events(bag_path) -> Optional[List[Dict]]:
 
 
 def _wall_to_t(run):
-    """A function mapping wall time [s since the epoch] to the loop's t, or None."""
+    """Return a function mapping wall time [s since the epoch] to the loop's t, or None."""
     if run.timing is not None and 'state_pub_wall' in run.timing:
         t = np.asarray(run.timing['t'], dtype=float)
         w = np.asarray(run.timing['state_pub_wall'], dtype=float)

@@ -50,12 +50,11 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-import numpy as np
-import yaml
-
 from ndsmc_core import batch, loop, metrics, params
 from ndsmc_core.cli import _atomic_write, load_all
 from ndsmc_core.errors import NonFiniteError
+import numpy as np
+import yaml
 
 __all__ = ['main', 'SweepError', 'resolve_name', 'build_runs', 'run_sweep', 'QUANTILES']
 
@@ -194,7 +193,7 @@ def _draw(name: str, spec: params.ParamSpec, desc: Any, rng: np.random.Generator
         if not opts:
             raise SweepError(f"{what}: expected 'choice:A,B,...'")
         return [opts[i] for i in rng.integers(0, len(opts), n)]
-    raise SweepError(f"{what}: expected uniform:LO:HI, loguniform:LO:HI or choice:A,B; "
+    raise SweepError(f'{what}: expected uniform:LO:HI, loguniform:LO:HI or choice:A,B; '
                      f'got {text!r}')
 
 
@@ -624,7 +623,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                               common)
     meta = {'argv': raw, 'engine': args.engine,
             'duration_s': duration, 'converged_y': conv_y, 'runs': len(runs),
-            'params': files, 'grid': {k: v for k, v in grid.items()},
+            'params': files, 'grid': dict(grid.items()),
             'random': {'samples': samples, 'seed': seed, 'draws': draws} if draws else None,
             'scheduler': args.scheduler, 'wall_s_total': time.perf_counter() - t0}
     summary = write_outputs(out, runs, names, results, wall, conv_y, meta)

@@ -77,11 +77,12 @@ def convergence_map(rows, mode: str, out: pathlib.Path, converged_y: float) -> p
     for status, marker, face in (('converged', 's', True), ('not_converged', 'o', False)):
         m = st == status
         if m.any():
-            kw = dict(c=ly[m], cmap='viridis', vmin=vmin, vmax=vmax, marker=marker, s=46)
+            kw = {'c': ly[m], 'cmap': 'viridis', 'vmin': vmin, 'vmax': vmax, 'marker': marker,
+                  's': 46}
             if not face:
-                kw = dict(facecolors='none', edgecolors=plt.cm.viridis(
-                    np.clip((ly[m] - vmin) / (vmax - vmin), 0, 1)), marker=marker, s=46,
-                    linewidths=1.6)
+                kw = {'facecolors': 'none', 'edgecolors': plt.cm.viridis(
+                    np.clip((ly[m] - vmin) / (vmax - vmin), 0, 1)), 'marker': marker, 's': 46,
+                    'linewidths': 1.6}
                 ax.scatter(pts[m, 0], pts[m, 1], label='not converged', **kw)
             else:
                 sc = ax.scatter(pts[m, 0], pts[m, 1], label='converged', **kw)

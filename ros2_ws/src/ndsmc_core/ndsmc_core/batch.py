@@ -24,9 +24,9 @@ samples.csv column as an (N, steps) array.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import functools
 import math
-from dataclasses import dataclass
 from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
@@ -84,7 +84,7 @@ class Members:
 
     @functools.cached_property
     def g1_on_all(self):
-        """True / False if every member has g1 on / off, else None."""
+        """Return True / False if every member has g1 on / off, else None."""
         return bool(self.g1_on[0]) if (self.g1_on == self.g1_on[0]).all() else None
 
     @functools.cached_property
@@ -180,7 +180,7 @@ def _opt(o, name, default=0.0):
 # ------------------------------------------------------------------------------ plant
 
 def _tanh(a: np.ndarray) -> np.ndarray:
-    """tanh element-wise by ``math.tanh`` (libm), bit-equal to the scalar classes.
+    """Compute tanh element-wise by ``math.tanh`` (libm), bit-equal to the scalar classes.
 
     numpy's own SIMD tanh differs from libm in the last bit for ~30 % of arguments
     (measured), and one ulp flips sign(s) where the SMC surface s2 sits exactly on 0:
@@ -206,7 +206,7 @@ def _g(t, x1, x2, p: Members):
 
 
 def plant_rhs(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, p: Members):
-    """x' = f(t, x, v) of Eq. 1 with Eq. 79 (g1 per member on or off): (x1', x2')."""
+    """Evaluate x' = f(t, x, v) of Eq. 1 with Eq. 79 (g1 per member on or off): (x1', x2')."""
     g1, g2 = _g(t, x1, x2, p)
     return x2 + g1, v + g2
 
@@ -342,7 +342,7 @@ def _sw(kind: str, s: np.ndarray, width: np.ndarray) -> np.ndarray:
 
 
 def controller_init(p: Members) -> Dict[str, np.ndarray]:
-    """Controller states after ``reset`` (all zero): x_d2, x_d2', u, LTRO estimates."""
+    """Return the controller states after ``reset`` (all zero): x_d2, x_d2', u, LTRO estimates."""
     n = p.n
     z = {name: np.zeros(n) for name in ('xd2', 'xd2d', 'u', 'xd2dd', 'udot')}
     if p.mode == 'dsmc_ltro':
@@ -532,7 +532,7 @@ class MetricsAccumulator:
             self._true(0)
 
     def _true(self, i: int) -> None:
-        """True surfaces at the sample self._hist[i] (g1' by numpy.gradient's formula)."""
+        """Compute true surfaces at the sample self._hist[i] (g1' by numpy.gradient's formula)."""
         k, r = self._hist[i]
         t = self.t
         g1 = r['g1']

@@ -32,8 +32,8 @@ the message's ``t`` (element 0, seconds of the plant's clock).
 
 from __future__ import annotations
 
+from collections import deque, OrderedDict
 import math
-from collections import OrderedDict, deque
 from typing import (Deque, Dict, FrozenSet, Iterable, List, Optional, Sequence, Set, Tuple)
 
 import numpy as np

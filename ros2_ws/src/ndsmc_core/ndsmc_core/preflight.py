@@ -1,4 +1,4 @@
-"""Pre-flight check of the loop nodes' parameters, before any node starts (ROS-free).
+r"""Pre-flight check of the loop nodes' parameters, before any node starts (ROS-free).
 
 ``scripts/run_loop.sh`` builds each node's ROS arguments (``--params-file`` files and
 ``-p [node:]name:=value`` overrides), hands all of them to this module and starts
@@ -6,7 +6,7 @@ nothing if a value is refused: the same rules as the nodes (the declared types o
 :data:`params.SPECS`, then :func:`params.validate_node`, then the unknown names), in
 the same order, and the same one-line message a node logs before it exits with status 2::
 
-    python -m ndsmc_core.preflight --node controller --ros-args --params-file common.yaml \\
+    python -m ndsmc_core.preflight --node controller --ros-args --params-file common.yaml \
         --params-file controller.yaml -p controller:h1:=-3.0 --node plant_sim --ros-args ...
 
 prints ``preflight: controller: invalid parameters: command line (-p h1:=...): parameter
@@ -31,14 +31,13 @@ Values given with ``-p`` are typed as rcl types them (``3`` integer, ``3.0`` dou
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import re
 import sys
-from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-import yaml
-
 from ndsmc_core import params
+import yaml
 
 __all__ = ['NodeArgs', 'parse_value', 'ros_type_of', 'parse_node_args', 'check_node',
            'node_specs', 'main']
@@ -112,8 +111,10 @@ def parse_value(text: str) -> Any:
 
 
 def ros_type_of(value: Any) -> Optional[str]:
-    """The spec type name (``float``, ``int``, ``str_array``, ...) of a ROS value, or None
-    when rcl would not accept it as a parameter value (a mixed list, a mapping)."""
+    """Return the spec type name (``float``, ``int``, ``str_array``, ...) of a ROS value.
+
+    None when rcl would not accept it as a parameter value (a mixed list, a mapping).
+    """
     if isinstance(value, bool):
         return 'bool'
     if isinstance(value, int):
@@ -134,7 +135,7 @@ def ros_type_of(value: Any) -> Optional[str]:
 # ------------------------------------------------------------------ argument parsing
 
 def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
-    """The ``--params-file`` files and the ``-p`` overrides that apply to ``node``."""
+    """Return the ``--params-file`` files and the ``-p`` overrides that apply to ``node``."""
     out = NodeArgs(node)
     args = list(ros_args)
     i = 0
@@ -221,7 +222,7 @@ def check_node(a: NodeArgs) -> List[str]:
             hint = (' (write numbers with a decimal point, e.g. 2.0)'
                     if want.startswith('double') else '')
             raise PreflightError(f"{origin.get(spec.name, src)}: parameter '{spec.name}' = "
-                                 f"{value!r} is refused: not a {want}{hint}")
+                                 f'{value!r} is refused: not a {want}{hint}')
         checked[spec.name] = value
         checked.origin[spec.name] = origin.get(spec.name, src)
     # 2. every core rule the node applies (common, the node's builder, its graph
