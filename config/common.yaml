@@ -15,3 +15,9 @@
     # rule: finite and > 0 (A = [[0, 1], [-a1, -a2]] is Hurwitz iff a1 > 0 and a2 > 0;
     # Eq. 4)
     a2: 2.0
+    # Timed live changes of the run, each 'T: name=value[, name=value ...]', e.g.
+    # '5.0: mode=dsmc_ltro' or '12.0: h1=3.0, dsmc.k=[10.0, 2.0, 0.1]'; applied at the
+    # first step whose stamp reaches T (ndsmc_core.schedule).
+    # rule: entries in non-decreasing T >= 0, each naming live parameters of the
+    # controller or the neural observer with values valid at that point of the run
+    # schedule: ['5.0: mode=dsmc_ltro', '10.0: mode=smc', '12.0: h1=3.0']

@@ -42,8 +42,12 @@ controller:
       lam: [10.0, 1.0]
     ltro:
       # LTRO Riccati weight phi (Eq. 66, Section 7).
-      # rule: finite and > 0
+      # rule: finite and > 0; with mu and dt: the LTRO error dynamics E - L G stepped
+      # by forward Euler at dt must be stable (spectral radius of I + dt (E - L G) <
+      # 1, Eq. 63-67)
       phi: 10000.0
       # LTRO Riccati weight mu; L = P G^T / mu (Eq. 66-67, Section 7).
-      # rule: finite and > 0
+      # rule: finite and > 0; with phi and dt: the LTRO error dynamics E - L G stepped
+      # by forward Euler at dt must be stable (spectral radius of I + dt (E - L G) <
+      # 1, Eq. 63-67)
       mu: 1.0

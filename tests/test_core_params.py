@@ -62,10 +62,13 @@ def test_paper_defaults():
 def test_config_equals_defaults(section):
     path = CONFIG / FILES[section]
     values = params.load([path], section)
-    own = {s.name for s in OWN_SPECS[section]}
+    # An empty-list default is written as a commented example (rcl cannot type []).
+    own = {s.name for s in OWN_SPECS[section] if s.default != []}
     assert set(values) == own
     assert VALIDATORS[section](values, str(path)) == CLASSES[section]()
     for s in OWN_SPECS[section]:
+        if s.name not in own:
+            continue
         raw = values[s.name]
         assert raw == s.default and type(raw) is type(s.default), s.name
         if s.type == 'float_array':
@@ -170,6 +173,10 @@ def invalid_value(draw):
     elif t == 'str':
         value = draw(st.one_of(st.text(max_size=12).filter(lambda v: v not in spec.choices),
                                st.integers(), st.booleans(), st.none()))
+    elif t == 'str_array':
+        value = draw(st.one_of(_wrong_type.filter(lambda v: not isinstance(v, dict) or v),
+                               st.lists(st.one_of(st.integers(), st.none()), min_size=1,
+                                        max_size=3)))
     else:  # float_array
         n = spec.length
         good = st.floats(min_value=0.1, max_value=100.0)

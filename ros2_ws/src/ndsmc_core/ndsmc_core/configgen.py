@@ -43,6 +43,12 @@ NOTES: Dict[str, str] = {
 }
 
 
+#: Commented-out examples for parameters whose default (an empty list) is not written.
+EXAMPLES: Dict[str, str] = {
+    'schedule': "['5.0: mode=dsmc_ltro', '10.0: mode=smc', '12.0: h1=3.0']",
+}
+
+
 def _comment(text: str, indent: str) -> List[str]:
     return [indent + '# ' + line for line in textwrap.wrap(text, 84 - len(indent))]
 
@@ -77,6 +83,10 @@ def render(section: str) -> str:
         if s.name in NOTES:
             lines.extend(_comment(NOTES[s.name], indent))
         lines.extend(_comment('rule: ' + s.rule, indent))
+        if s.type.endswith('_array') and not s.default:
+            # rcl's YAML parser refuses an empty list (it cannot type it): show an example.
+            lines.append(f'{indent}# {key}: {EXAMPLES.get(s.name, "[]")}')
+            return
         lines.append(f'{indent}{key}: {_yaml_value(s.default)}')
 
     for s in flat:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -24,7 +24,8 @@ from .errors import NonFiniteError, atomic_step, check_finite
 from .params import CommonParams, ControllerParams
 
 __all__ = ['Output', 'Controller', 'SMC', 'DSMC', 'DSMCLTRO', 'make_controller',
-           'ltro_gains', 'LTRO_MATRICES', 'NonFiniteError']
+           'ltro_gains', 'LTRO_MATRICES', 'NonFiniteError', 'SwitchingController',
+           'switch_jump_bound', 'bumpless_state']
 
 
 @dataclass
@@ -105,15 +106,93 @@ class Controller:
     mode = ''
     _fields = topics.INTERNALS.fields[1:]
 
+    #: Attributes that make the law's state (besides the previous stamp ``_t``).
+    _state_attrs: Tuple[str, ...] = ()
+
     def __init__(self, controller_params: ControllerParams = ControllerParams(),
                  common_params: CommonParams = CommonParams()):
-        self.params = controller_params
         self.common = common_params
         self._a1, self._a2 = common_params.a1, common_params.a2
-        self._h1, self._h2 = controller_params.h1, controller_params.h2
-        self._sw = _switch(controller_params.switching, controller_params.boundary_layer)
-        self._vmax = controller_params.v_max
+        self._set_params(controller_params)
         self.reset()
+
+    def _set_params(self, p: ControllerParams) -> None:
+        self.params = p
+        self._h1, self._h2 = p.h1, p.h2
+        self._sw = _switch(p.switching, p.boundary_layer)
+        self._vmax = p.v_max
+
+    def retune(self, controller_params: ControllerParams) -> None:
+        """Take new gains (same mode) from the next step on; the states are kept.
+
+        Call it between steps (the :class:`SwitchingController` does, at a step
+        boundary). Everything derived from the gains is computed before anything is
+        assigned, so a failure leaves the law as it was.
+
+        Raises
+        ------
+        ValueError
+            If ``controller_params.mode`` is another law (switch with
+            :class:`SwitchingController`).
+        """
+        if controller_params.mode != self.mode:
+            raise ValueError(f'{self.mode} controller cannot retune to mode '
+                             f'{controller_params.mode!r}; use SwitchingController')
+        self._set_params(controller_params)
+
+    def state(self) -> Dict[str, object]:
+        """The law's state: previous stamp, integrator states and held derivatives.
+
+        Returns
+        -------
+        dict
+            ``mode``, ``t`` (None before the first step) and the state attributes
+            (floats; lists for the LTRO vectors); :meth:`load_state` takes it back.
+        """
+        out: Dict[str, object] = {'mode': self.mode, 't': self._t}
+        for name in self._state_attrs:
+            v = getattr(self, name)
+            out[name.lstrip('_')] = list(v) if isinstance(v, (list, tuple)) else float(v)
+        return out
+
+    def load_state(self, state: Mapping[str, object]) -> None:
+        """Set the state from :meth:`state` (missing entries keep their value).
+
+        ``t = None`` makes the next step a first step: it evaluates the laws at its
+        stamp with the loaded states and does not integrate (the bumpless switch uses
+        this to start a law at the stamp of the switch).
+
+        Raises
+        ------
+        ValueError
+            On another mode, an unknown entry or a non-finite value.
+        """
+        if state.get('mode', self.mode) != self.mode:
+            raise ValueError(f'{self.mode} controller: state of mode {state["mode"]!r}')
+        names = {n.lstrip('_'): n for n in self._state_attrs}
+        new = {}
+        for key, value in state.items():
+            if key in ('mode', 't'):
+                continue
+            if key not in names:
+                raise ValueError(f'{self.mode} controller: unknown state entry {key!r} '
+                                 f'(expected {", ".join(sorted(names))})')
+            old = getattr(self, names[key])
+            if isinstance(old, (list, tuple)):
+                vals = [float(v) for v in value]
+                if len(vals) != len(old):
+                    raise ValueError(f'{self.mode} controller: state {key!r} needs '
+                                     f'{len(old)} values, got {len(vals)}')
+                value = type(old)(vals)
+            else:
+                vals = [float(value)]
+                value = vals[0]
+            check_finite(f'{self.mode} controller state', [key] * len(vals), vals)
+            new[names[key]] = value
+        t = state.get('t', self._t)
+        self._t = None if t is None else float(t)
+        for name, value in new.items():
+            setattr(self, name, value)
 
     def reset(self) -> None:
         """Back to the initial controller state (all zero), no previous stamp."""
@@ -177,12 +256,31 @@ class SMC(Controller):
     """
 
     mode = 'smc'
+    _state_attrs = ('xd2', '_xd2_dot', '_u')
 
     def reset(self) -> None:
         super().reset()
         self.xd2 = 0.0
         self._xd2_dot = 0.0
         self._u = 0.0
+
+    def continuous_u(self, xd2: float, est) -> float:
+        """u of Eq. 39 at x_d2 = ``xd2`` without the switching terms (sw = 0).
+
+        u = c0 - (k1/k2) x_d2 + (switching terms), and the switching terms are bounded
+        by h2 (1/k2 + 1/lam1); :class:`SwitchingController` uses this to start SMC with
+        the x_d2 that continues the previous law's u.
+        """
+        k1, k2 = self.params.smc_k
+        lam1 = self.params.smc_lam[0]
+        h1, a1, a2 = self._h1, self._a1, self._a2
+        xh1, xh2 = float(est.xhat[0]), float(est.xhat[1])
+        g1, g2 = float(est.ghat[0]), float(est.ghat[1])
+        g1d = float(est.ghat_dot[0])
+        s1 = k1 * xh1 + k2 * (xd2 + g1)
+        xd2_dot = -g1d - (k1 / k2) * (xd2 + g1) - (h1 / k2) * s1
+        s2 = lam1 * (xh2 - xd2)
+        return -(g2 - a1 * xh1 - a2 * xh2 - xd2_dot) - (h1 / lam1) * s2
 
     @atomic_step
     def step(self, t: float, x: Sequence[float], est) -> Output:
@@ -230,6 +328,7 @@ class DSMC(Controller):
     """
 
     mode = 'dsmc'
+    _state_attrs = ('xd2', 'xd2_dot', 'u', '_xd2_ddot', '_udot')
 
     def reset(self) -> None:
         super().reset()
@@ -288,15 +387,19 @@ class DSMCLTRO(Controller):
 
     mode = 'dsmc_ltro'
     _fields = topics.INTERNALS_LTRO.fields[1:]
+    _state_attrs = ('xd2', 'xd2_dot', 'u', '_xd2_ddot', '_udot', 'X1hat', 'X2hat', '_X1d',
+                    '_X2d')
 
-    def __init__(self, controller_params: ControllerParams = ControllerParams(),
-                 common_params: CommonParams = CommonParams()):
-        gains = ltro_gains(controller_params.ltro_phi, controller_params.ltro_mu)
-        self.P1, self.L1 = gains['P1'], gains['L1']
-        self.P2, self.L2 = gains['P2'], gains['L2']
-        self._L1 = tuple(float(v) for v in self.L1)
-        self._L2 = tuple(float(v) for v in self.L2)
-        super().__init__(controller_params, common_params)
+    def _set_params(self, p: ControllerParams) -> None:
+        old = getattr(self, 'params', None)
+        if old is None or (old.ltro_phi, old.ltro_mu) != (p.ltro_phi, p.ltro_mu):
+            # Riccati first: if python-control fails, nothing has changed yet.
+            gains = ltro_gains(p.ltro_phi, p.ltro_mu)
+            self.P1, self.L1 = gains['P1'], gains['L1']
+            self.P2, self.L2 = gains['P2'], gains['L2']
+            self._L1 = tuple(float(v) for v in self.L1)
+            self._L2 = tuple(float(v) for v in self.L2)
+        super()._set_params(p)
 
     def reset(self) -> None:
         super().reset()
@@ -358,3 +461,215 @@ def make_controller(controller_params: ControllerParams = ControllerParams(),
                     common_params: CommonParams = CommonParams()) -> Controller:
     """The controller of ``controller_params.mode``."""
     return _CLASSES[controller_params.mode](controller_params, common_params)
+
+
+def switch_jump_bound(controller_params: ControllerParams) -> float:
+    """Bound on |v_new - v_old| at a bumpless switch *into* ``controller_params.mode``.
+
+    v_old is what the previous law commands at the switch stamp t_k, v_new what the new
+    law commands at t_k (both with the same x, the same state feedback and the same
+    saturation, which is 1-Lipschitz). Into ``dsmc`` and ``dsmc_ltro`` u is an
+    integrator state and starts at the previous law's u: the bound is 0. Into ``smc`` u
+    is algebraic (Eq. 39); x_d2 is chosen so that the continuous part of u equals the
+    previous u, and what is left are the switching terms,
+    |(h2/k2) sw(s1) + (h2/lam1) sw(s2)| <= h2 (1/k2 + 1/lam1) (|sw| <= 1 for sign, sat
+    and tanh): 5.5 for the paper's gains, the amplitude SMC chatters with anyway.
+    """
+    if controller_params.mode != 'smc':
+        return 0.0
+    k2 = controller_params.smc_k[1]
+    lam1 = controller_params.smc_lam[0]
+    return controller_params.h2 * (1.0 / k2 + 1.0 / lam1)
+
+
+def bumpless_state(new: Controller, old_out: Output, x: Sequence[float], est,
+                   common: CommonParams) -> Dict[str, Any]:
+    """The state that starts law ``new`` at the switch stamp continuing ``old_out``.
+
+    From the signals of the switch stamp: the previous law's u, x_d2, x_d2' (its
+    ``old_out`` at t_k), the measured x and the neural observer's estimate ``est``.
+
+    - dsmc: x_d2, x_d2', u carried over (v continuous exactly).
+    - dsmc_ltro: the same, and the LTRO estimates from the model with the estimate,
+      X1hat = [x1, x2 + ghat1, x2' + ghat1'], X2hat = [x2, x2'] with
+      x2' = u + ghat2 - a1 x1 - a2 x2 (Eq. 61-65; ghat = 0 without an estimate).
+    - smc: x_d2 solving continuous_u(x_d2) = u_old (affine in x_d2 with slope
+      -k1/k2), see :func:`switch_jump_bound`.
+
+    Returns
+    -------
+    dict
+        For ``new.load_state``, with ``t = None`` (the new law's first step evaluates
+        at t_k without integrating).
+    """
+    it = old_out.internals
+    u, xd2, xd2_dot = float(it['u']), float(it['xd2']), float(it['xd2_dot'])
+    if new.mode == 'smc':
+        if est is None:
+            raise ValueError('switch to smc needs the neural observer estimate at the '
+                             'switch stamp')
+        k1, k2 = new.params.smc_k
+        c0 = new.continuous_u(0.0, est)
+        z = (c0 - u) * k2 / k1
+        return {'t': None, 'xd2': z, 'xd2_dot': 0.0, 'u': u}
+    state: Dict[str, Any] = {'t': None, 'xd2': xd2, 'xd2_dot': xd2_dot, 'u': u,
+                             'xd2_ddot': float(it['xd2_ddot']), 'udot': float(it['udot'])}
+    if new.mode == 'dsmc_ltro':
+        x1, x2 = float(x[0]), float(x[1])
+        if est is None:
+            g1 = g2 = g1d = 0.0
+        else:
+            g1, g2 = float(est.ghat[0]), float(est.ghat[1])
+            g1d = float(est.ghat_dot[0])
+        x2d = u + g2 - common.a1 * x1 - common.a2 * x2
+        state['X1hat'] = [x1, x2 + g1, x2d + g1d]
+        state['X2hat'] = [x2, x2d]
+        state['X1d'] = [0.0, 0.0, 0.0]
+        state['X2d'] = [0.0, 0.0]
+    elif new.mode != 'dsmc':
+        raise ValueError(f'unknown mode {new.mode!r}')
+    return state
+
+
+class SwitchingController:
+    """The controller of a live loop: one active law, retuned or switched bumplessly.
+
+    Changes are queued with :meth:`change` (validated like at start-up, cross-field
+    rules included; a refused change raises ``ParameterError`` and queues nothing) and
+    applied atomically at the start of the next :meth:`step`, never inside one. Heavy
+    work (a new law's LTRO gains by python-control) is done when the change is queued.
+
+    A change of ``mode`` switches the law at that step t_k: the old law steps to t_k,
+    the new one starts from :func:`bumpless_state` of the old one's output and the
+    signals at t_k, and its command at t_k is the output. |v_new - v_old| at t_k is at
+    most :func:`switch_jump_bound` (0 into dsmc and dsmc_ltro). Every applied change is
+    appended to :attr:`events`.
+
+    Parameters
+    ----------
+    controller_params, common_params
+        Of the initial law. :meth:`reset` returns to them.
+    """
+
+    def __init__(self, controller_params: ControllerParams = ControllerParams(),
+                 common_params: CommonParams = CommonParams()):
+        self.common = common_params
+        self.initial_params = controller_params
+        self.law = make_controller(controller_params, common_params)
+        self._pending: Optional[Tuple[ControllerParams, Optional[Controller], dict, str]] = None
+        self.events: List[Dict[str, Any]] = []
+
+    @classmethod
+    def wrap(cls, law: Controller) -> 'SwitchingController':
+        """A SwitchingController around an existing law object (kept as is)."""
+        obj = cls.__new__(cls)
+        obj.common = law.common
+        obj.initial_params = law.params
+        obj.law = law
+        obj._pending = None
+        obj.events = []
+        return obj
+
+    @property
+    def mode(self) -> str:
+        return self.law.mode
+
+    @property
+    def params(self) -> ControllerParams:
+        """The parameters in force (a queued change not yet applied is not included)."""
+        return self.law.params
+
+    @property
+    def pending(self) -> Optional[ControllerParams]:
+        """The parameters queued for the next step, or None."""
+        return None if self._pending is None else self._pending[0]
+
+    def reset(self) -> None:
+        """Back to the initial law and parameters, nothing queued, no events."""
+        if self.law.params != self.initial_params:
+            self.law = make_controller(self.initial_params, self.common)
+        self.law.reset()
+        self._pending = None
+        self.events = []
+
+    def change(self, changes: Mapping[str, Any], source: str = '<live change>') -> \
+            ControllerParams:
+        """Validate ``changes`` (ROS name -> value) and queue them for the next step.
+
+        Changes queued before the next step accumulate (each validated on top of the
+        previous ones).
+
+        Returns
+        -------
+        ControllerParams
+            What will be in force from the next step on.
+
+        Raises
+        ------
+        ParameterError
+            The change is refused (nothing queued; the reason names parameter and rule).
+        """
+        from .params import apply_changes
+        base = self.pending if self._pending is not None else self.params
+        new = apply_changes(base, changes, source, self.common)
+        merged = dict(self._pending[2]) if self._pending is not None else {}
+        merged.update(changes)
+        self.request(new, merged, source)
+        return new
+
+    def request(self, new_params: ControllerParams, changes: Optional[Mapping] = None,
+                source: str = '') -> None:
+        """Queue already validated parameters for the next step."""
+        law = None
+        if new_params.mode != self.law.mode:
+            law = make_controller(new_params, self.common)
+        elif new_params.mode == 'dsmc_ltro':
+            # retune computes the Riccati gains; do it now, on a copy, not in the step
+            law = DSMCLTRO.__new__(DSMCLTRO)
+            law.__dict__.update(self.law.__dict__)
+            law.retune(new_params)
+        self._pending = (new_params, law, dict(changes or {}), source)
+
+    def step(self, t: float, x: Sequence[float], est) -> Output:
+        """Apply what is queued, then one step of the law in force (see the class doc).
+
+        Raises
+        ------
+        NonFiniteError, ValueError
+            As the law's step; then nothing queued is applied (it stays queued) and the
+            law in force is as after the last good step.
+        """
+        if self._pending is None:
+            return self.law.step(t, x, est)
+        new_params, prepared, changes, source = self._pending
+        old = self.law
+        saved = old.__dict__.copy()
+        try:
+            if prepared is not None and prepared.mode != old.mode:
+                old_out = old.step(t, x, est)
+                prepared.reset()
+                prepared.load_state(bumpless_state(prepared, old_out, x, est, self.common))
+                out = prepared.step(t, x, est)
+                law = prepared
+                event = {'kind': 'switch', 'from_mode': old.mode, 'to_mode': law.mode,
+                         'v_old': float(old_out.v), 'v_new': float(out.v),
+                         'jump': float(out.v - old_out.v),
+                         'jump_bound': switch_jump_bound(new_params)}
+            else:
+                if prepared is not None:   # dsmc_ltro retuned on a copy: take the state
+                    prepared.load_state(old.state())
+                    law = prepared
+                else:
+                    old.retune(new_params)
+                    law = old
+                out = law.step(t, x, est)
+                event = {'kind': 'retune', 'from_mode': old.mode, 'to_mode': law.mode}
+        except BaseException:
+            old.__dict__.clear()
+            old.__dict__.update(saved)
+            raise
+        self.law = law
+        self._pending = None
+        event.update(t=float(t), changes=dict(changes), source=source)
+        self.events.append(event)
+        return out

@@ -5,16 +5,24 @@ At step k (t_k = k * dt): the plant state x_k and the true g(t_k, x_k); the obse
 ``out_k = controller.step(t_k, x_k, est_k)``; RK4 of the plant to t_{k+1} with v_k held.
 The ROS nodes make the same calls with the values from the messages, so a lockstep graph
 run reproduces :meth:`ClosedLoop.run` to rounding.
+
+A schedule (``common.schedule``, :mod:`ndsmc_core.schedule`) is applied at the first step
+whose stamp reaches each entry's time, before that step's observer and controller
+calls: observer changes by ``observer.retune``, controller changes (gains, ``mode``)
+through :class:`controllers.SwitchingController`, which applies them at the start of
+its step (a mode switch bumplessly). :attr:`ClosedLoop.events` lists what was applied.
 """
 
 from __future__ import annotations
 
-from typing import Dict, List, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from . import params as _params
+from . import schedule as _schedule
 from . import topics
-from .controllers import Controller, make_controller
+from .controllers import Controller, SwitchingController
 from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 from .plant import DuffingHolmes
@@ -38,24 +46,70 @@ class ClosedLoop:
     Parameters
     ----------
     common : CommonParams
-        dt of the run.
+        dt of the run, and its ``schedule`` unless ``schedule`` is given.
     plant : DuffingHolmes
         Its ``params.x0`` is the initial state.
     observer : NeuralObserver (or anything with ``reset`` and ``step(t, x, v_prev)``)
         Runs in every mode; in dsmc_ltro it is recorded but the controller ignores it.
-    controller : Controller
+    controller : Controller or SwitchingController
+        A plain law is wrapped in a SwitchingController (same results step for step).
+    schedule : schedule.Schedule, optional
+        Timed changes; default the one of ``common.schedule`` (validated against the
+        observer's and controller's parameters).
+
+    Raises
+    ------
+    params.ParameterError
+        A bad schedule.
     """
 
     def __init__(self, common: CommonParams, plant: DuffingHolmes, observer,
-                 controller: Controller):
+                 controller, schedule: Optional[_schedule.Schedule] = None):
         self.common = common
         self.plant = plant
         self.observer = observer
+        if not isinstance(controller, SwitchingController):
+            controller = SwitchingController.wrap(controller)
         self.controller = controller
+        if schedule is None:
+            schedule = _schedule.Schedule(common.schedule, '<schedule>', common,
+                                          getattr(observer, 'params', None),
+                                          controller.initial_params)
+        self.schedule = schedule
+        self.initial_mode = controller.initial_params.mode
+        #: What the last :meth:`run` applied: one dict per change, in step order.
+        self.events: List[Dict[str, Any]] = []
 
     @property
     def mode(self) -> str:
-        return self.controller.mode
+        """The controller mode the run starts in."""
+        return self.initial_mode
+
+    def modes(self) -> tuple:
+        """Every mode of the run (the initial one, then the scheduled ones)."""
+        return (self.initial_mode,) + self.schedule.modes()
+
+    def columns(self) -> tuple:
+        """samples.csv columns: the LTRO ones if any segment runs dsmc_ltro (NaN elsewhere)."""
+        return columns_for('dsmc_ltro' if 'dsmc_ltro' in self.modes() else self.initial_mode)
+
+    def _apply(self, due, t: float, k: int) -> None:
+        for node in ('neural_observer', 'controller'):
+            mine = [c for c in due if c.node == node]
+            if not mine:
+                continue
+            changes = _schedule.merged(mine)
+            source = "parameter 'schedule' " + '; '.join(repr(c.text) for c in mine)
+            if node == 'controller':
+                self.controller.change(changes, source)
+                continue
+            if not hasattr(self.observer, 'retune'):
+                raise _params.ParameterError(
+                    f'{source}: the observer {type(self.observer).__name__} cannot retune')
+            new = _params.apply_changes(self.observer.params, changes, source, self.common)
+            self.observer.retune(new)
+            self.events.append({'kind': 'retune', 'node': node, 't': float(t), 'step': k,
+                                'changes': changes, 'source': source})
 
     def run(self, duration: Optional[float] = None) -> Dict[str, np.ndarray]:
         """Run N = round(duration / dt) steps from x0.
@@ -68,7 +122,7 @@ class ClosedLoop:
         Returns
         -------
         dict of str -> ndarray
-            The columns of :func:`columns_for` (samples.csv), one row per step.
+            The columns of :meth:`columns` (samples.csv), one row per step.
 
         Raises
         ------
@@ -79,9 +133,12 @@ class ClosedLoop:
             duration = self.plant.params.duration
         dt = self.common.dt
         n = int(round(duration / dt))
-        ltro = self.mode == 'dsmc_ltro'
+        cols = self.columns()
+        ltro_cols = len(cols) > len(COLUMNS)
         self.observer.reset()
         self.controller.reset()
+        self.events = []
+        cursor = self.schedule.cursor() if self.schedule else None
         plant, obs, ctrl = self.plant, self.observer, self.controller
         g_fn, step_fn = plant._g, plant.step_floats
         x1, x2 = (float(v) for v in plant.params.x0)
@@ -89,24 +146,33 @@ class ClosedLoop:
         rows: List[tuple] = []
         append = rows.append
         lfields = LTRO_COLUMNS
+        nan_ltro = (float('nan'),) * len(lfields)
         for k in range(n):
             t = k * dt
+            if cursor is not None:
+                due = cursor.due(t)
+                if due:
+                    n_ctrl = len(ctrl.events)
+                    self._apply(due, t, k)
             g1, g2 = g_fn(t, x1, x2)
             x = (x1, x2)
             est = obs.step(t, x, v_prev)
             out = ctrl.step(t, x, est)
+            if cursor is not None and due and len(ctrl.events) > n_ctrl:
+                ev = dict(ctrl.events[-1], node='controller', step=k)
+                self.events.append(ev)
             v = out.v
             it = out.internals
             xh, gh, ghd, ghdd = est.xhat, est.ghat, est.ghat_dot, est.ghat_ddot
             row = (t, x1, x2, xh[0], xh[1], g1, g2, gh[0], gh[1], ghd[0], ghd[1],
                    ghdd[0], ghdd[1], *est.W.reshape(-1), it['u'], it['udot'], v, it['s1'],
                    it['s2'], it['xd2'], it['xd2_dot'], it['xd2_ddot'])
-            if ltro:
-                row = row + tuple(it[f] for f in lfields)
+            if ltro_cols:
+                row = row + (tuple(it[f] for f in lfields) if out.mode == 'dsmc_ltro'
+                             else nan_ltro)
             append(row)
             x1, x2 = step_fn(t, x1, x2, v, dt)
             v_prev = v
-        cols = columns_for(self.mode)
         data = np.array(rows, dtype=float).reshape(n, len(cols))
         return {c: data[:, i].copy() for i, c in enumerate(cols)}
 
@@ -114,6 +180,7 @@ class ClosedLoop:
 def build(common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
           observer: ObserverParams = ObserverParams(),
           controller: ControllerParams = ControllerParams()) -> ClosedLoop:
-    """A ClosedLoop of DuffingHolmes, NeuralObserver and the controller of ``controller.mode``."""
+    """A ClosedLoop of DuffingHolmes, NeuralObserver and a SwitchingController starting in
+    ``controller.mode``, with the schedule of ``common.schedule``."""
     return ClosedLoop(common, DuffingHolmes(plant), NeuralObserver(observer, common),
-                      make_controller(controller, common))
+                      SwitchingController(controller, common))

@@ -119,23 +119,84 @@ class NeuralObserver:
         dt is not used (the actual interval between stamps is); a1, a2 give A and u.
     """
 
+    #: The observer's state (attribute names); :meth:`state` drops the underscore.
+    _state_attrs = ('_xh', '_W', '_Wd', '_sig', '_xprev', '_vprev', '_hprev')
+
     def __init__(self, observer_params: ObserverParams = ObserverParams(),
                  common_params: CommonParams = CommonParams()):
-        self.params = observer_params
         self.common = common_params
-        a1, a2 = common_params.a1, common_params.a2
         self.A = np.array(common_params.A)
-        self.P = lyapunov_P(common_params, observer_params.Q)
-        eta = observer_params.eta
-        if observer_params.law == 'lyapunov':
-            K = eta * self.P
-        else:
-            K = -eta * np.linalg.inv(self.A).T
-        # m = K xtil is the column factor of the law's gradient term m sigma^T.
-        self._K = tuple(float(v) for v in K.reshape(-1))
-        self._a1, self._a2 = a1, a2
-        self._rho = observer_params.rho
+        self._a1, self._a2 = common_params.a1, common_params.a2
+        self._set_params(observer_params)
         self.reset()
+
+    def _set_params(self, p: ObserverParams) -> None:
+        # Everything is computed before anything is assigned (python-control may fail).
+        P = lyapunov_P(self.common, p.Q)
+        if p.law == 'lyapunov':
+            K = p.eta * P
+        else:
+            K = -p.eta * np.linalg.inv(self.A).T
+        # m = K xtil is the column factor of the law's gradient term m sigma^T.
+        self.P = P
+        self._K = tuple(float(v) for v in K.reshape(-1))
+        self._rho = p.rho
+        self.params = p
+
+    def retune(self, observer_params: ObserverParams) -> None:
+        """Take a new law, eta, rho or Q (P recomputed) from the next step on.
+
+        xhat and W are kept: the estimate continues, the adaptation changes. Call it
+        between steps; on a failure nothing has changed. ``xhat0`` only matters at
+        :meth:`reset`.
+        """
+        self._set_params(observer_params)
+
+    def state(self) -> dict:
+        """Previous stamp, xhat, W, W' and the held values (lists and floats)."""
+        out = {'t': self._t}
+        for name in self._state_attrs:
+            v = getattr(self, name)
+            out[name.lstrip('_')] = list(v) if isinstance(v, (list, tuple)) else v
+        return out
+
+    def load_state(self, state) -> None:
+        """Set the state from :meth:`state` (missing entries keep their value).
+
+        Raises
+        ------
+        ValueError
+            On an unknown entry, a wrong length or a non-finite value.
+        """
+        names = {n.lstrip('_'): n for n in self._state_attrs}
+        new = {}
+        for key, value in state.items():
+            if key == 't':
+                continue
+            if key not in names:
+                raise ValueError(f'neural observer: unknown state entry {key!r} '
+                                 f'(expected {", ".join(sorted(names))})')
+            old = getattr(self, names[key])
+            if value is None:
+                if key not in ('vprev', 'hprev'):
+                    raise ValueError(f'neural observer: state {key!r} cannot be None')
+                new[names[key]] = None
+                continue
+            if isinstance(old, (list, tuple)):
+                vals = [float(v) for v in value]
+                if len(vals) != len(old):
+                    raise ValueError(f'neural observer: state {key!r} needs {len(old)} '
+                                     f'values, got {len(vals)}')
+                value = type(old)(vals)
+            else:
+                vals = [float(value)]
+                value = vals[0]
+            check_finite('neural observer state', [key] * len(vals), vals)
+            new[names[key]] = value
+        t = state.get('t', self._t)
+        self._t = None if t is None else float(t)
+        for name, value in new.items():
+            setattr(self, name, value)
 
     def reset(self) -> None:
         """Back to xhat = xhat0, W = 0, no previous stamp."""

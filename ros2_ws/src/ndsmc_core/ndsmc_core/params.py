@@ -23,9 +23,11 @@ YAML files use the ROS 2 layout::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import pathlib
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
@@ -35,7 +37,8 @@ __all__ = [
     'DT', 'ParameterError', 'ParamSpec', 'CommonParams', 'PlantParams', 'ObserverParams',
     'ControllerParams', 'SPECS', 'COMMON_SECTION', 'NODE_NAMES', 'ParamValues', 'load',
     'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults',
-    'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS',
+    'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS', 'apply_changes', 'check_cross',
+    'specs_of', 'spec_dataclass', 'owner_of',
 ]
 
 #: The sampling and integration step of the paper, seconds (100 Hz).
@@ -93,7 +96,17 @@ class ParamSpec:
     positive, nonnegative : bool
         Every number (every element) must be > 0, resp. >= 0.
     read_only : bool
-        Nodes declare it read-only (it shapes state and cannot change mid-run).
+        Nodes declare it read-only: it cannot change while the loop runs.
+    reason : str
+        Why it is read-only (the descriptor's description says it; required with
+        ``read_only``). Every other parameter is *live*: a change is validated like at
+        start-up and applied at the next step boundary (:func:`apply_changes`).
+    minimum, maximum : float, optional
+        Inclusive bounds of a number (of every element of an array), besides
+        ``positive``/``nonnegative``; they and those flags give :meth:`ros_range`.
+    check : callable, optional
+        ``check(value, source)`` after the type checks, for rules of their own (the
+        schedule's entries); raises ParameterError.
     """
 
     name: str
@@ -106,6 +119,48 @@ class ParamSpec:
     positive: bool = False
     nonnegative: bool = False
     read_only: bool = False
+    reason: str = ''
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+    check: Optional[Callable[[Any, str], Any]] = None
+
+    def __post_init__(self):
+        if self.read_only and not self.reason:
+            raise AssertionError(f'spec {self.name}: a read-only parameter needs a reason')
+
+    @property
+    def live(self) -> bool:
+        """True if the parameter may change while the loop runs."""
+        return not self.read_only
+
+    def ros_range(self) -> Optional[Tuple[float, float]]:
+        """Inclusive (from, to) for a ROS ``floating_point_range`` / ``integer_range``.
+
+        Only scalar numbers have one (ROS ranges do not apply to arrays). ROS ranges are
+        closed, so ``positive`` becomes the smallest positive normal float (ints: 1); the
+        validator still says "not positive" for 0. None if the number is unbounded.
+        """
+        if self.type not in ('float', 'int'):
+            return None
+        big = sys.float_info.max if self.type == 'float' else 2 ** 62
+        lo = -big
+        if self.positive:
+            lo = sys.float_info.min if self.type == 'float' else 1
+        elif self.nonnegative:
+            lo = 0
+        if self.minimum is not None:
+            lo = max(lo, self.minimum)
+        hi = big if self.maximum is None else self.maximum
+        if lo == -big and hi == big:
+            return None
+        cast = float if self.type == 'float' else int
+        return cast(lo), cast(hi)
+
+    def describe(self) -> str:
+        """The descriptor text: meaning, then live or read-only with the reason."""
+        if self.read_only:
+            return f'{self.description} Read-only: {self.reason}'
+        return f'{self.description} Live: may change while the loop runs.'
 
     @property
     def field(self) -> str:
@@ -161,6 +216,8 @@ class ParamSpec:
             if t == 'str_array':
                 if not all(isinstance(v, str) for v in items):
                     raise fail('not a list of strings')
+                if self.check is not None:
+                    self.check(tuple(items), source)
                 return tuple(items)
             out = []
             for v in items:
@@ -179,6 +236,10 @@ class ParamSpec:
             raise fail('not positive')
         if self.nonnegative and not x >= 0:
             raise fail('negative')
+        if self.minimum is not None and not x >= self.minimum:
+            raise fail(f'below the minimum {self.minimum!r}')
+        if self.maximum is not None and not x <= self.maximum:
+            raise fail(f'above the maximum {self.maximum!r}')
 
 
 def _as_float(value: Any) -> Optional[float]:
@@ -196,47 +257,77 @@ def _is_sequence(value: Any) -> bool:
     return True
 
 
+# Why a parameter is read-only (quoted in its descriptor and in every refusal).
+_WHY_DT = ('the step of the plant, the timers and every integrator is fixed for a run; '
+           'restart the nodes to change it')
+_WHY_A = ('a1, a2 enter the plant input of the controller and the model of the observer '
+          '(A, P); they must change in every node at once, so only at start-up')
+_WHY_PLANT = 'the simulated plant is fixed for a run (restart plant_sim)'
+_WHY_X0 = 'an initial state only matters at the start of a run'
+_WHY_DURATION = 'the run length is fixed at start (the recorder and analysis count on it)'
+_WHY_TIMING = 'the stepping of the graph (timer or lockstep) is chosen at start-up'
+_LTRO_RULE = ('the LTRO error dynamics E - L G stepped by forward Euler at dt must be '
+              'stable (spectral radius of I + dt (E - L G) < 1, Eq. 63-67)')
+
+def _parse_schedule(entries, source):
+    from .schedule import parse
+    return parse(entries, source)
+
+
 _HURWITZ_A = 'finite and > 0 (A = [[0, 1], [-a1, -a2]] is Hurwitz iff a1 > 0 and a2 > 0; Eq. 4)'
 
 COMMON_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('dt', 'float', DT,
               'Sampling and integration step [s]; the paper runs at 100 Hz (Section 7).',
-              'finite and > 0', positive=True, read_only=True),
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_DT),
     ParamSpec('a1', 'float', 5.0,
               'State feedback gain a1 of v = -a1 x1 - a2 x2 + u [1/s^2] (Eq. 4, Section 7).',
-              _HURWITZ_A, positive=True, read_only=True),
+              _HURWITZ_A, positive=True, read_only=True, reason=_WHY_A),
     ParamSpec('a2', 'float', 2.0,
               'State feedback gain a2 of v = -a1 x1 - a2 x2 + u [1/s] (Eq. 4, Section 7).',
-              _HURWITZ_A, positive=True, read_only=True),
+              _HURWITZ_A, positive=True, read_only=True, reason=_WHY_A),
+    ParamSpec('schedule', 'str_array', [],
+              "Timed live changes of the run, each 'T: name=value[, name=value ...]', "
+              "e.g. '5.0: mode=dsmc_ltro' or '12.0: h1=3.0, dsmc.k=[10.0, 2.0, 0.1]'; "
+              'applied at the first step whose stamp reaches T (ndsmc_core.schedule).',
+              'entries in non-decreasing T >= 0, each naming live parameters of the '
+              'controller or the neural observer with values valid at that point of the run',
+              read_only=True,
+              reason='the plan of the run is fixed at start-up, so that a run is '
+                     'reproducible; change parameters live instead',
+              check=lambda v, source: _parse_schedule(v, source)),
 )
 
 PLANT_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('model', 'str', 'improved',
               "Plant: 'improved' Duffing-Holmes with mismatched g1 = x1 sin x2 (Eq. 79) or "
               "'original' (Eq. 78, read as Eq. 79 without g1).",
-              'one of improved, original', choices=MODELS, read_only=True),
+              'one of improved, original', choices=MODELS, read_only=True,
+              reason=_WHY_PLANT),
     ParamSpec('x0', 'float_array', [-1.0, 3.0],
               'Initial state [x1, x2] (Section 7).',
-              'two finite numbers', length=2, read_only=True),
+              'two finite numbers', length=2, read_only=True, reason=_WHY_X0),
     ParamSpec('mismatched', 'bool', True,
               'Include the mismatched uncertainty g1 = x1 sin x2 (Eq. 79).',
-              'true or false', read_only=True),
+              'true or false', read_only=True, reason=_WHY_PLANT),
     ParamSpec('matched', 'bool', True,
               'Include the matched uncertainty g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t (Eq. 79).',
-              'true or false', read_only=True),
+              'true or false', read_only=True, reason=_WHY_PLANT),
     ParamSpec('duration', 'float', 10.0,
-              'Run length T [s] (Section 7: 10 s).', 'finite and > 0', positive=True),
+              'Run length T [s] (Section 7: 10 s).', 'finite and > 0', positive=True,
+              read_only=True, reason=_WHY_DURATION),
     ParamSpec('timing', 'str', 'real_time',
               "Graph stepping of plant_sim: 'real_time' (wall-clock timer at 1/dt) or "
               "'lockstep' (next step once the command of this one is in).",
-              'one of real_time, lockstep', choices=TIMINGS, read_only=True),
+              'one of real_time, lockstep', choices=TIMINGS, read_only=True,
+              reason=_WHY_TIMING),
 )
 
 OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('law', 'str', 'lyapunov',
               "Weight update law: 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or "
               "'paper' W' = -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).",
-              'one of lyapunov, paper', choices=LAWS, read_only=True),
+              'one of lyapunov, paper', choices=LAWS),
     ParamSpec('eta', 'float', 2.0,
               'Learning rate eta of the update law (Eq. 17; not given in the paper).',
               'finite and > 0', positive=True),
@@ -245,11 +336,10 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               'paper).', 'finite and >= 0', nonnegative=True),
     ParamSpec('Q', 'float_array', [20.0, 30.0],
               'Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq. 80); P enters the lyapunov law.',
-              'two finite numbers > 0 (Q positive definite)', length=2, positive=True,
-              read_only=True),
+              'two finite numbers > 0 (Q positive definite)', length=2, positive=True),
     ParamSpec('xhat0', 'float_array', [0.0, 0.0],
               'Initial state estimate xhat(0) (W(0) = 0).', 'two finite numbers', length=2,
-              read_only=True),
+              read_only=True, reason=_WHY_X0),
 )
 
 _K_RULE = '{n} finite numbers > 0 ({poly} is Hurwitz)'
@@ -257,7 +347,7 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('mode', 'str', 'dsmc',
               "Control law: 'smc' (Eq. 31-39), 'dsmc' (Eq. 45-55) or 'dsmc_ltro' "
               "(Eq. 61-77, the controller's own LTR observer).",
-              'one of smc, dsmc, dsmc_ltro', choices=MODES, read_only=True),
+              'one of smc, dsmc, dsmc_ltro', choices=MODES),
     ParamSpec('h1', 'float', 2.0,
               'Reaching law gain h1 of s\' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).',
               'finite and > 0', positive=True),
@@ -279,11 +369,11 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               '(Eq. 51; also used by dsmc_ltro, Eq. 73).',
               _K_RULE.format(n='two', poly='lam2 s + lam1'), length=2, positive=True),
     ParamSpec('ltro.phi', 'float', 10000.0,
-              'LTRO Riccati weight phi (Eq. 66, Section 7).', 'finite and > 0', positive=True,
-              read_only=True),
+              'LTRO Riccati weight phi (Eq. 66, Section 7).', 'finite and > 0; with mu and dt: '
+              + _LTRO_RULE, positive=True),
     ParamSpec('ltro.mu', 'float', 1.0,
               'LTRO Riccati weight mu; L = P G^T / mu (Eq. 66-67, Section 7).',
-              'finite and > 0', positive=True, read_only=True),
+              'finite and > 0; with phi and dt: ' + _LTRO_RULE, positive=True),
     ParamSpec('switching', 'str', 'sign',
               "Discontinuity in the reaching laws: 'sign' (the paper), 'sat' = "
               "sat(s / boundary_layer) or 'tanh' = tanh(s / boundary_layer).",
@@ -306,7 +396,25 @@ SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
 NODE_NAMES = ('plant_sim', 'neural_observer', 'controller')
 
 
+def owner_of(name: str) -> Optional[str]:
+    """The node whose own (non-common) parameter ``name`` is, or None."""
+    for node in NODE_NAMES:
+        if any(s.name == name for s in SPECS[node] if s not in COMMON_SPECS):
+            return node
+    if any(s.name == name for s in COMMON_SPECS):
+        return COMMON_SECTION
+    return None
+
+
 # ----------------------------------------------------------------------- dataclasses
+#
+# The dataclasses are generated from the specs: a field per spec, named ``spec.field``,
+# with the spec's default (arrays as tuples), validated by the spec on construction.
+# Adding a parameter is adding its ParamSpec to the right tuple above; nothing else.
+
+_PY_TYPES = {'float': float, 'int': int, 'bool': bool, 'str': str,
+             'float_array': Tuple[float, ...], 'str_array': Tuple[str, ...]}
+
 
 def _post_init(obj, specs: Sequence[ParamSpec]) -> None:
     source = f'{type(obj).__name__}(...)'
@@ -315,71 +423,50 @@ def _post_init(obj, specs: Sequence[ParamSpec]) -> None:
         object.__setattr__(obj, spec.field, value)
 
 
-@dataclass(frozen=True)
-class CommonParams:
-    """Parameters every node shares (the ``/**`` section): dt and the state feedback."""
-
-    dt: float = DT
-    a1: float = 5.0
-    a2: float = 2.0
-
-    def __post_init__(self):
-        _post_init(self, COMMON_SPECS)
-
-    @property
-    def A(self) -> Tuple[Tuple[float, float], Tuple[float, float]]:
-        """A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
-        return ((0.0, 1.0), (-self.a1, -self.a2))
+def _field_default(spec: ParamSpec):
+    if spec.type.endswith('_array'):
+        return tuple(float(v) for v in spec.default) if spec.type == 'float_array' \
+            else tuple(spec.default)
+    return spec.default
 
 
-@dataclass(frozen=True)
-class PlantParams:
-    """Duffing-Holmes plant (Eq. 78/79), its initial state and the run length."""
+def spec_dataclass(name: str, specs: Sequence[ParamSpec], doc: str,
+                   namespace: Optional[Mapping[str, Any]] = None):
+    """A frozen dataclass with one field per spec (name ``spec.field``, the spec's default).
 
-    model: str = 'improved'
-    x0: Tuple[float, ...] = (-1.0, 3.0)
-    mismatched: bool = True
-    matched: bool = True
-    duration: float = 10.0
-    timing: str = 'real_time'
-
-    def __post_init__(self):
-        _post_init(self, PLANT_SPECS)
-
-
-@dataclass(frozen=True)
-class ObserverParams:
-    """Neural observer (Eq. 8-17)."""
-
-    law: str = 'lyapunov'
-    eta: float = 2.0
-    rho: float = 3.0
-    Q: Tuple[float, ...] = (20.0, 30.0)
-    xhat0: Tuple[float, ...] = (0.0, 0.0)
-
-    def __post_init__(self):
-        _post_init(self, OBSERVER_SPECS)
+    Construction validates every field by its spec (``ParameterError`` naming it), and
+    stores the canonical value (floats, tuples). ``cls.SPECS`` is the spec tuple.
+    """
+    specs = tuple(specs)
+    fields = [(s.field, _PY_TYPES[s.type], dataclasses.field(default=_field_default(s)))
+              for s in specs]
+    lines = [f'    {s.field} : {s.type}, default {_field_default(s)!r}' for s in specs]
+    ns = dict(namespace or {})
+    ns['__post_init__'] = lambda self: _post_init(self, specs)
+    ns['__doc__'] = doc + '\n\n    Fields (generated from the specs)\n    ------\n' + \
+        '\n'.join(lines) + '\n'
+    ns['SPECS'] = specs
+    cls = dataclasses.make_dataclass(name, fields, frozen=True, namespace=ns)
+    cls.__module__ = __name__
+    return cls
 
 
-@dataclass(frozen=True)
-class ControllerParams:
-    """Controller: mode, reaching law, surface gains per mode, LTRO weights, limits."""
+def _A(self) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+    """A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
+    return ((0.0, 1.0), (-self.a1, -self.a2))
 
-    mode: str = 'dsmc'
-    h1: float = 2.0
-    h2: float = 0.5
-    smc_k: Tuple[float, ...] = (1.0, 0.1)
-    smc_lam: Tuple[float, ...] = (1.0,)
-    dsmc_k: Tuple[float, ...] = (10.0, 1.0, 0.1)
-    dsmc_lam: Tuple[float, ...] = (10.0, 1.0)
-    ltro_phi: float = 10000.0
-    ltro_mu: float = 1.0
-    switching: str = 'sign'
-    boundary_layer: float = 0.05
-    v_max: float = 0.0
 
-    def __post_init__(self):
-        _post_init(self, CONTROLLER_SPECS)
+CommonParams = spec_dataclass(
+    'CommonParams', COMMON_SPECS,
+    'Parameters every node shares (the ``/**`` section): dt, the state feedback and the '
+    'schedule.', {'A': property(_A)})
+PlantParams = spec_dataclass(
+    'PlantParams', PLANT_SPECS,
+    'Duffing-Holmes plant (Eq. 78/79), its initial state and the run length.')
+ObserverParams = spec_dataclass('ObserverParams', OBSERVER_SPECS, 'Neural observer (Eq. 8-17).')
+ControllerParams = spec_dataclass(
+    'ControllerParams', CONTROLLER_SPECS,
+    'Controller: mode, reaching law, surface gains per mode, LTRO weights, limits.')
 
 
 _CLASSES = {
@@ -388,6 +475,14 @@ _CLASSES = {
     'neural_observer': (ObserverParams, OBSERVER_SPECS),
     'controller': (ControllerParams, CONTROLLER_SPECS),
 }
+
+
+def specs_of(p) -> Tuple[ParamSpec, ...]:
+    """The specs of a params dataclass instance (or class)."""
+    specs = getattr(p, 'SPECS', None)
+    if specs is None:
+        raise TypeError(f'not an ndsmc params dataclass: {type(p).__name__}')
+    return specs
 
 
 def defaults(node_name: str) -> Dict[str, Any]:
@@ -499,7 +594,86 @@ def _build(node_name: str, values: Mapping[str, Any], source: str, strict: bool)
         if spec.name in values:
             kwargs[spec.field] = spec.validate(values[spec.name],
                                                origin.get(spec.name, source))
-    return cls(**kwargs)
+    out = cls(**kwargs)
+    if node_name != COMMON_SECTION and _CROSS.get(node_name):
+        check_cross(out, common_params(values, source), source)
+    return out
+
+
+# ----------------------------------------------------------------- cross-field rules
+
+def _check_ltro(p, common, source: str) -> None:
+    """phi, mu (controller) and dt (common): the Euler-stepped LTRO must be stable."""
+    import numpy as np
+    from .controllers import LTRO_MATRICES, ltro_gains
+    try:
+        gains = ltro_gains(p.ltro_phi, p.ltro_mu)
+    except Exception as exc:  # python-control: no stabilising Riccati solution
+        raise ParameterError(
+            f"{source}: parameters 'ltro.phi' = {p.ltro_phi!r}, 'ltro.mu' = {p.ltro_mu!r} "
+            f'are refused: the LTRO Riccati equation (Eq. 66) has no solution ({exc})'
+        ) from None
+    for i, (E, _H, G) in LTRO_MATRICES.items():
+        L = gains[f'L{i}'].reshape(-1, 1)
+        rad = float(max(abs(np.linalg.eigvals(np.eye(E.shape[0]) + common.dt * (E - L @ G)))))
+        if not rad < 1.0:
+            raise ParameterError(
+                f"{source}: parameters 'ltro.phi' = {p.ltro_phi!r}, 'ltro.mu' = "
+                f"{p.ltro_mu!r} with 'dt' = {common.dt!r} are refused: the LTRO of X{i} "
+                f'stepped at dt is unstable (spectral radius {rad:.4g}; rule: {_LTRO_RULE})')
+
+
+#: Rules that involve several parameters, per node: f(params, common, source) raises.
+#: The same rules run at start-up (:func:`controller_params` ...), for every live change
+#: (:func:`apply_changes`) and for every point of a schedule.
+_CROSS: Dict[str, Tuple[Callable, ...]] = {
+    'controller': (_check_ltro,),
+    'neural_observer': (),
+    'plant_sim': (),
+}
+
+
+def check_cross(p, common: Optional['CommonParams'] = None, source: str = '<parameters>'):
+    """Apply the cross-field rules of ``p``'s node; raise ParameterError on the first."""
+    common = CommonParams() if common is None else common
+    for node, (cls, _specs) in _CLASSES.items():
+        if isinstance(p, cls):
+            for rule in _CROSS.get(node, ()):
+                rule(p, common, source)
+            return
+    raise TypeError(f'not an ndsmc params dataclass: {type(p).__name__}')
+
+
+def apply_changes(p, changes: Mapping[str, Any], source: str = '<live change>',
+                  common: Optional['CommonParams'] = None):
+    """A live change: the params ``p`` with ``changes`` (ROS name -> value) applied.
+
+    Validated with the start-up rules, cross-field ones included; nothing is applied
+    unless everything is valid (the caller keeps ``p`` on an error).
+
+    Raises
+    ------
+    ParameterError
+        An unknown name, a read-only parameter (with the reason), a value breaking its
+        rule, or a cross-field rule broken by the combination.
+    """
+    specs = {s.name: s for s in specs_of(p)}
+    kwargs = {}
+    common_specs = {s.name: s for s in COMMON_SPECS}
+    for name, value in changes.items():
+        spec = specs.get(name, common_specs.get(name))
+        if spec is None:
+            raise ParameterError(
+                f"{source}: parameter '{name}' = {value!r} is refused: unknown parameter "
+                f"(rule: one of {', '.join(sorted(s for s in specs if specs[s].live))})")
+        if spec.read_only or spec.name not in specs:
+            raise ParameterError(
+                f"{source}: parameter '{name}' = {value!r} is refused: read-only, "
+                f'{spec.reason}')
+        kwargs[spec.field] = spec.validate(value, source)
+    new = dataclasses.replace(p, **kwargs)
+    check_cross(new, common, source)
+    return new
 
 
 def common_params(values: Optional[Mapping[str, Any]] = None, source: str = '<parameters>', *,
