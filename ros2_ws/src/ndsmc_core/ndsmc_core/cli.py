@@ -1,10 +1,15 @@
 """``ndsmc-sim``: the offline closed loop, metrics.json and samples.csv.
 
     ndsmc-sim --mode {smc,dsmc,dsmc_ltro,all} [--params FILE ...] [--duration 10] [--out DIR]
+              [--schedule 'T: name=value' ...]
 
 Without --params the paper defaults are used (== config/). With --params the files are
 merged in order like ROS does (each file: the ``/**`` section, then the node's own).
---mode overrides the controller's ``mode`` parameter. Exit status: 0 ok, 2 bad
+--mode overrides the controller's ``mode`` parameter (the mode the run starts in).
+``--schedule`` replaces the ``schedule`` parameter of the files (ndsmc_core.schedule):
+with a schedule, ``events.json`` lists every applied change (time, step, what, and
+for a switch the command jump) and ``metrics.json`` gets a ``segments`` entry (metrics
+per segment between changes, ``metrics.segments``). Exit status: 0 ok, 2 bad
 parameter or usage (nothing written), 1 the run went non-finite (nothing written).
 Files are written to temporary names and renamed, so a reader never sees half a file.
 """
@@ -43,6 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, default=None,
                    help='seconds (default: the plant parameter duration, 10)')
     p.add_argument('--out', default='out/sim', help='output directory (default out/sim)')
+    p.add_argument('--schedule', metavar='ENTRY', nargs='+', default=None,
+                   help="timed live changes, e.g. '5.0: mode=dsmc_ltro' '12.0: h1=3.0' "
+                        '(replaces the schedule parameter of the files)')
     return p
 
 
@@ -85,15 +93,23 @@ def _atomic_write(path: pathlib.Path, text: str) -> None:
 
 
 def run_mode(mode: str, common, plant, obs, ctrl, duration: Optional[float]):
-    """Run one closed loop; return (signals, metrics dict, seconds)."""
+    """Run one closed loop; return (signals, metrics dict, seconds, events).
+
+    Raises
+    ------
+    ParameterError
+        The schedule does not fit the parameters of this mode.
+    """
     ctrl = dataclasses.replace(ctrl, mode=mode)
     cl = loop.build(common, plant, obs, ctrl)
     t0 = time.perf_counter()
     sig = cl.run(duration)
     elapsed = time.perf_counter() - t0
-    m = metrics.compute_metrics(sig, mode, duration=(
-        duration if duration is not None else plant.duration))
-    return sig, m, elapsed
+    T = duration if duration is not None else plant.duration
+    m = metrics.compute_metrics(sig, mode, duration=T)
+    if cl.schedule:
+        m['segments'] = metrics.segments(sig, cl.events, mode, duration=T)
+    return sig, m, elapsed, cl.events
 
 
 def _fmt(v) -> str:
@@ -131,6 +147,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:
         common, plant, obs, ctrl = load_all(args.params)
+        if args.schedule is not None:
+            spec = next(s for s in params.COMMON_SPECS if s.name == 'schedule')
+            common = dataclasses.replace(common, schedule=spec.validate(args.schedule,
+                                                                        '--schedule'))
         if args.duration is not None:
             params.PLANT_SPECS[[s.name for s in params.PLANT_SPECS].index('duration')] \
                 .validate(args.duration, '--duration')
@@ -143,14 +163,24 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         for mode in modes:
             results[mode] = run_mode(mode, common, plant, obs, ctrl, args.duration)
+    except params.ParameterError as exc:
+        print(f'ndsmc-sim: {exc}', file=sys.stderr)
+        return 2
     except NonFiniteError as exc:
         print(f'ndsmc-sim: run abandoned, nothing written: {exc}', file=sys.stderr)
         return 1
-    for mode, (sig, m, elapsed) in results.items():
+    for mode, (sig, m, elapsed, events) in results.items():
         d = out / mode if args.mode == 'all' else out
         write_csv(d / 'samples.csv', sig)
         _atomic_write(d / 'metrics.json', json.dumps(m, indent=2) + '\n')
+        if common.schedule:
+            _atomic_write(d / 'events.json', json.dumps(events, indent=2) + '\n')
         print(summary_line(m, d, elapsed))
+        for e in events:
+            jump = f', jump {e["jump"]:+.4g} (bound {e["jump_bound"]:.4g})' \
+                if e['kind'] == 'switch' else ''
+            print(f'  t={e["t"]:g} s (step {e["step"]}): {e["node"]} '
+                  f'{json.dumps(e["changes"])}{jump}')
     if args.mode == 'all':
         print(table({mode: r[1] for mode, r in results.items()}))
     return 0

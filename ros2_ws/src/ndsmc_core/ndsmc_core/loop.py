@@ -22,7 +22,7 @@ import numpy as np
 from . import params as _params
 from . import schedule as _schedule
 from . import topics
-from .controllers import Controller, SwitchingController
+from .controllers import SwitchingController
 from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 from .plant import DuffingHolmes

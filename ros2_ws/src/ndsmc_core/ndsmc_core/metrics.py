@@ -11,7 +11,7 @@ from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
 
-__all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time']
+__all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'segments']
 
 KEYS = (
     'mode', 'duration_s', 'samples', 'y_tail_max', 'y_iae', 's1_tail_max', 's2_tail_max',
@@ -179,4 +179,65 @@ def _timing_metrics(timing: Mapping[str, Any]) -> Dict[str, Any]:
     if pub.size >= 2:
         late[:-1] |= arrived[:-1] & (arr[:-1] >= pub[1:])
     out['deadline_misses'] = int(np.count_nonzero(late))
+    return out
+
+
+def segments(signals: Mapping[str, Any], events, initial_mode: str, *,
+             duration: Optional[float] = None) -> list:
+    """Metrics per segment between the applied changes of a run (the ``segments`` entry).
+
+    Parameters
+    ----------
+    signals : mapping of column -> 1-D array
+        As for :func:`compute_metrics`, the whole run.
+    events : sequence of dict
+        Applied changes in time order, each with ``t`` [s] and ``changes`` (name ->
+        value); switches also carry ``from_mode``, ``to_mode``, ``jump`` (v_new - v_old
+        at the switch stamp) and ``jump_bound`` (``controllers.switch_jump_bound``).
+        ``loop.ClosedLoop.events`` and the analysis of a bag's change log give them.
+    initial_mode : str
+        The controller mode at the start of the run.
+    duration : float, optional
+        Run length T [s] (default as in :func:`compute_metrics`).
+
+    Returns
+    -------
+    list of dict
+        One per segment, in order: ``index``, ``t_start``, ``t_end``, ``mode``,
+        ``changes`` (what was applied at ``t_start``: a list of name -> value dicts,
+        empty for the first segment), ``switch`` (from_mode, to_mode, jump, jump_bound
+        and ``dv`` = v_k - v_{k-1} at the switch step; None without a mode switch) and
+        ``metrics``: :func:`compute_metrics` of the segment's samples in its mode (tail =
+        its second half).
+    """
+    t = np.asarray(signals['t'], dtype=float).reshape(-1)
+    if not t.size:
+        return []
+    t0 = float(t[0])
+    if duration is None:
+        duration = float(t[-1] - t0) + (_nominal_dt(t) or 0.0)
+    end = t0 + duration
+    bounds = [t0] + sorted({float(e['t']) for e in events if float(e['t']) > t0})
+    mode = initial_mode
+    out = []
+    v = np.asarray(signals['v'], dtype=float).reshape(-1) if 'v' in signals else None
+    for i, start in enumerate(bounds):
+        stop = bounds[i + 1] if i + 1 < len(bounds) else end
+        at = [e for e in events if (float(e['t']) <= start if i == 0
+                                    else float(e['t']) == start)]
+        switch = None
+        for e in at:
+            if e.get('to_mode') and e.get('to_mode') != e.get('from_mode'):
+                mode = e['to_mode']
+                switch = {k: e.get(k) for k in ('from_mode', 'to_mode', 'jump', 'jump_bound')}
+        sel = (t >= start - 1e-9) & (t < stop - 1e-9)
+        if switch is not None and v is not None:
+            k = int(np.argmax(sel)) if np.any(sel) else None
+            switch['dv'] = float(v[k] - v[k - 1]) if k else None
+        seg = {k: np.asarray(a)[sel] for k, a in signals.items()
+               if np.ndim(a) == 1 and np.size(a) == t.size}
+        m = compute_metrics(seg, mode, duration=stop - start) if np.any(sel) else None
+        out.append({'index': i, 't_start': start, 't_end': stop, 'mode': mode,
+                    'changes': [dict(e.get('changes', {})) for e in at],
+                    'switch': switch, 'metrics': m})
     return out

@@ -23,6 +23,7 @@ included), so a schedule that would break a rule at 12 s is refused before step 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -37,6 +38,26 @@ __all__ = ['Change', 'Schedule', 'Cursor', 'parse', 'REACH_TOL', 'NODES', 'merge
 REACH_TOL = 1e-9
 #: Nodes whose live parameters a schedule may change.
 NODES = ('controller', 'neural_observer')
+
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML as ROS reads a value: ``1e9`` is a float (PyYAML's YAML 1.1 wants ``1.0e9``)."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+               |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+               |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+               |[-+]?\.(?:inf|Inf|INF)
+               |\.(?:nan|NaN|NAN))$''', re.X),
+    list('-+0123456789.'))
+
+
+def read_value(text: str):
+    """A value as written after ``name=`` (YAML, with ``1e9`` a float as in ROS)."""
+    return yaml.load(text, Loader=_Loader)
 
 
 @dataclass(frozen=True)
@@ -164,7 +185,7 @@ def parse(entries: Sequence[str], source: str = '<schedule>') -> Tuple[Change, .
                     'per node')
             node = owner
             try:
-                value = yaml.safe_load(raw.strip())
+                value = read_value(raw.strip())
             except yaml.YAMLError:
                 raise params.ParameterError(f'{where}: value {raw.strip()!r} of '
                                             f"'{name}' is not valid YAML") from None
