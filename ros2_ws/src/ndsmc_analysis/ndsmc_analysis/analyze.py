@@ -9,6 +9,11 @@ Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
 - ``figures/figNN_<what>.png``: the paper's Figs. 2-22 that apply to the run's mode,
   and ``figures/extra_<what>.png`` (estimation errors, spectrum of v);
 - ``report.md``: metrics table, message counts, figures, how to open the data;
+- with a change log in the bag (live changes, switches, a schedule; see
+  ``ndsmc_analysis.events``): a labelled marker per change on every time-series
+  figure, a ``segments`` entry in ``metrics.json`` (the metrics of each segment between
+  changes, ``ndsmc_core.metrics.segments``, with the command jump at each switch) and
+  the segment and change tables in ``report.md``;
 - ``signals.csv`` (aligned signals) and ``plotjuggler_layout.xml``.
 
 With several bags, a comparison (``report.md``, ``comparison_metrics.csv`` and
@@ -31,6 +36,7 @@ from typing import Dict, List, Optional, Sequence
 
 from ndsmc_core import metrics as core_metrics
 
+from . import events as run_events
 from . import export, report
 from .figures import figures_for
 from .figures import compare as compare_figs
@@ -91,12 +97,20 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     fig_dir.mkdir(parents=True, exist_ok=True)
     _clean(fig_dir)
     m = run_metrics(run, t_tail)
-    (out_dir / 'metrics.json').write_text(json.dumps(m, indent=2, allow_nan=False) + '\n')
+    events = run_events.read_events(run.path, run, run.warnings)
+    out = dict(m)
+    segments = None
+    if any(e.get('kind') in ('retune', 'switch') for e in events):
+        segments = run_events.run_segments(run, events)
+        out['segments'] = segments
+    (out_dir / 'metrics.json').write_text(json.dumps(out, indent=2, allow_nan=False) + '\n')
 
     figures = []
     for spec in figures_for(run.mode):
         number = spec.number(run.mode)
         fig = spec.draw(run, number, m)
+        if fig is not None:
+            run_events.draw_markers(fig, events)
         title = _title(number, run.mode, spec.what)
         if fig is None:
             figures.append({'key': spec.key, 'number': number, 'title': title, 'file': None,
@@ -110,8 +124,10 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     export.write_plotjuggler_layout(out_dir / LAYOUT_NAME, CSV_NAME, cols,
                                     (run.signals['t'][0], run.signals['t'][-1]))
     rep = report.run_report(out_dir, run, m, figures, CSV_NAME, LAYOUT_NAME,
-                            export.foxglove_paths(run), t_tail)
-    return {'metrics': m, 'figures': figures, 'report': rep, 'out_dir': out_dir}
+                            export.foxglove_paths(run), t_tail, events=events,
+                            segments=segments)
+    return {'metrics': m, 'figures': figures, 'report': rep, 'out_dir': out_dir,
+            'events': events, 'segments': segments}
 
 
 def _title(number, mode, what) -> str:

@@ -93,8 +93,10 @@ def _rel(path: Path, start: Path) -> str:
 
 
 def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name: str,
-               layout_name: Optional[str], foxglove: Sequence[tuple], t_tail) -> Path:
-    """Write ``out_dir/report.md`` for one run."""
+               layout_name: Optional[str], foxglove: Sequence[tuple], t_tail, *,
+               events: Sequence[Dict] = (), segments: Optional[Sequence[Dict]] = None
+               ) -> Path:
+    """Write ``out_dir/report.md`` for one run (with its change log and segments)."""
     mode = run.mode
     lines = [f'# Run `{run.name}`: {MODE_NAMES.get(mode, mode)}', '']
     lines += [
@@ -124,6 +126,7 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
         unit, what = METRIC_INFO.get(key, ('', ''))
         lines.append(f'| `{key}` | {fmt(metrics[key])} | {unit} | {_md(what)} | '
                      f'{_threshold_cell(mode, key, metrics[key])} |')
+    lines += _changes_section(events, segments)
     lines += ['', '## Messages', '',
               '| topic | expected | recorded | missing |', '| --- | ---: | ---: | ---: |']
     for topic, c in run.counts['per_topic'].items():
@@ -168,6 +171,51 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
     path = out_dir / 'report.md'
     path.write_text('\n'.join(lines))
     return path
+
+
+#: Metrics shown per segment in report.md (all of them are in metrics.json).
+SEGMENT_KEYS = ('y_tail_max', 's1_tail_max', 's2_tail_max', 'v_tail_tv', 'v_max_abs',
+                'obs_err_tail_max')
+
+
+def _changes_section(events: Sequence[Dict], segments: Optional[Sequence[Dict]]
+                     ) -> List[str]:
+    from ndsmc_core import events as core_events
+    if not events:
+        return []
+    lines = ['', '## Changes during the run', '',
+             'From the nodes\' change logs (`/<node>/events`) and `/parameter_events`; '
+             'each is a dashed marker on the time-series figures.', '',
+             '| t [s] | node | kind | what | command jump at the switch | source |',
+             '| ---: | --- | --- | --- | --- | --- |']
+    for e in events:
+        jump = ''
+        if e.get('kind') == 'switch' and e.get('jump') is not None:
+            jump = f'{fmt(e["jump"])} (bound {fmt(e.get("jump_bound"))})'
+        what = core_events.label(e)
+        if e.get('kind') == 'refused':
+            what += f': refused, {e.get("reason", "")}'
+        t = fmt(e.get('t')) + (' (approx.)' if e.get('approximate') else '')
+        lines.append(f'| {t} | `{e.get("node", "")}` | {e.get("kind")} | {_md(what)} | '
+                     f'{jump} | {_md(str(e.get("source", "")))} |')
+    if segments:
+        lines += ['', '### Segments', '',
+                  'Metrics of each segment between changes, in its own mode, tail = its '
+                  'second half (`segments` in metrics.json); dv = v_k - v_(k-1) at the first '
+                  'step of the segment.', '',
+                  '| # | t [s] | mode | ' + ' | '.join(f'`{k}`' for k in SEGMENT_KEYS)
+                  + ' | jump (bound) | dv |',
+                  '| ---: | --- | --- | ' + ' | '.join('---:' for _ in SEGMENT_KEYS)
+                  + ' | --- | ---: |']
+        for s in segments:
+            m = s.get('metrics') or {}
+            sw = s.get('switch') or {}
+            jb = f'{fmt(sw.get("jump"))} ({fmt(sw.get("jump_bound"))})' if sw else ''
+            lines.append(f'| {s["index"]} | {s["t_start"]:g} .. {s["t_end"]:g} | '
+                         f'`{s["mode"]}` | '
+                         + ' | '.join(fmt(m.get(k)) for k in SEGMENT_KEYS)
+                         + f' | {jb} | {fmt(sw.get("dv")) if sw else ""} |')
+    return lines
 
 
 def _recorder_report(text: str) -> List[str]:

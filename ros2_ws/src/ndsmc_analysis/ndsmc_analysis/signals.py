@@ -87,6 +87,9 @@ class TopicData:
     msgtype: str
     log_ns: np.ndarray
     rows: np.ndarray
+    #: Fields NaN in part of the messages: /controller/internals of a run that switched
+    #: into or out of dsmc_ltro holds both layouts (the LTRO fields only in its segments).
+    optional: Tuple[str, ...] = ()
 
     @property
     def topic(self) -> str:
@@ -176,21 +179,38 @@ def _open_reader(p: Path) -> Reader:
     return reader
 
 
+#: Layouts one topic may mix (a run switching into or out of dsmc_ltro): the wide one
+#: extends the narrow one's fields; the rows take the wide layout, NaN where absent.
+_MIXABLE = {topics.INTERNALS.topic: (topics.INTERNALS, topics.INTERNALS_LTRO)}
+
+
 def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str]
-            ) -> Tuple[topics.Layout, np.ndarray, np.ndarray]:
+            ) -> Tuple[topics.Layout, np.ndarray, np.ndarray, Tuple[str, ...]]:
     """Decode all raw messages of one topic; see the module docstring."""
     n = len(raws)
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
     rows_out: Optional[np.ndarray] = None
     layout_seen: Optional[topics.Layout] = None
+    firsts = {int(length): _decode_one(topic, raws[int(np.flatnonzero(lengths == length)[0])],
+                                       warn)[0] for length in np.unique(lengths)}
+    kinds = set(firsts.values())
+    optional: Tuple[str, ...] = ()
+    if len(kinds) > 1 and topic in _MIXABLE and kinds == set(_MIXABLE[topic]):
+        narrow, wide = _MIXABLE[topic]
+        rows_out = np.full((n, wide.size), np.nan)
+        optional = wide.fields[narrow.size:]
+        layout_seen = wide
     for length in np.unique(lengths):
         idx = np.flatnonzero(lengths == length)
         first = raws[idx[0]]
         layout, data = _decode_one(topic, first, warn)
-        if layout_seen is not None and layout is not layout_seen:
+        if optional and layout in _MIXABLE[topic]:
+            pass
+        elif layout_seen is not None and layout is not layout_seen:
             raise BagError(f'{topic}: messages with two layouts ({layout_seen.label!r} and '
                            f'{layout.label!r}); expected one layout per run')
-        layout_seen = layout
+        else:
+            layout_seen = layout
         if rows_out is None:
             rows_out = np.empty((n, layout.size))
         nbytes = 8 * layout.size
@@ -200,22 +220,23 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str]
         same = np.all(buf[:, :head] == buf[0, :head], axis=1)
         dtype = '<f8' if first[1] == 1 else '>f8'
         good = idx[same]
-        rows_out[good] = np.ascontiguousarray(buf[same, head:]).view(dtype).reshape(-1, layout.size)
+        rows_out[good, :layout.size] = np.ascontiguousarray(buf[same, head:]).view(
+            dtype).reshape(-1, layout.size)
         for i in idx[~same]:
             lay_i, data_i = _decode_one(topic, raws[i], warn)
             if lay_i is not layout:
                 raise BagError(f'{topic}: messages with two layouts ({layout.label!r} and '
                                f'{lay_i.label!r}); expected one layout per run')
-            rows_out[i] = data_i
+            rows_out[i, :layout.size] = data_i
     order = np.argsort(np.asarray(log_ns, dtype=np.int64), kind='stable')
     log = np.asarray(log_ns, dtype=np.int64)[order]
     rows = rows_out[order]
-    bad = ~np.isfinite(rows)
+    bad = ~np.isfinite(rows[:, :layout_seen.size - len(optional)])
     if bad.any():
         cols = sorted({layout_seen.fields[j] for j in np.flatnonzero(bad.any(axis=0))})
         warn.append(f'{topic}: {int(bad.any(axis=1).sum())} message(s) with non-finite '
                     f'values in {cols}; those steps are left out of the signals')
-    return layout_seen, log, rows
+    return layout_seen, log, rows, optional
 
 
 def _decode_one(topic: str, raw: bytes, warn: List[str]) -> Tuple[topics.Layout, np.ndarray]:
@@ -416,10 +437,10 @@ def read_run(path, mode: Optional[str] = None) -> Run:
     tdata: Dict[str, TopicData] = {}
     for topic in _NDSMC_TOPICS:
         if topic in per_topic_raw:
-            layout, log, rows = _decode(topic, per_topic_ns.pop(topic),
-                                        per_topic_raw.pop(topic), warn)
+            layout, log, rows, optional = _decode(topic, per_topic_ns.pop(topic),
+                                                  per_topic_raw.pop(topic), warn)
             tdata[topic] = TopicData(layout=layout, msgtype=msgtypes[topic], log_ns=log,
-                                     rows=rows)
+                                     rows=rows, optional=optional)
 
     missing = [tp for tp in REQUIRED_TOPICS if tp not in tdata]
     if missing:
@@ -473,7 +494,8 @@ def _resolve_mode(path: Path, mode: Optional[str], custom: Dict[str, str],
                        f'no "mode"); pass --mode with one of {list(MODES)}')
     if chosen not in MODES:
         raise BagError(f'{path}: mode {chosen!r} is not one of {list(MODES)}')
-    if internals is not None and internals is not topics.internals_layout(chosen):
+    if internals is not None and not td.optional and \
+            internals is not topics.internals_layout(chosen):
         raise BagError(f'{path}: mode {chosen!r} but /controller/internals has the layout '
                        f'{internals.label!r}; expected {topics.internals_layout(chosen).label!r}')
     if mode and stored and mode != stored:
@@ -516,7 +538,7 @@ def _align(tdata: Dict[str, TopicData], warn: List[str]):
             rows[pos_c[hit]] = td.rows[uf[hit]]
             log = np.full(n, -1, dtype=np.int64)
             log[pos_c[hit]] = td.log_ns[uf[hit]]
-            complete &= np.isfinite(rows).all(axis=1)
+            complete &= np.isfinite(rows[:, :td.layout.size - len(td.optional)]).all(axis=1)
         logs[topic] = log
         for j, name in enumerate(td.layout.fields):
             if name == 't':

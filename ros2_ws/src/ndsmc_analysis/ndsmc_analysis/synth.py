@@ -178,7 +178,9 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
               clock: bool = True,
               split_steps: Optional[int] = None,
               drop: Mapping[str, Sequence[int]] = None,
-              record_mode: bool = True) -> SynthBag:
+              record_mode: bool = True,
+              events: Sequence[Mapping] = (),
+              extra_streams: Sequence[tuple] = ()) -> SynthBag:
     """Write a rosbag2 MCAP bag (version 9) holding the run ``signals``.
 
     Parameters
@@ -210,6 +212,14 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
         Messages not to write (lost messages).
     record_mode : bool
         Write ``mode`` into ``custom_data`` (False: a bag that does not say its mode).
+    events : sequence of dict
+        Change-log events (``ndsmc_core.events``, e.g. ``loop.ClosedLoop.events``),
+        written as std_msgs/String JSON on ``/<node>/events`` at the log time of the
+        state of their step. With events that switch into or out of dsmc_ltro, the
+        internals are written per step in the layout of the step (LTRO columns NaN
+        where the law was not dsmc_ltro), as the controller node publishes them.
+    extra_streams : sequence of (topic, msgtype, log_ns array, list of CDR bytes)
+        Further topics to write as they are (e.g. /parameter_events).
 
     Returns
     -------
@@ -237,8 +247,22 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
     ]
     streams = []
     log_ns = {}
+    ltro_cols = topics.INTERNALS_LTRO.fields[len(topics.INTERNALS.fields):]
+    mixed = (all(c in sig for c in ltro_cols)
+             and np.isnan(sig[ltro_cols[0]]).any() and np.isfinite(sig[ltro_cols[0]]).any())
     for layout, ns in plan:
         if layout.topic in omit:
+            continue
+        if mixed and layout.topic == topics.INTERNALS.topic:
+            keep = np.setdiff1d(np.arange(n), drop.get(layout.topic, []))
+            is_ltro = np.isfinite(sig[ltro_cols[0]])
+            raws = [None] * n
+            for lay, sel in ((topics.INTERNALS_LTRO, is_ltro), (topics.INTERNALS, ~is_ltro)):
+                idx = np.flatnonzero(sel)
+                for i, raw in zip(idx, serialize_rows(lay, _columns_for(lay, sig)[idx])):
+                    raws[i] = raw
+            streams.append((layout.topic, MSGTYPE, ns[keep], [raws[i] for i in keep]))
+            log_ns[layout.topic] = ns[keep]
             continue
         rows = _columns_for(layout, sig)
         if rows is None:
@@ -246,6 +270,22 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
         keep = np.setdiff1d(np.arange(n), drop.get(layout.topic, []))
         streams.append((layout.topic, MSGTYPE, ns[keep], serialize_rows(layout, rows[keep])))
         log_ns[layout.topic] = ns[keep]
+    if events:
+        from ndsmc_core import events as core_events
+        string = _TYPESTORE.types['std_msgs/msg/String']
+        per_topic: Dict[str, list] = {}
+        for ev in events:
+            k = int(np.searchsorted(t, float(ev['t']) - 1e-9)) if ev.get('t') is not None \
+                else 0
+            per_topic.setdefault(core_events.topic_of(ev['node']), []).append(
+                (int(state_ns[min(k, n - 1)]) + 1, bytes(_TYPESTORE.serialize_cdr(
+                    string(data=core_events.encode(ev)), 'std_msgs/msg/String'))))
+        for topic, items in per_topic.items():
+            streams.append((topic, 'std_msgs/msg/String',
+                            np.array([i[0] for i in items], dtype=np.int64),
+                            [i[1] for i in items]))
+    for topic, msgtype, ns, raws in extra_streams:
+        streams.append((topic, msgtype, np.asarray(ns, dtype=np.int64), list(raws)))
     timing = None
     if timing_rows is not None and topics.PLANT_TIMING.topic not in omit:
         keep = np.setdiff1d(np.arange(n), drop.get(topics.PLANT_TIMING.topic, []))

@@ -1,0 +1,165 @@
+"""Analysis of runs with live changes: change log, markers, segments, mixed layouts."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from ndsmc_analysis import analyze, synth
+from ndsmc_analysis import events as run_events
+from ndsmc_analysis.figures.common import new_figure, time_axis
+from ndsmc_analysis.signals import read_run
+from ndsmc_core import events as core_events
+from ndsmc_core import loop, metrics, params
+
+SCHEDULE = ('4.0: mode=dsmc_ltro', '8.0: mode=smc', '12.0: mode=dsmc, h1=3.0')
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+@pytest.fixture(scope='module')
+def switched(tmp_path_factory):
+    common = dataclasses.replace(params.CommonParams(), schedule=SCHEDULE)
+    cl = loop.build(common, params.PlantParams(duration=16.0))
+    sig = cl.run(16.0)
+    path = tmp_path_factory.mktemp('live') / 'switched'
+    synth.write_bag(path, sig, 'dsmc', events=cl.events)
+    return path, sig, cl.events
+
+
+def test_mixed_internals_layouts_read_back_complete(switched):
+    path, sig, _ = switched
+    run = read_run(path)
+    assert run.steps == sig['t'].size and run.mode == 'dsmc'
+    assert not run.warnings
+    ltro = (run.signals['t'] >= 4.0) & (run.signals['t'] < 8.0)
+    np.testing.assert_array_equal(run.signals['X1hat0'][ltro], sig['X1hat0'][ltro])
+    assert np.isnan(run.signals['X1hat0'][~ltro]).all()
+    np.testing.assert_array_equal(run.signals['v'], sig['v'])
+
+
+def test_events_from_the_change_log(switched):
+    path, _, events = switched
+    got = run_events.read_events(path)
+    assert [(e['t'], e['kind'], e['to_mode']) for e in got] == [
+        (4.0, 'switch', 'dsmc_ltro'), (8.0, 'switch', 'smc'), (12.0, 'switch', 'dsmc')]
+    assert got[1]['jump'] == events[1]['jump'] and got[2]['changes']['h1'] == 3.0
+
+
+def test_segments_in_metrics_json_and_report(switched, tmp_path):
+    path, sig, events = switched
+    res = analyze.analyse_run(read_run(path), tmp_path / 'out')
+    m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
+    segs = m['segments']
+    assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc']
+    assert [s['t_start'] for s in segs] == [0.0, 4.0, 8.0, 12.0]
+    # one source of the numbers: the same as the offline loop's segments
+    ref = metrics.segments(sig, events, 'dsmc', duration=16.0)
+    for a, b in zip(segs, ref):
+        for key in ('y_tail_max', 's1_tail_max', 'v_tail_tv', 'obs_err_tail_max'):
+            assert a['metrics'][key] == pytest.approx(b['metrics'][key], rel=1e-12), key
+    assert segs[2]['switch']['jump'] == pytest.approx(events[1]['jump'])
+    assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound']
+    assert segs[2]['switch']['dv'] == pytest.approx(sig['v'][800] - sig['v'][799])
+    # the whole-run keys are still exactly the contract, plus segments
+    assert set(m) == set(metrics.KEYS) | {'segments'}
+    rep = (tmp_path / 'out' / 'report.md').read_text()
+    assert '## Changes during the run' in rep and '### Segments' in rep
+    assert '| 2 | 8 .. 12 | `smc` |' in rep
+    assert res['segments'] == segs
+
+
+def test_a_run_without_changes_has_no_segments(tmp_path):
+    sig = loop.build(params.CommonParams(), params.PlantParams(duration=2.0)).run(2.0)
+    synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
+    analyze.analyse_run(read_run(tmp_path / 'plain'), tmp_path / 'out')
+    m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
+    assert 'segments' not in m and tuple(m) == metrics.KEYS
+
+
+def test_markers_on_every_time_axis():
+    fig, axes = new_figure(2, 1)
+    for ax in axes:
+        ax.plot([0, 10], [0, 1])
+        time_axis(ax)
+    fig2, ax2 = new_figure()
+    ax2.plot([0, 1], [0, 1])
+    ax2.set_xlabel('x1')
+    evs = [{'kind': 'switch', 't': 4.0, 'node': 'controller', 'to_mode': 'smc',
+            'changes': {'mode': 'smc'}},
+           {'kind': 'refused', 't': 5.0, 'node': 'controller', 'changes': {'h2': -1}},
+           {'kind': 'retune', 't': 6.0, 'node': 'controller', 'changes': {'h1': 3.0}}]
+    assert run_events.draw_markers(fig, evs) == 2
+    for ax in axes:
+        texts = [t.get_text().strip() for t in ax.texts]
+        assert texts == ['-> smc', 'h1=3']
+        assert [tuple(ln.get_xdata()) for ln in ax.lines[1:]] == [(4.0, 4.0), (6.0, 6.0)]
+    run_events.draw_markers(fig2, evs)
+    assert not ax2.texts      # not a time axis: no markers
+
+
+def _param_event(node, name, value):
+    pe = TS.types['rcl_interfaces/msg/ParameterEvent']
+    par = TS.types['rcl_interfaces/msg/Parameter']
+    pv = TS.types['rcl_interfaces/msg/ParameterValue']
+    tm = TS.types['builtin_interfaces/msg/Time']
+    kw = dict(type=3, bool_value=False, integer_value=0, double_value=0.0, string_value='',
+              byte_array_value=np.array([], dtype=np.uint8),
+              bool_array_value=np.array([], dtype=np.bool_),
+              integer_array_value=np.array([], dtype=np.int64),
+              double_array_value=np.array([], dtype=np.float64), string_array_value=[])
+    if isinstance(value, str):
+        kw.update(type=4, string_value=value)
+    else:
+        kw.update(double_value=float(value))
+    msg = pe(stamp=tm(sec=0, nanosec=0), node=node, new_parameters=[],
+             changed_parameters=[par(name=name, value=pv(**kw))], deleted_parameters=[])
+    return bytes(TS.serialize_cdr(msg, 'rcl_interfaces/msg/ParameterEvent'))
+
+
+def test_parameter_events_without_a_change_log_are_placed_at_the_next_state(tmp_path):
+    sig = loop.build(params.CommonParams(), params.PlantParams(duration=3.0)).run(3.0)
+    bag = synth.write_bag(tmp_path / 'pe', sig, 'dsmc', timing_model=None)
+    # a change set between the states of t = 1.00 and 1.01 s (log time = stamp + 1 ns)
+    ns = [int(1.005e9), int(2.0e9) + 5]
+    raws = [_param_event('/controller', 'h1', 3.0), _param_event('/controller', 'mode', 'smc')]
+    import shutil
+    shutil.rmtree(bag.path)
+    synth.write_bag(tmp_path / 'pe', sig, 'dsmc', timing_model=None,
+                    extra_streams=[('/parameter_events', 'rcl_interfaces/msg/ParameterEvent',
+                                    ns, raws)])
+    run = read_run(tmp_path / 'pe')
+    evs = run_events.read_events(tmp_path / 'pe', run)
+    assert [(e['t'], e['kind'], e['changes']) for e in evs] == [
+        (pytest.approx(1.01), 'retune', {'h1': 3.0}),
+        (pytest.approx(2.01), 'switch', {'mode': 'smc'})]
+    assert all(e['approximate'] and e['source'] == '/parameter_events' for e in evs)
+    segs = run_events.run_segments(run, evs)
+    assert [s['mode'] for s in segs] == ['dsmc', 'dsmc', 'smc']
+
+
+def test_bad_change_log_message_is_reported_and_skipped(tmp_path):
+    sig = loop.build(params.CommonParams(), params.PlantParams(duration=1.0)).run(1.0)
+    string = TS.types['std_msgs/msg/String']
+    raws = [bytes(TS.serialize_cdr(string(data=d), 'std_msgs/msg/String'))
+            for d in ('not json', core_events.encode(
+                {'kind': 'retune', 'node': 'controller', 't': 0.5,
+                 'changes': {'h1': 3.0}}))]
+    synth.write_bag(tmp_path / 'b', sig, 'dsmc', extra_streams=[
+        ('/controller/events', 'std_msgs/msg/String', [int(1e8), int(6e8)], raws)])
+    warn = []
+    evs = run_events.read_events(tmp_path / 'b', None, warn)
+    assert len(evs) == 1 and evs[0]['t'] == 0.5
+    assert 'not JSON' in warn[0]
+
+
+def test_comparison_of_a_switched_and_a_plain_run_still_works(switched, tmp_path):
+    path, _, _ = switched
+    sig = loop.build(params.CommonParams(), params.PlantParams(duration=4.0)).run(4.0)
+    synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
+    rc = analyze.main([str(path), str(tmp_path / 'plain'), '--out', str(tmp_path / 'cmp'),
+                       '-q'])
+    assert rc == 0
+    data = json.loads((tmp_path / 'cmp' / 'comparison_metrics.json').read_text())
+    assert [d['run'] for d in data] == ['switched', 'plain']
