@@ -14,15 +14,15 @@ from ndsmc_analysis.signals import read_run
 from ndsmc_core import events as core_events
 from ndsmc_core import loop, metrics, params
 
-SCHEDULE = ('4.0: mode=dsmc_ltro', '8.0: mode=smc', '12.0: mode=dsmc, h1=3.0')
+SCHEDULE = ('2.0: mode=dsmc_ltro', '4.0: mode=smc', '6.0: mode=dsmc, h1=3.0')
 TS = get_typestore(Stores.ROS2_JAZZY)
 
 
 @pytest.fixture(scope='module')
 def switched(tmp_path_factory):
     common = dataclasses.replace(params.CommonParams(), schedule=SCHEDULE)
-    cl = loop.build(common, params.PlantParams(duration=16.0))
-    sig = cl.run(16.0)
+    cl = loop.build(common, params.PlantParams(duration=8.0))
+    sig = cl.run(8.0)
     path = tmp_path_factory.mktemp('live') / 'switched'
     synth.write_bag(path, sig, 'dsmc', events=cl.events)
     return path, sig, cl.events
@@ -33,7 +33,7 @@ def test_mixed_internals_layouts_read_back_complete(switched):
     run = read_run(path)
     assert run.steps == sig['t'].size and run.mode == 'dsmc'
     assert not run.warnings
-    ltro = (run.signals['t'] >= 4.0) & (run.signals['t'] < 8.0)
+    ltro = (run.signals['t'] >= 2.0) & (run.signals['t'] < 4.0)
     np.testing.assert_array_equal(run.signals['X1hat0'][ltro], sig['X1hat0'][ltro])
     assert np.isnan(run.signals['X1hat0'][~ltro]).all()
     np.testing.assert_array_equal(run.signals['v'], sig['v'])
@@ -43,7 +43,7 @@ def test_events_from_the_change_log(switched):
     path, _, events = switched
     got = run_events.read_events(path)
     assert [(e['t'], e['kind'], e['to_mode']) for e in got] == [
-        (4.0, 'switch', 'dsmc_ltro'), (8.0, 'switch', 'smc'), (12.0, 'switch', 'dsmc')]
+        (2.0, 'switch', 'dsmc_ltro'), (4.0, 'switch', 'smc'), (6.0, 'switch', 'dsmc')]
     assert got[1]['jump'] == events[1]['jump'] and got[2]['changes']['h1'] == 3.0
 
 
@@ -53,20 +53,20 @@ def test_segments_in_metrics_json_and_report(switched, tmp_path):
     m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
     segs = m['segments']
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc']
-    assert [s['t_start'] for s in segs] == [0.0, 4.0, 8.0, 12.0]
+    assert [s['t_start'] for s in segs] == [0.0, 2.0, 4.0, 6.0]
     # one source of the numbers: the same as the offline loop's segments
-    ref = metrics.segments(sig, events, 'dsmc', duration=16.0)
+    ref = metrics.segments(sig, events, 'dsmc', duration=8.0)
     for a, b in zip(segs, ref):
         for key in ('y_tail_max', 's1_tail_max', 'v_tail_tv', 'obs_err_tail_max'):
             assert a['metrics'][key] == pytest.approx(b['metrics'][key], rel=1e-12), key
     assert segs[2]['switch']['jump'] == pytest.approx(events[1]['jump'])
     assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound']
-    assert segs[2]['switch']['dv'] == pytest.approx(sig['v'][800] - sig['v'][799])
+    assert segs[2]['switch']['dv'] == pytest.approx(sig['v'][400] - sig['v'][399])
     # the whole-run keys are still exactly the contract, plus segments
     assert set(m) == set(metrics.KEYS) | {'segments'}
     rep = (tmp_path / 'out' / 'report.md').read_text()
     assert '## Changes during the run' in rep and '### Segments' in rep
-    assert '| 2 | 8 .. 12 | `smc` |' in rep
+    assert '| 2 | 4 .. 6 | `smc` |' in rep
     assert res['segments'] == segs
 
 
@@ -156,7 +156,7 @@ def test_bad_change_log_message_is_reported_and_skipped(tmp_path):
 
 def test_comparison_of_a_switched_and_a_plain_run_still_works(switched, tmp_path):
     path, _, _ = switched
-    sig = loop.build(params.CommonParams(), params.PlantParams(duration=4.0)).run(4.0)
+    sig = loop.build(params.CommonParams(), params.PlantParams(duration=2.0)).run(2.0)
     synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
     rc = analyze.main([str(path), str(tmp_path / 'plain'), '--out', str(tmp_path / 'cmp'),
                        '-q'])
