@@ -198,6 +198,49 @@ class Controller:
         """Back to the initial controller state (all zero), no previous stamp."""
         self._t: Optional[float] = None
 
+    def reinitialize(self, v0: Optional[float] = None,
+                     x: Optional[Sequence[float]] = None) -> None:
+        """Clean restart after an outage (watchdog, long gap, re-synchronisation).
+
+        All states back to their initial values and no previous stamp, so the next
+        step integrates nothing. With ``v0`` and the measured ``x``, the integrated
+        input of dsmc and dsmc_ltro starts at u = v0 + a1 x1 + a2 x2, so that the first
+        command after the outage equals v0 (bumpless, Eq. 4); smc's u is algebraic
+        (Eq. 39) and resumes from its law.
+        """
+        self.reset()
+        if v0 is not None and x is not None and hasattr(self, 'u'):
+            u0 = float(v0) + self._a1 * float(x[0]) + self._a2 * float(x[1])
+            if math.isfinite(u0):
+                self.u = u0
+
+    def _clamp_u(self, x: Sequence[float]) -> None:
+        """Anti-windup of the integrated u (dsmc, dsmc_ltro) under v_max, part 1.
+
+        Right after u is integrated, clamp it to the band where v = -a1 x1 - a2 x2 + u
+        is within +-v_max (Eq. 4 with the measured x): beyond it u only winds up, the
+        saturated v does not change. Inactive while |v| <= v_max, so unsaturated runs
+        are unchanged bit for bit.
+        """
+        if self._vmax <= 0.0:
+            return
+        base = self._a1 * float(x[0]) + self._a2 * float(x[1])
+        if not math.isfinite(base):
+            return   # the finiteness check of the step reports it
+        self._u_hi, self._u_lo = base + self._vmax, base - self._vmax
+        if self.u > self._u_hi:
+            self.u = self._u_hi
+        elif self.u < self._u_lo:
+            self.u = self._u_lo
+
+    def _freeze_udot(self) -> None:
+        """Anti-windup, part 2: at the band's edge, stop integrating u' outwards."""
+        if self._vmax <= 0.0 or not hasattr(self, '_u_hi'):
+            return
+        if ((self.u >= self._u_hi and self._udot > 0.0)
+                or (self.u <= self._u_lo and self._udot < 0.0)):
+            self._udot = 0.0
+
     def _interval(self, t: float) -> Optional[float]:
         if self._t is None:
             self._t = t
@@ -212,12 +255,13 @@ class Controller:
     def _output(self, t: float, x1: float, x2: float, u: float, internals: Dict[str, float],
                 extra_names=(), extra=()) -> Output:
         v = -self._a1 * x1 - self._a2 * x2 + u
-        if self._vmax > 0.0:
-            v = min(max(v, -self._vmax), self._vmax)
         vals = tuple(internals.values())
+        # Checked before the saturation: v_max must never turn an inf into a command.
         if not math.isfinite(v) or not all(map(math.isfinite, vals)):
             check_finite(f'{self.mode} controller at t={t!r}', ('v',) + tuple(internals),
                          (v,) + vals)
+        if self._vmax > 0.0:
+            v = min(max(v, -self._vmax), self._vmax)
         return Output(v, internals, self.mode)
 
     @atomic_step
@@ -343,6 +387,7 @@ class DSMC(Controller):
             self.xd2 += h * self.xd2_dot
             self.xd2_dot += h * self._xd2_ddot
             self.u += h * self._udot
+        self._clamp_u(x)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
@@ -359,6 +404,7 @@ class DSMC(Controller):
         udot = (-(lam1 / lam2) * (xh2d - xd2d) - (g2d - a1 * (xd2 + g1) - a2 * xh2d - xd2dd)
                 - (h1 / lam2) * s2 - (h2 / lam2) * sw(s2))
         self._xd2_ddot, self._udot = xd2dd, udot
+        self._freeze_udot()
         x1, x2 = float(x[0]), float(x[1])
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
@@ -421,6 +467,7 @@ class DSMCLTRO(Controller):
             X1, X2, d1, d2 = self.X1hat, self.X2hat, self._X1d, self._X2d
             self.X1hat = [X1[0] + h * d1[0], X1[1] + h * d1[1], X1[2] + h * d1[2]]
             self.X2hat = [X2[0] + h * d2[0], X2[1] + h * d2[1]]
+        self._clamp_u(x)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
@@ -448,6 +495,7 @@ class DSMCLTRO(Controller):
         self._X1d = (X11 + L10 * r1, X12 + L11 * r1, xd2dd + L12 * r1)
         self._X2d = (X21 + L20 * r2, known + udot + L21 * r2)
         self._xd2_ddot, self._udot = xd2dd, udot
+        self._freeze_udot()
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2, 'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12,
