@@ -292,3 +292,24 @@ def test_ndsmc_sim_schedule_writes_events_and_segments(tmp_path, capsys):
     rc = cli.main(['--out', str(tmp_path / 'bad'), '--schedule', '2.0: dt=0.1'])
     assert rc == 2 and not (tmp_path / 'bad').exists()
     assert "'dt' cannot be scheduled: read-only" in capsys.readouterr().err
+
+
+def test_observer_live_change_waits_for_its_stamp_and_a_failed_step_keeps_it():
+    obs = observer.NeuralObserver()
+    obs.step(0.0, (-1.0, 3.0), None)
+    obs.change({'eta': 1.0}, 'svc', at=0.05)
+    obs.step(0.01, (-1.0, 3.0), 0.0)
+    assert obs.params.eta == 2.0 and obs.pending.eta == 1.0
+    with pytest.raises(NonFiniteError):
+        obs.step(0.05, (math.nan, 3.0), 0.0)
+    assert obs.params.eta == 2.0 and obs.pending.eta == 1.0 and obs.events == []
+    obs.step(0.05, (-1.0, 3.0), 0.0)
+    assert obs.params.eta == 1.0 and obs.pending is None
+    assert obs.events == [{'kind': 'retune', 'node': 'neural_observer', 't': 0.05,
+                           'changes': {'eta': 1.0}, 'source': 'svc'}]
+    with pytest.raises(params.ParameterError, match='read-only'):
+        obs.change({'xhat0': [1.0, 1.0]})
+    obs.reinitialize((0.0, 0.0))            # an outage keeps the live parameters
+    assert obs.params.eta == 1.0
+    obs.restore_initial()
+    assert obs.params == params.ObserverParams() and obs.events == []

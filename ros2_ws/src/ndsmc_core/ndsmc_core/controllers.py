@@ -604,7 +604,7 @@ class SwitchingController:
         self.common = common_params
         self.initial_params = controller_params
         self.law = make_controller(controller_params, common_params)
-        self._pending: Optional[Tuple[ControllerParams, Optional[Controller], dict, str]] = None
+        self._pending: Optional[tuple] = None
         self.events: List[Dict[str, Any]] = []
 
     @classmethod
@@ -632,6 +632,19 @@ class SwitchingController:
         """The parameters queued for the next step, or None."""
         return None if self._pending is None else self._pending[0]
 
+    def needs_estimate(self) -> bool:
+        """True if the next step needs the neural observer's estimate: the law in force
+        is not dsmc_ltro, or a queued switch goes to or from a law that uses it."""
+        if self.law.mode != 'dsmc_ltro':
+            return True
+        return self._pending is not None and self._pending[0].mode != 'dsmc_ltro'
+
+    def reinitialize(self, v0: Optional[float] = None,
+                     x: Optional[Sequence[float]] = None) -> None:
+        """Clean restart of the law in force (see ``Controller.reinitialize``); the live
+        parameters and anything queued are kept."""
+        self.law.reinitialize(v0, x)
+
     def reset(self) -> None:
         """Back to the initial law and parameters, nothing queued, no events."""
         if self.law.params != self.initial_params:
@@ -640,12 +653,13 @@ class SwitchingController:
         self._pending = None
         self.events = []
 
-    def change(self, changes: Mapping[str, Any], source: str = '<live change>') -> \
-            ControllerParams:
+    def change(self, changes: Mapping[str, Any], source: str = '<live change>',
+               at: Optional[float] = None) -> ControllerParams:
         """Validate ``changes`` (ROS name -> value) and queue them for the next step.
 
         Changes queued before the next step accumulate (each validated on top of the
-        previous ones).
+        previous ones). With ``at`` (a schedule's time) they wait for the first step
+        whose stamp reaches it (t >= at - 1e-9).
 
         Returns
         -------
@@ -662,11 +676,11 @@ class SwitchingController:
         new = apply_changes(base, changes, source, self.common)
         merged = dict(self._pending[2]) if self._pending is not None else {}
         merged.update(changes)
-        self.request(new, merged, source)
+        self.request(new, merged, source, at)
         return new
 
     def request(self, new_params: ControllerParams, changes: Optional[Mapping] = None,
-                source: str = '') -> None:
+                source: str = '', at: Optional[float] = None) -> None:
         """Queue already validated parameters for the next step."""
         law = None
         if new_params.mode != self.law.mode:
@@ -676,7 +690,7 @@ class SwitchingController:
             law = DSMCLTRO.__new__(DSMCLTRO)
             law.__dict__.update(self.law.__dict__)
             law.retune(new_params)
-        self._pending = (new_params, law, dict(changes or {}), source)
+        self._pending = (new_params, law, dict(changes or {}), source, at)
 
     def step(self, t: float, x: Sequence[float], est) -> Output:
         """Apply what is queued, then one step of the law in force (see the class doc).
@@ -687,9 +701,10 @@ class SwitchingController:
             As the law's step; then nothing queued is applied (it stays queued) and the
             law in force is as after the last good step.
         """
-        if self._pending is None:
+        if self._pending is None or (self._pending[4] is not None
+                                     and float(t) < self._pending[4] - 1e-9):
             return self.law.step(t, x, est)
-        new_params, prepared, changes, source = self._pending
+        new_params, prepared, changes, source, _at = self._pending
         old = self.law
         saved = old.__dict__.copy()
         try:
@@ -718,6 +733,6 @@ class SwitchingController:
             raise
         self.law = law
         self._pending = None
-        event.update(t=float(t), changes=dict(changes), source=source)
+        event.update(t=float(t), node='controller', changes=dict(changes), source=source)
         self.events.append(event)
         return out

@@ -27,7 +27,7 @@ from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 from .plant import DuffingHolmes
 
-__all__ = ['ClosedLoop', 'COLUMNS', 'LTRO_COLUMNS', 'columns_for', 'build']
+__all__ = ['ClosedLoop', 'COLUMNS', 'LTRO_COLUMNS', 'columns_for', 'build', 'apply_due']
 
 COLUMNS = ('t', 'x1', 'x2', 'x1hat', 'x2hat', 'g1', 'g2', 'g1hat', 'g2hat', 'g1hat_dot',
            'g2hat_dot', 'g1hat_ddot', 'g2hat_ddot', 'W11', 'W12', 'W13', 'W21', 'W22',
@@ -93,23 +93,8 @@ class ClosedLoop:
         """samples.csv columns: the LTRO ones if any segment runs dsmc_ltro (NaN elsewhere)."""
         return columns_for('dsmc_ltro' if 'dsmc_ltro' in self.modes() else self.initial_mode)
 
-    def _apply(self, due, t: float, k: int) -> None:
-        for node in ('neural_observer', 'controller'):
-            mine = [c for c in due if c.node == node]
-            if not mine:
-                continue
-            changes = _schedule.merged(mine)
-            source = "parameter 'schedule' " + '; '.join(repr(c.text) for c in mine)
-            if node == 'controller':
-                self.controller.change(changes, source)
-                continue
-            if not hasattr(self.observer, 'retune'):
-                raise _params.ParameterError(
-                    f'{source}: the observer {type(self.observer).__name__} cannot retune')
-            new = _params.apply_changes(self.observer.params, changes, source, self.common)
-            self.observer.retune(new)
-            self.events.append({'kind': 'retune', 'node': node, 't': float(t), 'step': k,
-                                'changes': changes, 'source': source})
+    def _apply(self, due, t: float) -> None:
+        apply_due(due, {'controller': self.controller, 'neural_observer': self.observer})
 
     def run(self, duration: Optional[float] = None) -> Dict[str, np.ndarray]:
         """Run N = round(duration / dt) steps from x0.
@@ -135,6 +120,8 @@ class ClosedLoop:
         n = int(round(duration / dt))
         cols = self.columns()
         ltro_cols = len(cols) > len(COLUMNS)
+        if hasattr(self.observer, 'restore_initial'):
+            self.observer.restore_initial()
         self.observer.reset()
         self.controller.reset()
         self.events = []
@@ -152,15 +139,15 @@ class ClosedLoop:
             if cursor is not None:
                 due = cursor.due(t)
                 if due:
-                    n_ctrl = len(ctrl.events)
-                    self._apply(due, t, k)
+                    n_ev = (len(ctrl.events), len(getattr(obs, 'events', ())))
+                    self._apply(due, t)
             g1, g2 = g_fn(t, x1, x2)
             x = (x1, x2)
             est = obs.step(t, x, v_prev)
             out = ctrl.step(t, x, est)
-            if cursor is not None and due and len(ctrl.events) > n_ctrl:
-                ev = dict(ctrl.events[-1], node='controller', step=k)
-                self.events.append(ev)
+            if cursor is not None and due:
+                for ev in list(obs.events[n_ev[1]:]) + list(ctrl.events[n_ev[0]:]):
+                    self.events.append(dict(ev, step=k))
             v = out.v
             it = out.internals
             xh, gh, ghd, ghdd = est.xhat, est.ghat, est.ghat_dot, est.ghat_ddot
@@ -175,6 +162,30 @@ class ClosedLoop:
             v_prev = v
         data = np.array(rows, dtype=float).reshape(n, len(cols))
         return {c: data[:, i].copy() for i, c in enumerate(cols)}
+
+
+def apply_due(due, targets) -> None:
+    """Queue the schedule changes ``due`` at a step on their targets.
+
+    ``targets``: node name -> object with ``change(changes, source, at)`` (the
+    SwitchingController, the NeuralObserver). The graph nodes call this with their own
+    component, ClosedLoop with both, so that the schedule acts identically.
+
+    Raises
+    ------
+    params.ParameterError
+        A target cannot take a change (e.g. an observer without ``change``).
+    """
+    for node in ('neural_observer', 'controller'):
+        mine = [c for c in due if c.node == node]
+        if not mine or node not in targets:
+            continue
+        target = targets[node]
+        source = "parameter 'schedule' " + '; '.join(repr(c.text) for c in mine)
+        if not hasattr(target, 'change'):
+            raise _params.ParameterError(
+                f'{source}: the {node} {type(target).__name__} cannot change live')
+        target.change(_schedule.merged(mine), source, at=max(c.t for c in mine))
 
 
 def build(common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),

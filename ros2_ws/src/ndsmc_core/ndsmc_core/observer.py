@@ -128,6 +128,10 @@ class NeuralObserver:
         self.A = np.array(common_params.A)
         self._a1, self._a2 = common_params.a1, common_params.a2
         self._set_params(observer_params)
+        self.initial_params = observer_params
+        self._pending = None
+        #: Applied live changes, one dict per change (``ndsmc_core.events``).
+        self.events: list = []
         self.reset()
 
     def _set_params(self, p: ObserverParams) -> None:
@@ -151,6 +155,50 @@ class NeuralObserver:
         :meth:`reset`.
         """
         self._set_params(observer_params)
+
+    @property
+    def pending(self) -> Optional[ObserverParams]:
+        """Parameters queued for a coming step, or None."""
+        return None if self._pending is None else self._pending[0]
+
+    def change(self, changes, source: str = '<live change>',
+               at: Optional[float] = None) -> ObserverParams:
+        """Validate a live change (ROS name -> value) and queue it.
+
+        It is applied at the start of the first :meth:`step` whose stamp reaches ``at``
+        (the next step without ``at``), never inside a step; P of the new Q is solved
+        now, so that a failure is a refusal here.
+
+        Raises
+        ------
+        ParameterError
+            Refused (nothing queued): unknown, read-only or breaking its rule.
+        """
+        from .params import apply_changes
+        base = self.pending if self._pending is not None else self.params
+        new = apply_changes(base, changes, source, self.common)
+        lyapunov_P(self.common, new.Q)
+        merged = dict(self._pending[1]) if self._pending is not None else {}
+        merged.update(changes)
+        self._pending = (new, merged, source, at)
+        return new
+
+    def restore_initial(self) -> None:
+        """Back to the start-up parameters, nothing queued, no events (a new run)."""
+        if self.params != self.initial_params:
+            self._set_params(self.initial_params)
+        self._pending = None
+        self.events = []
+
+    def _apply_pending(self, t: float) -> None:
+        new, changes, source, at = self._pending
+        if at is not None and t < at - 1e-9:
+            return
+        self._set_params(new)
+        self._pending = None
+        # rebound, not appended: a failing step (atomic_step) must not keep the event
+        self.events = self.events + [{'kind': 'retune', 'node': 'neural_observer', 't': t,
+                                      'changes': dict(changes), 'source': source}]
 
     def state(self) -> dict:
         """Previous stamp, xhat, W, W' and the held values (lists and floats)."""
@@ -254,6 +302,8 @@ class NeuralObserver:
             If t does not increase.
         """
         t = float(t)
+        if self._pending is not None:   # a live change, at the step boundary
+            self._apply_pending(t)
         x1, x2 = float(x[0]), float(x[1])
         where = f'neural observer at t={t!r}'
         if not (math.isfinite(t) and math.isfinite(x1) and math.isfinite(x2)):
