@@ -180,19 +180,40 @@ def test_plant_ignores_bad_commands_and_advances_on_valid_ones(listener, ros_dom
     assert 'dropped' in err, err
 
 
-def test_parameters_cannot_change_at_run_time(listener, ros_domain, tmp_path):
-    """ros2 param set is refused with a reason, not accepted and silently ignored."""
+def test_read_only_parameters_are_refused_and_described(listener, ros_domain, tmp_path):
+    """A read-only parameter cannot be set at run time; its descriptor says why, and the
+    live ones carry their range and rule (what ``ros2 param describe`` shows)."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
     env = rosgraph.ros_env(ros_domain)
     with graph_util.Spawned(graph_util.node_cmd('controller'), env, tmp_path, 'ctrl') as sp:
         cli = listener.node.create_client(SetParameters, '/controller/set_parameters')
+        desc = listener.node.create_client(DescribeParameters,
+                                           '/controller/describe_parameters')
         assert listener.spin_for(30, cli.service_is_ready), sp.stderr
         req = SetParameters.Request(parameters=[Parameter(
-            name='h1', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                            double_value=3.0))])
+            name='dt', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                            double_value=0.02))])
         fut = cli.call_async(req)
         assert listener.spin_for(10, fut.done)
         res = fut.result().results[0]
-        assert not res.successful and 'restart' in res.reason and 'h1' in res.reason
+        assert not res.successful and 'read-only' in res.reason and 'dt' in res.reason
+        assert listener.spin_for(10, desc.service_is_ready)
+        fut = desc.call_async(DescribeParameters.Request(names=['dt', 'h1', 'v_max']))
+        assert listener.spin_for(10, fut.done)
+        dt, h1, vmax = fut.result().descriptors
+        assert dt.read_only and 'Read-only: the step of the plant' in dt.description
+        assert not h1.read_only and 'Live' in h1.description
+        assert h1.floating_point_range[0].from_value > 0.0
+        assert vmax.floating_point_range[0].from_value == 0.0
+        assert 'finite and > 0' in h1.additional_constraints
         assert sp.proc.poll() is None
+
+
+def test_qos_overrides_are_refused_by_name(ros_domain, tmp_path):
+    env = rosgraph.ros_env(ros_domain)
+    cmd = graph_util.node_cmd(
+        'controller', '-p', 'qos_overrides./controller/command.publisher.depth:=5')
+    with graph_util.Spawned(cmd, env, tmp_path, 'ctrl') as sp:
+        assert sp.wait(60) == 2
+        assert 'qos_overrides' in sp.stderr and 'qos_depth' in sp.stderr, sp.stderr

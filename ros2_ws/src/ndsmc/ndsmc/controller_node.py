@@ -1,13 +1,22 @@
 """controller: SMC, DSMC or DSMC-LTRO of ndsmc_core as a ROS node (parameter ``mode``).
 
-Subscribes ``/plant/state`` and, in ``smc`` and ``dsmc`` modes, ``/observer/estimate``;
-publishes ``/controller/command`` [t, v] (the plant input for the state stamped t),
+Subscribes ``/plant/state`` and ``/observer/estimate``; publishes
+``/controller/command`` [t, v] (the plant input for the state stamped t),
 ``/controller/internals`` (its label says which fields, see
-``topics.internals_layout``) and ``/diagnostics``.
+``topics.internals_layout``; it follows the law in force), ``/controller/events`` (the
+change log, ``ndsmc_core.events``) and ``/diagnostics``.
+
+Live parameters (docs/nodes.md): every gain and law setting, ``mode`` included, may be
+set through the parameter services while the loop runs. The core's
+``SwitchingController`` validates a change like at start-up (a refusal is the
+``SetParametersResult`` reason, and a ``refused`` event) and applies it at the next
+step; a change of ``mode`` switches the law bumplessly. The ``schedule`` parameter's
+controller entries are applied at the first state whose stamp reaches their time.
 
 Synchronisation by stamp (design.md): the controller steps when the state and the
 estimate with the same stamp are both in; in ``dsmc_ltro`` mode its own LTRO is the
-observer and it steps on the state alone (the neural observer may keep running, so both
+observer and it steps on the state alone (but a step that switches to or from another
+law waits for the estimate of its stamp, which the new law starts from) (the neural observer may keep running, so both
 estimates are recorded). The core advances the controller states over the actual
 interval between stamps.
 
@@ -31,7 +40,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from ndsmc_core import controllers, inputs, observer, params, topics
+from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
 from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'controller'
@@ -51,15 +60,20 @@ class ControllerNode(Node):
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
         qos_pub, qos = node_support.declare_qos_parameters(self)
         params_ros.check_unknown(self, NODE_NAME)
-        params_ros.refuse_runtime_changes(self)
-        self.controller = controllers.make_controller(self.controller_params, self.common)
-        self.mode = self.controller.mode
-        self.uses_observer = self.mode != 'dsmc_ltro'
-        self._internals = topics.internals_layout(self.mode)
+        self.controller = controllers.SwitchingController(self.controller_params,
+                                                          self.common)
+        self.schedule = params_ros.build(
+            lambda v, s: schedule.Schedule(self.common.schedule, s, self.common, None,
+                                           self.controller_params), values, src)
+        self._cursor = self.schedule.cursor(NODE_NAME)
+        self._events = node_support.EventLog(self)
+        self._events_seen = 0
+        self._echo = False
+        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change)
 
         self._pub_cmd = self.create_publisher(Float64MultiArray, topics.COMMAND.topic,
                                               qos_pub)
-        self._pub_int = self.create_publisher(Float64MultiArray, self._internals.topic,
+        self._pub_int = self.create_publisher(Float64MultiArray, topics.INTERNALS.topic,
                                               qos_pub)
         self._diag = node_support.Diagnostics(self, hardware_id='controller')
         log = self.get_logger()
@@ -76,12 +90,11 @@ class ControllerNode(Node):
         # Lockstep (sim time) waits by design; the plant's lockstep timeout guards it.
         self._watchdog = inputs.Watchdog(0.0 if sim else st.input_timeout_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
-            self, [topics.STATE.topic] + ([topics.ESTIMATE.topic] if self.uses_observer
-                                          else []))
+            self, [topics.STATE.topic, topics.ESTIMATE.topic])
         self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
-        if self.uses_observer:
-            self.create_subscription(Float64MultiArray, topics.ESTIMATE.topic,
-                                     self._on_estimate, qos)
+        # The neural observer runs in every mode, so that a switch finds it ready.
+        self.create_subscription(Float64MultiArray, topics.ESTIMATE.topic,
+                                 self._on_estimate, qos)
 
         self._last_step_t = None      # stamp of the last core step
         self._last_v = None           # last command published (bumpless re-init)
@@ -97,9 +110,51 @@ class ControllerNode(Node):
             self.create_timer(float(self.common.dt), self._on_watchdog, clock=steady)
         log.info(f'mode {self.mode}'
                  + ('' if self.uses_observer else ' (LTRO, no neural observer)')
+                 + (f', schedule {schedule.describe(self.schedule.for_node(NODE_NAME))}'
+                    if self.schedule.for_node(NODE_NAME) else '')
                  + f', v_max {self.controller_params.v_max}, watchdog '
                  + (f'{self._watchdog.timeout} s -> v = {st.safe_command}'
                     if self._watchdog.timeout > 0 else 'off (sim time)' if sim else 'off'))
+
+    @property
+    def mode(self) -> str:
+        """The law in force."""
+        return self.controller.mode
+
+    @property
+    def uses_observer(self) -> bool:
+        """True while the next step needs the neural observer's estimate."""
+        return self.controller.needs_estimate()
+
+    # ------------------------------------------------------------ live changes
+    def _live_change(self, changes, source):
+        """Parameter service: validate and queue for the next step (or refuse)."""
+        if self._echo:      # our own set_parameters after a scheduled change
+            return
+        try:
+            self.controller.change(changes, source)
+        except params.ParameterError as exc:
+            self._events.publish({'kind': 'refused', 't': self._last_step_t,
+                                  'changes': changes, 'source': source,
+                                  'reason': str(exc)})
+            raise
+
+    def _after_step(self):
+        """Publish the applied changes; show scheduled ones as the parameters' values."""
+        new = self.controller.events[self._events_seen:]
+        self._events_seen = self._events.publish_new(self.controller.events,
+                                                     self._events_seen)
+        for ev in new:
+            if not str(ev.get('source', '')).startswith("parameter 'schedule'"):
+                continue
+            from rclpy.parameter import Parameter
+            self._echo = True
+            try:
+                self.set_parameters([Parameter(n, value=(
+                    [float(x) for x in v] if isinstance(v, list) else v))
+                    for n, v in ev['changes'].items()])
+            finally:
+                self._echo = False
 
     # ------------------------------------------------------------------ inputs
     def _resync(self, what: str):
@@ -118,6 +173,12 @@ class ControllerNode(Node):
         if verdict == inputs.RESYNC:
             self._resync('state')
         t = float(data[0])
+        due = self._cursor.due(t)
+        if due:
+            try:
+                loop.apply_due(due, {NODE_NAME: self.controller})
+            except params.ParameterError as exc:   # validated at start-up; say so if not
+                self.get_logger().error(f'schedule: {exc}')
         if not self.uses_observer:
             if not self._pairing.is_stale(t):
                 self._step(t, data[1:3], None)
@@ -133,6 +194,8 @@ class ControllerNode(Node):
             return
         if verdict == inputs.RESYNC:
             self._resync('estimate')
+        if not self.uses_observer:
+            return      # dsmc_ltro: its own LTRO is the observer
         t = float(data[0])
         pair = self._pairing.add_estimate(t, data)
         self._report_unmatched(t)
@@ -171,9 +234,12 @@ class ControllerNode(Node):
         self._watchdog.kick(time.monotonic())
         self._last_v = out.v
         self._pub_cmd.publish(messages.to_msg(topics.COMMAND, out.command_message(t)))
-        self._pub_int.publish(messages.to_msg(self._internals, out.internals_message(t)))
+        self._pub_int.publish(messages.to_msg(topics.internals_layout(out.mode),
+                                              out.internals_message(t)))
         self._exec.busy(time.monotonic() - began)
         self.steps += 1
+        if len(self.controller.events) != self._events_seen:
+            self._after_step()
 
     def _on_watchdog(self):
         """Steady timer: publish the safe command while the inputs are stale."""
@@ -203,8 +269,7 @@ class ControllerNode(Node):
                  estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)
         s.update(self._in_state.counters())
-        if self.uses_observer:
-            s.update(self._in_est.counters())
+        s.update(self._in_est.counters())
         s.update(resyncs=self._in_state.resyncs + self._in_est.resyncs,
                  gap_resets=self._interval.resets, reinitialisations=self.reinits,
                  watchdog_trips=self._watchdog.trips, watchdog_active=self._watchdog.tripped,

@@ -229,3 +229,43 @@ ERROR = DiagnosticStatus.ERROR
 def wall_now() -> float:
     """Seconds since the epoch (what /plant/timing carries)."""
     return time.time()
+
+
+class EventLog:
+    """The node's change log: ``/<node>/events`` (std_msgs/String, one JSON event each).
+
+    Reliable and transient-local (the last 1000 kept), so that a recorder or a tool that
+    subscribes late still gets every change. Events are ``ndsmc_core.events`` dicts;
+    each is also logged as one line.
+    """
+
+    def __init__(self, node):
+        from std_msgs.msg import String
+        from ndsmc_core import events
+        self._events = events
+        self._String = String
+        self._node = node
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.topic = events.topic_of(node.get_name())
+        self._pub = node.create_publisher(String, self.topic, qos)
+        self.published = 0
+
+    def publish(self, event) -> None:
+        ev = dict(event)
+        ev.setdefault('node', self._node.get_name())
+        ev.setdefault('wall', time.time())
+        self._pub.publish(self._String(data=self._events.encode(ev)))
+        self.published += 1
+        self._node.get_logger().info(f'{ev["kind"]} at t={ev.get("t")!r}: '
+                                     f'{self._events.label(ev)}'
+                                     + (f' (jump {ev["jump"]:+.4g}, bound '
+                                        f'{ev["jump_bound"]:.4g})' if 'jump' in ev else '')
+                                     + (f': {ev["reason"]}' if 'reason' in ev else ''))
+
+    def publish_new(self, events, seen: int) -> int:
+        """Publish ``events[seen:]``; returns the new count seen."""
+        for ev in events[seen:]:
+            self.publish(ev)
+        return len(events)

@@ -30,7 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from ndsmc_core import inputs, observer, params, topics
+from ndsmc_core import inputs, loop, observer, params, schedule, topics
 from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'neural_observer'
@@ -54,8 +54,15 @@ class ObserverNode(Node):
             self.sync = 'lockstep' if sim else 'real_time'
         qos_pub, qos = node_support.declare_qos_parameters(self)
         params_ros.check_unknown(self, NODE_NAME)
-        params_ros.refuse_runtime_changes(self)
         self.observer = observer.NeuralObserver(self.observer_params, self.common)
+        self.schedule = params_ros.build(
+            lambda v, s: schedule.Schedule(self.common.schedule, s, self.common,
+                                           self.observer_params, None), values, src)
+        self._cursor = self.schedule.cursor(NODE_NAME)
+        self._events = node_support.EventLog(self)
+        self._events_seen = 0
+        self._echo = False
+        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change)
 
         self._pub_est = self.create_publisher(Float64MultiArray, topics.ESTIMATE.topic,
                                               qos_pub)
@@ -84,6 +91,34 @@ class ObserverNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         log.info(f'{self.observer_params.law} law, eta={self.observer_params.eta}, '
                  f'rho={self.observer_params.rho}, sync {self.sync}')
+
+    def _live_change(self, changes, source):
+        """Parameter service: validate and queue for the next step (or refuse)."""
+        if self._echo:
+            return
+        try:
+            self.observer.change(changes, source)
+        except params.ParameterError as exc:
+            self._events.publish({'kind': 'refused', 't': self._pairing.prev_t,
+                                  'changes': changes, 'source': source,
+                                  'reason': str(exc)})
+            raise
+
+    def _after_step(self):
+        new = self.observer.events[self._events_seen:]
+        self._events_seen = self._events.publish_new(self.observer.events,
+                                                     self._events_seen)
+        for ev in new:
+            if not str(ev.get('source', '')).startswith("parameter 'schedule'"):
+                continue
+            from rclpy.parameter import Parameter
+            self._echo = True
+            try:
+                self.set_parameters([Parameter(n, value=(
+                    [float(x) for x in v] if isinstance(v, list) else v))
+                    for n, v in ev['changes'].items()])
+            finally:
+                self._echo = False
 
     def _on_state(self, msg):
         data, verdict = self._in_state.accept(msg)
@@ -132,6 +167,12 @@ class ObserverNode(Node):
                                     f'{t - self._pairing.prev_t:.3f} s since the last step '
                                     f'> max_interval_s {self._interval.max_interval}')
                 v_prev = None
+            due = self._cursor.due(t)
+            if due:
+                try:
+                    loop.apply_due(due, {NODE_NAME: self.observer})
+                except params.ParameterError as exc:
+                    self.get_logger().error(f'schedule: {exc}')
             began = time.monotonic()
             try:
                 est = self.observer.step(t, x, v_prev)
@@ -145,6 +186,8 @@ class ObserverNode(Node):
             self._pub_est.publish(messages.to_msg(topics.ESTIMATE, est.to_message(t)))
             self._pub_w.publish(messages.to_msg(topics.WEIGHTS, est.weights_message(t)))
             self.steps += 1
+            if len(self.observer.events) != self._events_seen:
+                self._after_step()
 
     def _publish_diagnostics(self):
         self._pub_watch.poll()

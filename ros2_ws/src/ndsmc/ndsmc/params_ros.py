@@ -1,9 +1,20 @@
 """ROS parameters of the loop nodes, declared from ``ndsmc_core.params.SPECS``.
 
-Every parameter a core component takes is declared with a descriptor (type, the
-description with its unit and rule, read-only: the loop does not retune gains in
-flight), read back, and turned into the core dataclass by the core validator, which is
-the one place the rules live. A rejected value raises ``ConfigError`` with the core's
+Every parameter a core component takes is declared with a descriptor generated from
+its ``ParamSpec``: type, the description with its unit, ``Live`` or ``Read-only`` with
+the reason, the rule (``additional_constraints``) and for scalar numbers a
+``floating_point_range`` / ``integer_range``. Values are read back and turned into the
+core dataclass by the core validator, which is the one place the rules live. Live
+parameters are changed through the standard parameter services (what ``ros2 param set``
+calls): :func:`live_parameters` validates a change with the core's start-up rules and
+hands it to the node, which applies it at its next step; a refusal returns the core's
+reason in the ``SetParametersResult``. rclpy itself refuses a read-only one.
+
+The values and the set of overrides are rclpy's (``--params-file``, ``-p``, launch,
+composition's parameter_overrides); the command line is read only to name the file a
+bad value came from in a message. ``qos_overrides.*`` (rclpy's QosOverridingOptions) is
+refused by name: the nodes' QoS is set by ``qos_depth``, ``qos_publisher_depth`` and
+``qos_reliability``. A rejected value raises ``ConfigError`` with the core's
 message (source file, parameter, value, rule); the node's main() logs it and exits with
 status 2 before any publisher exists.
 
@@ -16,13 +27,14 @@ from __future__ import annotations
 import sys
 from typing import Dict, Iterable, List, Optional, Sequence
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                 ParameterType)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 
 __all__ = ['ConfigError', 'params_files_from_argv', 'overrides_from_argv', 'source_text',
            'origins', 'declare_specs', 'declare_extra', 'check_unknown',
-           'refuse_runtime_changes', 'build']
+           'refuse_runtime_changes', 'build', 'descriptor', 'live_parameters']
 
 
 class ConfigError(ValueError):
@@ -92,13 +104,21 @@ def _ros_default(spec):
     return default
 
 
-def _descriptor(spec) -> ParameterDescriptor:
-    rule = spec.rule
-    if getattr(spec, 'choices', None):
-        rule = f'{rule}'
-    return ParameterDescriptor(
-        description=spec.description, additional_constraints=rule,
+def descriptor(spec) -> ParameterDescriptor:
+    """The ROS descriptor of a core ParamSpec (type, live/read-only, rule, range)."""
+    d = ParameterDescriptor(
+        description=spec.describe(), additional_constraints=spec.rule,
         type=getattr(ParameterType, spec.ros_type), read_only=bool(spec.read_only))
+    rng = spec.ros_range()
+    if rng is not None and spec.type == 'float':
+        d.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1],
+                                                     step=0.0)]
+    elif rng is not None and spec.type == 'int':
+        d.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+    return d
+
+
+_descriptor = descriptor
 
 
 def _declare(node, name, default, descriptor, source) -> object:
@@ -178,9 +198,17 @@ def check_unknown(node, node_name: str, argv: Optional[Sequence[str]] = None) ->
             pass
     shared |= {name for name, qualified in _overrides(argv, node_name) if not qualified}
     builtin = {'use_sim_time', 'start_type_description_service'}
-    for name, origin in where.items():
-        if name in builtin or name.startswith('qos_overrides.') or node.has_parameter(name):
+    # rclpy's view of what was passed to this node (files, -p, launch, composition)
+    names = list(getattr(node, '_parameter_overrides', {})) or list(where)
+    for name in names:
+        origin = where.get(name, 'parameter overrides')
+        if name in builtin or node.has_parameter(name):
             continue
+        if name.startswith('qos_overrides.'):
+            raise ConfigError(
+                f"{origin}: parameter '{name}' is refused: qos_overrides (QosOverridingOptions)"
+                f' are not supported by the ndsmc nodes; set qos_depth, qos_publisher_depth '
+                f'or qos_reliability instead (docs/nodes.md)')
         if name in shared:
             node.get_logger().warning(
                 f"{origin}: parameter '{name}' (for every node) is not one of {node_name}'s; "
@@ -206,6 +234,50 @@ def declare_extra(node, name: str, default, description: str, source: Optional[s
             f"{source}: parameter '{name}' = {value!r} is refused: unknown value "
             f"(rule: one of {', '.join(choices)})")
     return value
+
+
+def live_parameters(node, specs: Iterable, apply) -> None:
+    """Serve live parameter changes through the parameter services.
+
+    ``apply(changes, source)`` gets name -> value of the live parameters in one
+    ``set_parameters`` call, validates them with the core (``apply_changes``: start-up
+    rules, cross-field ones included) and queues them for the node's next step; it
+    raises ``ParameterError`` to refuse, and the core's message becomes the
+    ``SetParametersResult.reason`` (nothing is applied). Read-only parameters never get
+    here (rclpy refuses them: their descriptor says why). Register after every
+    parameter is declared (declaration runs the callbacks).
+    """
+    from rcl_interfaces.msg import SetParametersResult
+    from ndsmc_core.params import ParameterError
+    live = {s.name for s in specs if s.live}
+
+    def on_set(parameters):
+        changes = {p.name: _plain(p.value) for p in parameters
+                   if p.name != 'use_sim_time'}
+        if not changes:
+            return SetParametersResult(successful=True)
+        other = sorted(n for n in changes if n not in live)
+        if other:
+            return SetParametersResult(
+                successful=False,
+                reason=f'{node.get_name()}: {", ".join(other)} cannot change while the '
+                       f'node runs (read-only or not a parameter of this node)')
+        try:
+            apply(changes, 'parameter service')
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(on_set)
+
+
+def _plain(value):
+    """A parameter value as the core validators take it (lists for arrays)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    try:
+        return list(value)
+    except TypeError:
+        return value
 
 
 def refuse_runtime_changes(node) -> None:

@@ -764,11 +764,13 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('max_interval_s', 'float', 0.1,
               'Never integrate over an interval longer than this [s] (10 periods): a longer '
               'gap between two steps (a stalled driver) resets the integrators instead of '
-              'one huge Euler step.', 'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
+              'one huge Euler step.', 'finite and > 0', positive=True,
+              read_only=True, reason=_WHY_GRAPH),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
               'Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped '
               '(paper runs: |x1| <= 1.13, |x2| <= 7.7).',
-              _LIMIT_RULE.format(n='two'), length=2, positive=True, read_only=True, reason=_WHY_GRAPH),
+              _LIMIT_RULE.format(n='two'), length=2, positive=True,
+              read_only=True, reason=_WHY_GRAPH),
 )
 _DIAG_SPEC = ParamSpec('diagnostics_period_s', 'float', 1.0,
                        'Period of /diagnostics [s].', 'finite and > 0', positive=True,
@@ -800,12 +802,14 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
         ParamSpec('stale_command', 'str', 'hold',
                   'Real time, stale command: hold the last one or apply zero.',
-                  'one of hold, zero', choices=('hold', 'zero'), read_only=True, reason=_WHY_GRAPH),
+                  'one of hold, zero', choices=('hold', 'zero'),
+                  read_only=True, reason=_WHY_GRAPH),
         ParamSpec('lockstep_sync', 'str_array', [_topics.COMMAND.topic],
                   'Lockstep: topics whose message stamped t_k must have arrived before step '
                   'k+1 (the command always; add /observer/estimate in dsmc_ltro mode, where '
                   'the controller does not wait for the observer, so that it keeps pace).',
-                  'ndsmc topics', choices=tuple(sorted(_topics.LAYOUTS)), read_only=True, reason=_WHY_GRAPH),
+                  'ndsmc topics', choices=tuple(sorted(_topics.LAYOUTS)),
+                  read_only=True, reason=_WHY_GRAPH),
         ParamSpec('lockstep_timeout_s', 'float', 10.0,
                   'Lockstep: abort (exit 1) when a command has not come for this long [s].',
                   'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
@@ -826,7 +830,8 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'Magnitude gate of /observer/estimate [x1hat, x2hat, g1hat, g2hat, '
                   'g1hat_dot, g2hat_dot, g1hat_ddot, g2hat_ddot] (paper runs: 6.8, 6.8, '
                   "4.9, 4.9, 140, 140, 14,500, 14,500).",
-                  _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True, reason=_WHY_GRAPH),
+                  _LIMIT_RULE.format(n='eight'), length=8, positive=True,
+                  read_only=True, reason=_WHY_GRAPH),
         ParamSpec('input_timeout_s', 'float', 0.2,
                   'Watchdog (real time only): when no state/estimate pair was usable for '
                   'this long, publish safe_command on a steady timer and freeze the '
