@@ -123,6 +123,12 @@ _descriptor = descriptor
 
 def _declare(node, name, default, descriptor, source) -> object:
     try:
+        if isinstance(default, list) and not default:
+            # rclpy would type [] as a byte array: declare the type, default unset.
+            from rclpy.parameter import Parameter
+            ptype = Parameter.Type(descriptor.type)
+            value = node.declare_parameter(name, ptype, descriptor).value
+            return [] if value is None else value
         return node.declare_parameter(name, default, descriptor).value
     except InvalidParameterTypeException as exc:
         got = _override_value(node, name)
