@@ -210,3 +210,17 @@ def test_random_invalid_parameters_are_refused_naming_the_parameter(case):
     assert f"'{spec.name}'" in msg
     assert 'random.yaml' in msg
     assert spec.rule in msg
+
+
+def test_docs_parameter_table_is_generated_from_the_specs():
+    text = (ROOT / 'docs' / 'nodes.md').read_text()
+    start = text.index(configgen.TABLE_BEGIN) + len(configgen.TABLE_BEGIN)
+    table = text[start:text.index(configgen.TABLE_END)].strip('\n') + '\n'
+    assert table == configgen.params_table()
+    rows = [r for r in table.splitlines()[2:]]
+    names = {(r.split('|')[1].strip(' `'), r.split('|')[2].strip(' `')) for r in rows}
+    for node in params.NODE_NAMES:
+        for s in params.SPECS[node]:
+            owner = params.COMMON_SECTION if s in params.COMMON_SPECS else node
+            assert (owner, s.name) in names, (node, s.name)
+    assert '| `controller` | `h1` | float | `2.0` | live | (0, inf) |' in table

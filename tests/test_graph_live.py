@@ -29,9 +29,11 @@ from ndsmc_core import controllers, observer, params
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-SWITCHES = ((6.0, 'dsmc_ltro'), (12.0, 'smc'), (18.0, 'dsmc'))
-T_GAIN = 24.0
-DURATION = 30.0
+# 8 s segments: on a loaded machine a real-time run may need several seconds longer
+# than the paper's to converge from x0 (deadline misses in the first, violent second).
+SWITCHES = ((8.0, 'dsmc_ltro'), (16.0, 'smc'), (24.0, 'dsmc'))
+T_GAIN = 31.0
+DURATION = 38.0
 
 
 def _value(v):
@@ -122,12 +124,16 @@ def test_invalid_live_changes_are_refused_with_their_reason(live_run):
         assert not ok, bad
     assert 'not positive' in reasons['{"dsmc__k": [10.0, -1.0, 0.1]}'][1]
     assert 'Hurwitz' in reasons['{"dsmc__k": [10.0, -1.0, 0.1]}'][1]
-    assert "'h2'" in reasons['{"h2": -0.5}'][1]
+    # refused by rclpy already, by the descriptor's floating_point_range (from the spec)
+    assert 'h2' in reasons['{"h2": -0.5}'][1] and 'range' in reasons['{"h2": -0.5}'][1]
     assert 'expected one of smc, dsmc, dsmc_ltro' in reasons['{"mode": "pid"}'][1]
     assert live_run['h2_after'] == 0.5          # the old value stays
     from ndsmc_analysis import events
     evs = events.read_events(live_run['bag'])
-    assert [e['kind'] for e in evs].count('refused') == 3
+    # the two refusals by the core are in the change log with their reason
+    refused = [e for e in evs if e['kind'] == 'refused']
+    assert [sorted(e['changes']) for e in refused] == [['dsmc.k'], ['mode']]
+    assert all('is refused' in e['reason'] for e in refused)
     # the loop ran on unchanged: no change applied before the first switch
     first = min(e['t'] for e in evs if e['kind'] in ('retune', 'switch'))
     assert first >= SWITCHES[0][0]
