@@ -158,10 +158,11 @@ def test_real_time_switching_through_the_parameter_service(live_run):
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc', 'dsmc']
     y = np.abs(sig['x1'])
     for s in segs:
-        last = (t >= s['t_end'] - 1.5) & (t < s['t_end'])
-        # robust on a noisy machine (see graph_util.assert_converged)
-        assert np.median(y[last]) <= 0.01, s
-        assert y[last].max() <= 0.1, s
+        # the criteria of graph_util.assert_converged (robust on a noisy machine) over
+        # the segment's tail, its second half
+        tail = (t >= (s['t_start'] + s['t_end']) / 2) & (t < s['t_end'])
+        assert np.median(y[tail]) <= 0.01, (s['mode'], s['t_start'], np.median(y[tail]))
+        assert y[tail].max() <= 0.1, (s['mode'], s['t_start'], y[tail].max())
     report = (live_run['bag'] / 'report.md').read_text()
     assert '### Segments' in report
 
