@@ -4,6 +4,7 @@
 #   scripts/run_loop.sh [--mode smc|dsmc|dsmc_ltro] [--duration S] [--timing real_time|lockstep]
 #                       [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
 #                       [--bag NAME] [--bags-dir DIR] [--param NODE:NAME:=VALUE ...]
+#                       [--manual-lifecycle]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
 # plant simulator (unless --no-sim: then a hardware driver publishes /plant/state and
@@ -19,6 +20,10 @@
 # stops every node with SIGINT, reports any node that died (exit status 1 if one did),
 # runs `ndsmc-analyze` on the bag and prints the run's metrics and where its outputs
 # are: the bag in BAGS/NAME/, the node logs in BAGS/NAME.logs/.
+# The controller is a managed (lifecycle) node: by default it configures and activates
+# itself at start (autostart); --manual-lifecycle starts it unconfigured for an operator
+# (`lifecycle controller configure|activate|deactivate|...`, or `ros2 lifecycle set`),
+# and the plant waits up to an hour for it.
 # DDS stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on an explicit
 # ROS_DOMAIN_ID (--domain-id, else $ROS_DOMAIN_ID, else 0).
 set -euo pipefail
@@ -29,6 +34,7 @@ die() { echo "run_loop: $*" >&2; exit 2; }
 
 mode=dsmc; duration=10; timing=real_time; params_dir="$root/config"; sim=1
 domain_id="${ROS_DOMAIN_ID:-0}"; record=1; bag=''; bags_dir="$root/bags"; extra=()
+manual_lc=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="${2:?}"; shift 2 ;;
@@ -41,6 +47,7 @@ while [ $# -gt 0 ]; do
     --bag) bag="${2:?}"; shift 2 ;;
     --bags-dir) bags_dir="${2:?}"; shift 2 ;;
     --param) extra+=("${2:?}"); shift 2 ;;
+    --manual-lifecycle) manual_lc=1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
   esac
@@ -114,9 +121,17 @@ if [ "$record" = 1 ]; then
     -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
   wait_for+=(recorder)
 fi
+# --- lifecycle (issue 7): managed controller, automatic unless --manual-lifecycle ---
+lc_ctrl=(); lc_plant=()
+if [ "$manual_lc" = 1 ]; then
+  lc_ctrl=(-p "controller:autostart:=false")
+  lc_plant=(-p "plant_sim:wait_timeout_s:=3600.0")
+fi
+# --- end lifecycle ---
 exe_of controller
 start controller "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/controller.yaml" \
-  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
+  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}" \
+  "${user_p[@]+"${user_p[@]}"}"
 exe_of neural_observer
 start neural_observer "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/neural_observer.yaml" \
   "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
@@ -131,10 +146,11 @@ if [ "$sim" = 1 ]; then
   start plant_sim "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/plant_sim.yaml" \
     -p "plant_sim:timing:=$timing" -p "plant_sim:duration:=$duration_f" -p "plant_sim:wait_for:=[$wf]" \
     -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")" \
-    "${ltro_sync[@]+"${ltro_sync[@]}"}" \
+    "${ltro_sync[@]+"${ltro_sync[@]}"}" "${lc_plant[@]+"${lc_plant[@]}"}" \
     "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
 fi
 
+[ "$manual_lc" = 1 ] && echo "run_loop: --manual-lifecycle: the controller is unconfigured; drive it with '$prefix/lifecycle controller configure' then '... activate' (ros2 lifecycle set /controller ...)"
 echo "run_loop: $mode, $timing, ${duration_f%0000} s$([ "$sim" = 1 ] || echo ', hardware driver (--no-sim)'), ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $log_dir"
 
 signal_and_wait() {  # signal_and_wait SECONDS WHICH(others|recorder): SIGINT, then wait

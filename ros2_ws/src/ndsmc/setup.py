@@ -25,6 +25,7 @@ setup(
             'controller = ndsmc.controller_node:main',
             'recorder = ndsmc.recorder_node:main',
             'replay = ndsmc.replay_node:main',
+            'lifecycle = ndsmc.lifecycle_cli:main',
         ],
     },
 )

@@ -6,6 +6,13 @@ Subscribes ``/plant/state`` and ``/observer/estimate``; publishes
 ``topics.internals_layout``; it follows the law in force), ``/controller/events`` (the
 change log, ``ndsmc_core.events``) and ``/diagnostics``.
 
+A managed (lifecycle) node (docs/nodes.md, "Lifecycle"): parameters are validated in
+configure (a bad one fails the transition with the core's message and nothing is
+created), the publishers activate in activate, deactivate publishes the safe command
+once and stops, cleanup/shutdown release everything. With ``autostart`` (default) the
+node configures and activates itself at start. The lifecycle state is on /diagnostics
+and every transition in the change log.
+
 Live parameters (docs/nodes.md): every gain and law setting, ``mode`` included, may be
 set through the parameter services while the loop runs. The core's
 ``SwitchingController`` validates a change like at start-up (a refusal is the
@@ -37,7 +44,7 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
 from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
@@ -47,19 +54,113 @@ NODE_NAME = 'controller'
 _MAX_PENDING = 100
 
 
-class ControllerNode(Node):
-    """The controller node (see the module docstring)."""
+class ControllerNode(LifecycleNode):
+    """The controller node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        self._src = params_ros.source_text()
+        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
+        self._qos_pair = node_support.declare_qos_parameters(self)
+        autostart = node_support.declare_autostart(self)
+        params_ros.check_unknown(self, NODE_NAME)
+        self._active = False
+        self._configured = False
+        self._entities = []
+        self._config_error = None
+        self._live_cb = None
+        self._lifecycle_state = 'unconfigured'
+        if autostart:
+            node_support.autostart(self)
+
+    # -------------------------------------------------------------- lifecycle
+    def on_configure(self, state):
+        """Validate every parameter and build the controller, publishers, subscriptions
+        and timers (publishers inactive). A bad parameter fails the transition with the
+        core's message, and nothing is created."""
+        try:
+            self._configure()
+        except params_ros.ConfigError as exc:
+            self._config_error = str(exc)
+            self.get_logger().error(f'configure failed: {exc}')
+            self._teardown()
+            return TransitionCallbackReturn.FAILURE
+        self._configured = True
+        self._lifecycle('configure', 'inactive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Publishers active, stepping on; after a deactivation the law restarts
+        bumplessly from the last command published (the safe command)."""
+        if self.steps:
+            self._reinit = True
+        self._active = True
+        self._lifecycle('activate', 'active')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        """Publish the safe command once (stamped with the newest state) and stop."""
+        t = self._in_state.stamps.reference if self._in_state.stamps is not None else None
+        if t is None:
+            t = self._last_step_t
+        if t is not None:
+            v = float(self.settings.safe_command)
+            self._pub_cmd.publish(messages.to_msg(topics.COMMAND, [t, v]))
+            self._last_v = v
+            self.safe_commands += 1
+        self._active = False
+        self._lifecycle('deactivate', 'inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Release publishers, subscriptions, timers and the controller."""
+        self._teardown()
+        self._lifecycle('cleanup', 'unconfigured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        self._active = False
+        self._teardown()
+        self._lifecycle_state = 'finalized'
+        return TransitionCallbackReturn.SUCCESS
+
+    def _lifecycle(self, transition, reached):
+        self._lifecycle_state = reached
+        if getattr(self, '_events', None) is not None:
+            self._events.publish({'kind': 'lifecycle', 't': self._last_step_t,
+                                  'transition': transition, 'state': reached})
+        if getattr(self, '_diag', None) is not None:
+            self._publish_diagnostics()
+
+    def _teardown(self):
+        self._active = False
+        self._configured = False
+        if self._live_cb is not None:
+            self.remove_on_set_parameters_callback(self._live_cb)
+            self._live_cb = None
+        for kind, ent in reversed(self._entities):
+            try:
+                if kind == 'lpub':
+                    self.destroy_lifecycle_publisher(ent)
+                elif kind == 'pub':
+                    self.destroy_publisher(ent)
+                elif kind == 'sub':
+                    self.destroy_subscription(ent)
+                elif kind == 'timer':
+                    self.destroy_timer(ent)
+            except Exception as exc:  # cleanup must release the rest
+                self.get_logger().warning(f'cleanup: {exc}')
+        self._entities = []
+        self._diag = None
+        self._events = None
+
+    def _configure(self):
+        values, src = self._values, self._src
         self.common = params_ros.build(params.common_params, values, src)
         self.controller_params = params_ros.build(params.controller_params, values, src)
         st = self.settings = params_ros.build(
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
-        qos_pub, qos = node_support.declare_qos_parameters(self)
-        params_ros.check_unknown(self, NODE_NAME)
+        qos_pub, qos = self._qos_pair
         self.controller = controllers.SwitchingController(self.controller_params,
                                                           self.common)
         self.schedule = params_ros.build(
@@ -67,15 +168,19 @@ class ControllerNode(Node):
                                            self.controller_params), values, src)
         self._cursor = self.schedule.cursor(NODE_NAME)
         self._events = node_support.EventLog(self)
+        self._entities.append(('pub', self._events._pub))
         self._events_seen = 0
         self._echo = False
-        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change)
+        self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
+                                                   self._live_change)
 
-        self._pub_cmd = self.create_publisher(Float64MultiArray, topics.COMMAND.topic,
-                                              qos_pub)
-        self._pub_int = self.create_publisher(Float64MultiArray, topics.INTERNALS.topic,
-                                              qos_pub)
+        self._pub_cmd = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.COMMAND.topic, qos_pub)
+        self._pub_int = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.INTERNALS.topic, qos_pub)
+        self._entities += [('lpub', self._pub_cmd), ('lpub', self._pub_int)]
         self._diag = node_support.Diagnostics(self, hardware_id='controller')
+        self._entities.append(('pub', self._diag._pub))
         log = self.get_logger()
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
@@ -91,10 +196,11 @@ class ControllerNode(Node):
         self._watchdog = inputs.Watchdog(0.0 if sim else st.input_timeout_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.ESTIMATE.topic])
-        self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
+        self._entities.append(('sub', self.create_subscription(
+            Float64MultiArray, topics.STATE.topic, self._on_state, qos)))
         # The neural observer runs in every mode, so that a switch finds it ready.
-        self.create_subscription(Float64MultiArray, topics.ESTIMATE.topic,
-                                 self._on_estimate, qos)
+        self._entities.append(('sub', self.create_subscription(
+            Float64MultiArray, topics.ESTIMATE.topic, self._on_estimate, qos)))
 
         self._last_step_t = None      # stamp of the last core step
         self._last_v = None           # last command published (bumpless re-init)
@@ -105,9 +211,11 @@ class ControllerNode(Node):
         self.safe_commands = 0
         self._exec = node_support.PeriodStats(float(self.common.dt))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(st.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self._entities.append(('timer', self.create_timer(
+            st.diagnostics_period_s, self._publish_diagnostics, clock=steady)))
         if self._watchdog.timeout > 0:
-            self.create_timer(float(self.common.dt), self._on_watchdog, clock=steady)
+            self._entities.append(('timer', self.create_timer(
+                float(self.common.dt), self._on_watchdog, clock=steady)))
         log.info(f'mode {self.mode}'
                  + ('' if self.uses_observer else ' (LTRO, no neural observer)')
                  + (f', schedule {schedule.describe(self.schedule.for_node(NODE_NAME))}'
@@ -167,6 +275,8 @@ class ControllerNode(Node):
         self._reinit = True
 
     def _on_state(self, msg):
+        if not self._active:
+            return
         data, verdict = self._in_state.accept(msg)
         if data is None:
             return
@@ -189,6 +299,8 @@ class ControllerNode(Node):
             self._step(*pair)
 
     def _on_estimate(self, msg):
+        if not self._active:
+            return
         data, verdict = self._in_est.accept(msg)
         if data is None:
             return
@@ -243,6 +355,8 @@ class ControllerNode(Node):
 
     def _on_watchdog(self):
         """Steady timer: publish the safe command while the inputs are stale."""
+        if not self._active:
+            return
         was = self._watchdog.tripped
         if not self._watchdog.poll(time.monotonic()):
             return
@@ -265,7 +379,7 @@ class ControllerNode(Node):
     def _publish_diagnostics(self):
         self._pub_watch.poll()
         s = self._exec.summary()
-        s.update(mode=self.mode, steps=self.steps, states_dropped=self._in_state.dropped,
+        s.update(lifecycle=self._lifecycle_state, mode=self.mode, steps=self.steps, states_dropped=self._in_state.dropped,
                  estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)
         s.update(self._in_state.counters())

@@ -269,3 +269,21 @@ class EventLog:
         for ev in events[seen:]:
             self.publish(ev)
         return len(events)
+
+
+def declare_autostart(node) -> bool:
+    """The ``autostart`` parameter of a managed node (read-only)."""
+    return bool(node.declare_parameter('autostart', True, ParameterDescriptor(
+        description='Managed node: configure and activate at start (true), or stay '
+                    'unconfigured for an operator or a lifecycle manager (false; '
+                    'run_loop.sh --manual-lifecycle). Read-only: it acts at start-up.',
+        read_only=True)).value)
+
+
+def autostart(node) -> None:
+    """configure, then activate; a failed configure raises ConfigError (exit status 2
+    before anything is published, as for an unmanaged node)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        raise ConfigError(getattr(node, '_config_error', None) or 'configure failed')
+    node.trigger_activate()

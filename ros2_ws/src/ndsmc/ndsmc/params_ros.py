@@ -274,6 +274,7 @@ def live_parameters(node, specs: Iterable, apply) -> None:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
     node.add_on_set_parameters_callback(on_set)
+    return on_set
 
 
 def _plain(value):
