@@ -22,9 +22,9 @@ controller entries are applied at the first state whose stamp reaches their time
 
 Synchronisation by stamp (design.md): the controller steps when the state and the
 estimate with the same stamp are both in; in ``dsmc_ltro`` mode its own LTRO is the
-observer and it steps on the state alone (but a step that switches to or from another
-law waits for the estimate of its stamp, which the new law starts from) (the neural observer may keep running, so both
-estimates are recorded). The core advances the controller states over the actual
+observer and it steps on the state alone (a step that switches to or from another law
+waits for the estimate of its stamp, which the new law starts from; the neural observer
+runs in every mode, so both estimates are recorded). The core advances the controller states over the actual
 interval between stamps.
 
 Every input goes through the pipeline of ``ndsmc_core.inputs`` (docs/nodes.md, "Input
@@ -379,7 +379,8 @@ class ControllerNode(LifecycleNode):
     def _publish_diagnostics(self):
         self._pub_watch.poll()
         s = self._exec.summary()
-        s.update(lifecycle=self._lifecycle_state, mode=self.mode, steps=self.steps, states_dropped=self._in_state.dropped,
+        s.update(lifecycle=self._lifecycle_state, mode=self.mode, steps=self.steps,
+                 states_dropped=self._in_state.dropped,
                  estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)
         s.update(self._in_state.counters())
