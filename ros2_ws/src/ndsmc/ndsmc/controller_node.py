@@ -61,7 +61,6 @@ class ControllerNode(LifecycleNode):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()
         self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
-        self._qos_pair = node_support.declare_qos_parameters(self)
         autostart = node_support.declare_autostart(self)
         params_ros.check_unknown(self, NODE_NAME)
         self._active = False
@@ -160,7 +159,8 @@ class ControllerNode(LifecycleNode):
         self.controller_params = params_ros.build(params.controller_params, values, src)
         st = self.settings = params_ros.build(
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
-        qos_pub, qos = self._qos_pair
+        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
+                                                 st.qos_reliability)
         self.controller = controllers.SwitchingController(self.controller_params,
                                                           self.common)
         self.schedule = params_ros.build(
@@ -185,10 +185,10 @@ class ControllerNode(LifecycleNode):
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
             'state', topics.STATE, log, self._throttle, st.state_limit, st.max_stamp_gap,
-            st.resync_after_s)
+            st.resync_after_s, st.max_stamp_skip)
         self._in_est = input_adapter.StreamInput(
             'estimate', topics.ESTIMATE, log, self._throttle, st.estimate_limit,
-            st.max_stamp_gap, st.resync_after_s)
+            st.max_stamp_gap, st.resync_after_s, st.max_stamp_skip)
         self._pairing = inputs.StatePairing(_MAX_PENDING)
         self._interval = inputs.IntervalRule(st.max_interval_s)
         sim = bool(self.get_parameter('use_sim_time').value)
@@ -266,18 +266,21 @@ class ControllerNode(LifecycleNode):
 
     # ------------------------------------------------------------------ inputs
     def _resync(self, what: str):
-        """A stamp gate re-synchronised: forget pairing and the other stream's reference,
-        restart the controller cleanly at the next step."""
+        """Follow a re-synchronised stamp gate.
+
+        Forget the pairing and the other stream's reference; the controller restarts
+        cleanly at the next step.
+        """
         self._pairing.clear()
         other = self._in_est if what == 'state' else self._in_state
         if other.stamps is not None:
             other.stamps.clear()
         self._reinit = True
 
-    def _on_state(self, msg):
+    def _on_state(self, msg, info):
         if not self._active:
             return
-        data, verdict = self._in_state.accept(msg)
+        data, verdict = self._in_state.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:
@@ -298,10 +301,10 @@ class ControllerNode(LifecycleNode):
         if pair is not None:
             self._step(*pair)
 
-    def _on_estimate(self, msg):
+    def _on_estimate(self, msg, info):
         if not self._active:
             return
-        data, verdict = self._in_est.accept(msg)
+        data, verdict = self._in_est.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:

@@ -32,32 +32,40 @@ class StreamInput:
     throttle : messages.WarnThrottle
     limits : sequence of float, optional
         Magnitude limit per field after t.
-    max_gap, resync_after : float, optional
-        The stamp gate (``inputs.StampGate``); None: no stamp gate (the caller judges
-        stamps itself).
+    max_gap, resync_after, max_skip : float, optional
+        The stamp gate (``inputs.StampGate``); max_gap None: no stamp gate (the caller
+        judges stamps itself).
     """
 
     def __init__(self, name: str, layouts, logger, throttle: messages.WarnThrottle,
                  limits: Optional[Sequence[float]] = None, max_gap: Optional[float] = None,
-                 resync_after: float = 0.0):
+                 resync_after: float = 0.0, max_skip: float = 0.0):
         self.name = name
         self.gate = messages.InputGate(layouts, logger, throttle, limits)
         self.stamps = (None if max_gap is None
-                       else inputs.StampGate(max_gap, resync_after))
+                       else inputs.StampGate(max_gap, resync_after, max_skip))
         self._logger = logger
         self._throttle = throttle
         self.topic = self.gate.topic
 
-    def accept(self, msg) -> Tuple[Optional[np.ndarray], str]:
-        """``(data, verdict)``: data None if dropped; verdict of the stamp gate
-        (``inputs.FIRST``, ``ACCEPT``, ``RESYNC``) or ``'drop'``."""
+    def accept(self, msg, info=None) -> Tuple[Optional[np.ndarray], str]:
+        """Check one message; return ``(data, verdict)``.
+
+        data is None if dropped; verdict is that of the stamp gate (``inputs.FIRST``,
+        ``ACCEPT``, ``RESYNC``) or ``'drop'``.
+
+        ``info`` is rclpy's message info (a subscription callback with two arguments):
+        its ``received_timestamp`` (when DDS received the message, system clock) is the
+        gate's time, so a node that was descheduled and then works off its queue does
+        not see the queued stamps as a jump.
+        """
         data = self.gate.accept(msg)
         if data is None:
             return None, 'drop'
         if self.stamps is None:
             return data, inputs.ACCEPT
         ref = self.stamps.reference
-        verdict = self.stamps.offer(float(data[0]), time.monotonic())
+        verdict = self.stamps.offer(float(data[0]), _arrival(info))
         if verdict in (inputs.OLD, inputs.JUMP):
             why = ('does not advance' if verdict == inputs.OLD
                    else f'jumps forward by more than max_stamp_gap {self.stamps.max_gap} s '
@@ -92,6 +100,15 @@ class StreamInput:
             for r, n in self.stamps.counts.items():
                 out[f'{self.name}_{r}'] = n
         return out
+
+
+def _arrival(info) -> float:
+    """Seconds (system clock) the message was received by DDS, else now."""
+    try:
+        ns = info['received_timestamp']
+    except (TypeError, KeyError):
+        ns = 0
+    return ns * 1e-9 if ns else time.time()
 
 
 class SecondPublisherCheck:
