@@ -120,11 +120,7 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
     holder['node'] = node
     code = 0
     try:
-        finished = getattr(node, 'finished', None)
-        if finished is not None:
-            rclpy.spin_until_future_complete(node, finished)
-        else:
-            rclpy.spin(node)
+        _spin(node, getattr(node, 'finished', None))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -140,6 +136,35 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         rclpy.try_shutdown()
     if code:
         sys.exit(code)
+
+
+#: rclpy fails now and then to convert a taken message under heavy load
+#: (ros/joint_state_publisher#117: "Unable to convert call argument '0' to Python
+#: object" from take_message); the message is lost, the node is fine.
+_TAKE_GLITCH = 'Unable to convert call argument'
+
+
+def _spin(node, finished=None) -> None:
+    """Spin like rclpy.spin / spin_until_future_complete (the global single-threaded
+    executor), but survive rclpy's take glitch: one lost message is logged (throttled)
+    instead of ending the node."""
+    executor = rclpy.get_global_executor()
+    executor.add_node(node)
+    lost = 0
+    try:
+        while rclpy.ok() and (finished is None or not finished.done()):
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError as exc:
+                if _TAKE_GLITCH not in str(exc):
+                    raise
+                lost += 1
+                if lost in (1, 10, 100) or lost % 1000 == 0:
+                    node.get_logger().warning(
+                        f'rclpy could not take a message ({exc}); it is lost, the node runs '
+                        f'on [{lost} so far]')
+    finally:
+        executor.remove_node(node)
 
 
 _EXIT_GRACE_S = 5.0
