@@ -24,8 +24,8 @@ Synchronisation by stamp (design.md): the controller steps when the state and th
 estimate with the same stamp are both in; in ``dsmc_ltro`` mode its own LTRO is the
 observer and it steps on the state alone (a step that switches to or from another law
 waits for the estimate of its stamp, which the new law starts from; the neural observer
-runs in every mode, so both estimates are recorded). The core advances the controller states over the actual
-interval between stamps.
+runs in every mode, so both estimates are recorded). The core advances the controller
+states over the actual interval between stamps.
 
 Every input goes through the pipeline of ``ndsmc_core.inputs`` (docs/nodes.md, "Input
 gates"): layout and finiteness, the magnitude gates ``state_limit`` and
