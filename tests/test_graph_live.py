@@ -157,12 +157,14 @@ def test_real_time_switching_through_the_parameter_service(live_run):
     segs = m['segments']
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc', 'dsmc']
     y = np.abs(sig['x1'])
+    load = {k: m[k] for k in ('deadline_misses', 'samples', 'period_jitter_ms_p99')}
     for s in segs:
         # the criteria of graph_util.assert_converged (robust on a noisy machine) over
         # the segment's tail, its second half
         tail = (t >= (s['t_start'] + s['t_end']) / 2) & (t < s['t_end'])
-        assert np.median(y[tail]) <= 0.01, (s['mode'], s['t_start'], np.median(y[tail]))
-        assert y[tail].max() <= 0.1, (s['mode'], s['t_start'], y[tail].max())
+        # (the run's deadline misses say how loaded the machine was)
+        assert np.median(y[tail]) <= 0.01, (s['mode'], s['t_start'], np.median(y[tail]), load)
+        assert y[tail].max() <= 0.1, (s['mode'], s['t_start'], y[tail].max(), load)
     report = (live_run['bag'] / 'report.md').read_text()
     assert '### Segments' in report
 
