@@ -4,6 +4,7 @@
 #   scripts/run_loop.sh [--mode smc|dsmc|dsmc_ltro] [--duration S] [--timing real_time|lockstep]
 #                       [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
 #                       [--bag NAME] [--bags-dir DIR] [--param NODE:NAME:=VALUE ...]
+#                       [--respawn [--respawn-delay S] [--respawn-max N]]
 #                       [--manual-lifecycle]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
@@ -29,11 +30,12 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-usage() { sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_loop: $*" >&2; exit 2; }
 
 mode=dsmc; duration=10; timing=real_time; params_dir="$root/config"; sim=1
 domain_id="${ROS_DOMAIN_ID:-0}"; record=1; bag=''; bags_dir="$root/bags"; extra=()
+respawn=0; respawn_delay=1.0; respawn_max=3
 manual_lc=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -47,6 +49,9 @@ while [ $# -gt 0 ]; do
     --bag) bag="${2:?}"; shift 2 ;;
     --bags-dir) bags_dir="${2:?}"; shift 2 ;;
     --param) extra+=("${2:?}"); shift 2 ;;
+    --respawn) respawn=1; shift ;;
+    --respawn-delay) respawn_delay="${2:?}"; shift 2 ;;
+    --respawn-max) respawn_max="${2:?}"; shift 2 ;;
     --manual-lifecycle) manual_lc=1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
@@ -57,6 +62,8 @@ case "$timing" in real_time|lockstep) ;; *) die "--timing must be real_time or l
 [[ "$domain_id" =~ ^[0-9]+$ ]] && [ "$domain_id" -le 232 ] || die "--domain-id must be 0..232, not '$domain_id'"
 [[ "$duration" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--duration must be a number of seconds >= 0, not '$duration'"
 [ "$sim" = 1 ] || [ "$timing" = real_time ] || die "--no-sim needs --timing real_time (a hardware driver owns its time)"
+[[ "$respawn_delay" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--respawn-delay must be a number of seconds >= 0, not '$respawn_delay'"
+[[ "$respawn_max" =~ ^[0-9]+$ ]] || die "--respawn-max must be a whole number >= 0, not '$respawn_max'"
 for f in common plant_sim neural_observer controller; do
   [ -f "$params_dir/$f.yaml" ] || die "missing parameter file $params_dir/$f.yaml"
 done
@@ -84,6 +91,43 @@ for e in plant_sim neural_observer controller recorder; do
   [ ${#launcher[@]} -gt 0 ] || [ -x "$prefix/$e" ] || die "$prefix/$e is missing; run 'make setup' (or scripts/build.sh)"
 done
 
+sim_time=()
+[ "$timing" = lockstep ] && sim_time=(-p use_sim_time:=true)
+common=(--params-file "$params_dir/common.yaml")
+user_p=()
+for p in "${extra[@]+"${extra[@]}"}"; do user_p+=(-p "$p"); done
+
+# Each loop node's ROS arguments (what it is started with, and what the pre-flight checks).
+# dsmc_ltro: the controller does not wait for the observer; in lockstep the plant does,
+# so that the observer keeps pace and both estimates are recorded step by step.
+ltro_sync=()
+[ "$mode" = dsmc_ltro ] && ltro_sync=(-p "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
+wf="'neural_observer','controller'"
+[ "$record" = 1 ] && wf+=",'recorder'"
+args_controller=(--ros-args "${common[@]}" --params-file "$params_dir/controller.yaml"
+  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+args_neural_observer=(--ros-args "${common[@]}" --params-file "$params_dir/neural_observer.yaml"
+  "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+args_plant_sim=(--ros-args "${common[@]}" --params-file "$params_dir/plant_sim.yaml"
+  -p "plant_sim:timing:=$timing" -p "plant_sim:duration:=$duration_f" -p "plant_sim:wait_for:=[$wf]"
+  -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")"
+  "${ltro_sync[@]+"${ltro_sync[@]}"}" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+
+# --- pre-flight (issue 10) -------------------------------------------------------------
+# Every parameter of every node to be started is checked with the core's rules
+# (python -m ndsmc_core.preflight) before anything starts: a refused value exits 2 with
+# the node's own one-line message, and no node runs and no bag or log folder is written.
+preflight() {
+  local pf=(--node controller "${args_controller[@]}" --node neural_observer "${args_neural_observer[@]}")
+  [ "$sim" = 1 ] && pf+=(--node plant_sim "${args_plant_sim[@]}")
+  python -m ndsmc_core.preflight "${pf[@]}" || {
+    echo "run_loop: pre-flight refused the parameters above; nothing was started" >&2
+    exit 2
+  }
+}
+preflight
+# --- end of pre-flight -------------------------------------------------------------------
+
 [ -n "$bag" ] || bag="${mode}_${timing}$([ "$sim" = 1 ] || echo _hw)_$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$bags_dir"
 bags_dir="$(cd "$bags_dir" && pwd)"
@@ -91,12 +135,6 @@ bag_dir="$bags_dir/$bag"
 log_dir="$bags_dir/$bag.logs"
 [ ! -e "$bag_dir" ] || die "$bag_dir exists already; choose another --bag"
 mkdir -p "$log_dir"
-
-sim_time=()
-[ "$timing" = lockstep ] && sim_time=(-p use_sim_time:=true)
-common=(--params-file "$params_dir/common.yaml")
-user_p=()
-for p in "${extra[@]+"${extra[@]}"}"; do user_p+=(-p "$p"); done
 
 # Job control: every node in its own process group, so that a Ctrl-C on the terminal
 # reaches this script only and the nodes are stopped in order below. Signals go to the
@@ -111,7 +149,6 @@ start() {  # start NAME CMD...
 }
 alive() { kill -0 "$1" 2>/dev/null; }
 
-wait_for=()
 if [ "$record" = 1 ]; then
   pfiles="'$params_dir/common.yaml'"
   for n in plant_sim neural_observer controller; do pfiles+=",'$params_dir/$n.yaml'"; done
@@ -119,7 +156,6 @@ if [ "$record" = 1 ]; then
   start recorder "${EXE[@]}" --ros-args -p "output:=$bag_dir" \
     -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']" \
     -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
-  wait_for+=(recorder)
 fi
 # --- lifecycle (issue 7): managed controller, automatic unless --manual-lifecycle ---
 lc_ctrl=(); lc_plant=()
@@ -129,25 +165,12 @@ if [ "$manual_lc" = 1 ]; then
 fi
 # --- end lifecycle ---
 exe_of controller
-start controller "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/controller.yaml" \
-  -p "controller:mode:=$mode" "${sim_time[@]+"${sim_time[@]}"}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}" \
-  "${user_p[@]+"${user_p[@]}"}"
+start controller "${EXE[@]}" "${args_controller[@]}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}"
 exe_of neural_observer
-start neural_observer "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/neural_observer.yaml" \
-  "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
-# dsmc_ltro: the controller does not wait for the observer; in lockstep the plant does,
-# so that the observer keeps pace and both estimates are recorded step by step.
-ltro_sync=()
-[ "$mode" = dsmc_ltro ] && ltro_sync=(-p "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
+start neural_observer "${EXE[@]}" "${args_neural_observer[@]}"
 if [ "$sim" = 1 ]; then
-  wf="'neural_observer','controller'"
-  for n in "${wait_for[@]+"${wait_for[@]}"}"; do wf+=",'$n'"; done
   exe_of plant_sim
-  start plant_sim "${EXE[@]}" --ros-args "${common[@]}" --params-file "$params_dir/plant_sim.yaml" \
-    -p "plant_sim:timing:=$timing" -p "plant_sim:duration:=$duration_f" -p "plant_sim:wait_for:=[$wf]" \
-    -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")" \
-    "${ltro_sync[@]+"${ltro_sync[@]}"}" "${lc_plant[@]+"${lc_plant[@]}"}" \
-    "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}"
+  start plant_sim "${EXE[@]}" "${args_plant_sim[@]}" "${lc_plant[@]+"${lc_plant[@]}"}"
 fi
 
 [ "$manual_lc" = 1 ] && echo "run_loop: --manual-lifecycle: the controller is unconfigured; drive it with '$prefix/lifecycle controller configure' then '... activate' (ros2 lifecycle set /controller ...)"
@@ -190,6 +213,54 @@ stop_all() {  # SIGINT the loop nodes, then the recorder (it closes the bag); es
   done
 }
 
+# --- respawn (issue 10) ------------------------------------------------------------------
+# With --respawn a controller or neural_observer that dies is restarted after
+# --respawn-delay seconds with the same command (like launch's respawn=True), at most
+# --respawn-max times per node; the recorder keeps recording and the run is not failed by
+# a death that was followed by a restart. The plant (it owns the run's time) and the
+# recorder (it owns the bag) are not restarted: their death ends the run as without
+# --respawn. Every death and restart is an event in LOGS/events.json (the analysis
+# marks the outages from it, docs/analysis.md), appended to the node's log too.
+events_file="$log_dir/events.json"
+events=()
+respawns=(); died_rc=()
+for ((i = 0; i < ${#names[@]}; i++)); do respawns+=(0); died_rc+=(''); done
+event() {  # event NODE EVENT [JSON-FIELDS]: append one event and rewrite events.json
+  local now
+  now=$(date +%s.%N)
+  events+=("{\"node\": \"$1\", \"event\": \"$2\", \"wall_time\": $now${3:+, $3}}")
+  { printf '{"version": 1, "events": [\n'
+    local j
+    for ((j = 0; j < ${#events[@]}; j++)); do
+      printf '  %s%s\n' "${events[$j]}" "$([ $j -lt $((${#events[@]} - 1)) ] && echo ,)"
+    done
+    printf ']}\n'; } >"$events_file.tmp" && mv "$events_file.tmp" "$events_file"
+}
+respawn_node() {  # respawn_node INDEX: the node died; restart it if allowed (status 0)
+  local i=$1 name=${names[$1]} rc=0 sig=''
+  wait "${pids[$i]}" 2>/dev/null || rc=$?
+  died_rc[i]=$rc
+  [ "$rc" -gt 128 ] && sig="SIG$(kill -l $((rc - 128)) 2>/dev/null || echo $((rc - 128)))"
+  event "$name" died "\"exit_status\": $rc${sig:+, \"signal\": \"$sig\"}"
+  [ "$respawn" = 1 ] || return 1
+  case "$name" in controller|neural_observer) ;; *) return 1 ;; esac
+  if [ "${respawns[$i]}" -ge "$respawn_max" ]; then
+    echo "run_loop: $name died again (exit status $rc${sig:+, $sig}); --respawn-max $respawn_max reached" >&2
+    return 1
+  fi
+  respawns[i]=$((respawns[i] + 1))
+  echo "run_loop: $name died (exit status $rc${sig:+, $sig}); restarting it in $respawn_delay s (${respawns[$i]}/$respawn_max)" >&2
+  sleep "$respawn_delay"
+  exe_of "$name"
+  local -n node_args="args_$name"
+  echo "=== run_loop: $name restarted (${respawns[$i]}/$respawn_max) at $(date -u +%Y-%m-%dT%H:%M:%S.%NZ) ===" >>"$log_dir/$name.log"
+  "${EXE[@]}" "${node_args[@]}" >>"$log_dir/$name.log" 2>&1 &
+  pids[i]=$!; died_rc[i]=''
+  event "$name" restarted "\"attempt\": ${respawns[$i]}"
+  return 0
+}
+# --- end of respawn ------------------------------------------------------------------------
+
 interrupted=0
 trap 'interrupted=1' INT TERM
 
@@ -204,7 +275,7 @@ while [ $interrupted = 0 ]; do
   now=$(date +%s)
   for ((i = 0; i < ${#pids[@]}; i++)); do
     [ "$i" = "$plant_i" ] && continue
-    alive "${pids[$i]}" || { died="${names[$i]}"; break; }
+    alive "${pids[$i]}" || respawn_node "$i" || { died="${names[$i]}"; break; }
   done
   [ -z "$died" ] || break
   if [ "$plant_i" -ge 0 ]; then
@@ -235,6 +306,7 @@ stop_all
 status=0
 for ((i = 0; i < ${#pids[@]}; i++)); do
   rc=0; wait "${pids[$i]}" 2>/dev/null || rc=$?
+  [ -z "${died_rc[$i]}" ] || rc=${died_rc[$i]}   # reaped already (respawn_node)
   name=${names[$i]}
   [ "$i" = "$plant_i" ] && [ "${stopped[$i]}" = 0 ] && rc=$plant_rc
   if [ "${stopped[$i]}" = 0 ] && [ "$i" != "$plant_i" ]; then
@@ -247,6 +319,9 @@ for ((i = 0; i < ${#pids[@]}; i++)); do
     status=1
   fi
 done
+for ((i = 0; i < ${#pids[@]}; i++)); do   # respawn: say what happened, not a failure
+  [ "${respawns[$i]}" = 0 ] || echo "run_loop: ${names[$i]} died and was restarted ${respawns[$i]} time(s) during the run (--respawn: not a failure); events in $events_file"
+done
 # Ctrl-C ends an open-ended run (--duration 0) normally; a finite run it cuts short.
 if [ $interrupted = 1 ] && [ "$duration_f" != 0.000000 ]; then status=130; fi
 
@@ -257,11 +332,14 @@ if [ "$record" = 1 ] && [ -f "$bag_dir/metadata.yaml" ]; then
       python - "$bag_dir/metrics.json" <<'EOF'
 import json, sys
 m = json.load(open(sys.argv[1]))
+rejected = m.pop('messages_rejected', {})
 width = max(len(k) for k in m)
-print('metrics (../shared/metrics.md):')
+print('metrics (definitions: docs/metrics.md):')
 for k, v in m.items():
     v = 'null' if v is None else f'{v:.6g}' if isinstance(v, float) else v
     print(f'  {k:<{width}}  {v}')
+for topic, reasons in rejected.items():
+    print(f'  messages rejected on {topic}: ' + ', '.join(f'{r} {c}' for r, c in reasons.items()))
 EOF
     fi
   else

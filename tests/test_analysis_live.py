@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from ndsmc_analysis import analyze, synth
+import synth
+from ndsmc_analysis import analyze
 from ndsmc_analysis import events as run_events
 from ndsmc_analysis.figures.common import new_figure, time_axis
 from ndsmc_analysis.signals import read_run
@@ -60,10 +61,10 @@ def test_segments_in_metrics_json_and_report(switched, tmp_path):
         for key in ('y_tail_max', 's1_tail_max', 'v_tail_tv', 'obs_err_tail_max'):
             assert a['metrics'][key] == pytest.approx(b['metrics'][key], rel=1e-12), key
     assert segs[2]['switch']['jump'] == pytest.approx(events[1]['jump'])
-    assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound']
+    assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound'] + 1e-9  # rounding
     assert segs[2]['switch']['dv'] == pytest.approx(sig['v'][400] - sig['v'][399])
     # the whole-run keys are still exactly the contract, plus segments
-    assert set(m) == set(metrics.KEYS) | {'segments'}
+    assert set(m) == set(metrics.KEYS) | {'segments', analyze.REJECTED_KEY}
     rep = (tmp_path / 'out' / 'report.md').read_text()
     assert '## Changes during the run' in rep and '### Segments' in rep
     assert '| 2 | 4 .. 6 | `smc` |' in rep
@@ -75,7 +76,7 @@ def test_a_run_without_changes_has_no_segments(tmp_path):
     synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
     analyze.analyse_run(read_run(tmp_path / 'plain'), tmp_path / 'out')
     m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
-    assert 'segments' not in m and tuple(m) == metrics.KEYS
+    assert 'segments' not in m and tuple(m) == metrics.KEYS + (analyze.REJECTED_KEY,)
 
 
 def test_markers_on_every_time_axis():

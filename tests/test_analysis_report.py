@@ -1,7 +1,7 @@
 """ndsmc-analyze on bags of known content: every figure and metric, with the values the
 bag implies.
 
-The bags are written by ``ndsmc_analysis.synth`` from the offline closed loop's samples
+The bags are written by ``tests/synth.py`` from the offline closed loop's samples
 (``ndsmc_core.loop``), topic by topic and stamp by stamp as the graph publishes them,
 with a known wall-clock model, so the expected metrics are ``compute_metrics`` of those
 samples and that timing.
@@ -16,7 +16,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from ndsmc_analysis import analyze, synth
+from ndsmc_analysis import analyze
+
+import synth
 from ndsmc_analysis.figures import PAPER_FIGURE_MAP, figures_for
 from ndsmc_core import loop, metrics, params, topics
 
@@ -42,7 +44,9 @@ def _expected_metrics(bag: synth.SynthBag, n_topics: int):
     n = bag.signals['t'].size
     return metrics.compute_metrics(bag.signals, bag.mode, timing=timing,
                                    messages_expected=n * n_topics,
-                                   messages_recorded=n * n_topics)
+                                   messages_recorded=n * n_topics,
+                                   gains=metrics.surface_gains(
+                                       params.ControllerParams(mode=bag.mode)))
 
 
 @pytest.mark.parametrize('mode', MODES)
@@ -52,7 +56,8 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
     assert analyze.main([str(bag.path), '-q']) == 0
 
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     assert got == _expected_metrics(bag, STEP_TOPICS)
     # Independent of compute_metrics: what was put into the bag.
     s = samples[mode]
@@ -109,9 +114,12 @@ def test_hardware_bag_gives_null_ghat_error_and_numbers_for_the_rest(tmp_path, s
                           omit=(topics.UNCERTAINTY.topic, topics.PLANT_TIMING.topic))
     assert analyze.main([str(bag.path), '-q']) == 0
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     assert got['ghat_err_tail_rms'] is None
-    assert [k for k, v in got.items() if v is None] == ['ghat_err_tail_rms']
+    # no ground truth on hardware: the true-surface metrics cannot be computed either
+    assert [k for k, v in got.items() if v is None] == [
+        's1_true_tail_max', 's2_true_tail_max', 'ghat_err_tail_rms']
     # Latency from the log times of state and command with equal stamps.
     lat_ms = (bag.log_ns[topics.COMMAND.topic] - bag.log_ns[topics.STATE.topic]) * 1e-6
     assert got['loop_latency_ms_max'] == pytest.approx(lat_ms.max(), rel=1e-6)
@@ -133,6 +141,7 @@ def test_comparison_of_three_runs(tmp_path, samples):
     assert analyze.main([str(b.path) for b in bags] + ['--out', str(out), '-q']) == 0
     for b in bags:
         got = json.loads((out / b.path.name / 'metrics.json').read_text())
+        assert got.pop('messages_rejected') == {}
         assert got == _expected_metrics(b, STEP_TOPICS)
         assert not (b.path / 'metrics.json').exists(), '--out leaves the bag alone'
     report = (out / 'report.md').read_text()

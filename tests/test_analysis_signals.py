@@ -9,7 +9,9 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ndsmc_analysis import analyze, synth
+from ndsmc_analysis import analyze
+
+import synth
 from ndsmc_analysis.signals import BagError, read_run
 from ndsmc_core import loop, params, topics
 
@@ -190,10 +192,12 @@ def test_state_and_command_only_gives_what_it_can(tmp_path, run_samples):
     bag = synth.write_bag(tmp_path / 'sc', run_samples, 'dsmc', omit=omit)
     assert analyze.main([str(bag.path), '-q']) == 0
     got = json.loads((bag.path / 'metrics.json').read_text())
-    assert list(got) == list(metrics.KEYS)
+    assert list(got) == list(metrics.KEYS) + ['messages_rejected']
+    assert got.pop('messages_rejected') == {}
     nulls = {k for k, v in got.items() if v is None}
     assert nulls == {'s1_tail_max', 's2_tail_max', 'reach_time_s1', 'reach_time_s2',
-                     'u_tail_tv', 'obs_err_tail_max', 'ghat_err_tail_rms'}
+                     'u_tail_tv', 'obs_err_tail_max', 'ghat_err_tail_rms',
+                     's1_true_tail_max', 's2_true_tail_max'}
     assert got['y_tail_max'] == float(np.max(np.abs(run_samples['x1'][150:])))
     figs = {p.name for p in (bag.path / 'figures').glob('*.png')}
     assert {'fig07_output_y.png', 'fig19_input_v.png', 'fig02_phase_portrait.png'} <= figs

@@ -298,11 +298,12 @@ def test_observer_live_change_waits_for_its_stamp_and_a_failed_step_keeps_it():
     obs = observer.NeuralObserver()
     obs.step(0.0, (-1.0, 3.0), None)
     obs.change({'eta': 1.0}, 'svc', at=0.05)
+    eta0 = params.ObserverParams().eta
     obs.step(0.01, (-1.0, 3.0), 0.0)
-    assert obs.params.eta == 2.0 and obs.pending.eta == 1.0
+    assert obs.params.eta == eta0 and obs.pending.eta == 1.0
     with pytest.raises(NonFiniteError):
         obs.step(0.05, (math.nan, 3.0), 0.0)
-    assert obs.params.eta == 2.0 and obs.pending.eta == 1.0 and obs.events == []
+    assert obs.params.eta == eta0 and obs.pending.eta == 1.0 and obs.events == []
     obs.step(0.05, (-1.0, 3.0), 0.0)
     assert obs.params.eta == 1.0 and obs.pending is None
     assert obs.events == [{'kind': 'retune', 'node': 'neural_observer', 't': 0.05,

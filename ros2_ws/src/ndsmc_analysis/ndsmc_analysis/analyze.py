@@ -3,7 +3,7 @@ from the rosbag2 bag(s) of ndsmc runs.
 
 Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
 
-- ``metrics.json``: exactly the keys of shared/metrics.md, by
+- ``metrics.json``: exactly the keys of docs/metrics.md, by
   ``ndsmc_core.metrics.compute_metrics`` (timing keys from /plant/timing, or from the
   receive times of state and command for a bag without it);
 - ``figures/figNN_<what>.png``: the paper's Figs. 2-22 that apply to the run's mode,
@@ -37,18 +37,54 @@ from typing import Dict, List, Optional, Sequence
 from ndsmc_core import metrics as core_metrics
 
 from . import events as run_events
-from . import export, report
+from . import export, outages, report
 from .figures import figures_for
 from .figures import compare as compare_figs
-from .figures.common import MODE_NAMES, save
+from .figures.common import MODE_NAMES, save, shade_spans
 from .signals import MODES, BagError, Run, read_run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
 
 FIG_DIR = 'figures'
+#: metrics.json key, after the metrics.md keys: messages left out of the analysis,
+#: topic -> reason (signals.REJECT_REASONS) -> count; {} for a clean bag.
+REJECTED_KEY = 'messages_rejected'
 CSV_NAME = 'signals.csv'
 LAYOUT_NAME = 'plotjuggler_layout.xml'
+
+
+def surface_gains(run: Run) -> Dict:
+    """The surface gains of the run's controller, for the true-surface metrics.
+
+    From the parameter files the recorder stored in ``custom_data`` (``params:<path>``,
+    merged in their order as ROS does), else the paper defaults (what the nodes declare
+    without a file). A file that does not validate falls back to the defaults.
+    """
+    import yaml
+    from ndsmc_core import params as core_params
+    values: Dict = {}
+    for key, text in run.custom_data.items():
+        if not key.startswith('params:'):
+            continue
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError:
+            continue
+        if not isinstance(doc, dict):
+            continue
+        for section in ('/**', 'controller', '/controller'):
+            node = doc.get(section)
+            if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
+                flat: Dict = {}
+                core_params._flatten(node['ros__parameters'], '', flat)
+                values.update(flat)
+    values['mode'] = run.mode
+    try:
+        ctrl = core_params.controller_params(values, 'bag custom_data', strict=False)
+    except core_params.ParameterError:
+        ctrl = core_params.ControllerParams(mode=run.mode)
+    return core_metrics.surface_gains(ctrl)
 
 
 def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
@@ -59,7 +95,8 @@ def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
                   'command_arrival_wall': run.timing['command_arrival_wall'], 'dt': run.dt}
     m = core_metrics.compute_metrics(
         run.signals, run.mode, t_tail=t_tail, timing=timing,
-        messages_expected=run.counts['expected'], messages_recorded=run.counts['recorded'])
+        messages_expected=run.counts['expected'], messages_recorded=run.counts['recorded'],
+        gains=surface_gains(run))
     if tuple(m) != tuple(core_metrics.KEYS) and set(m) != set(core_metrics.KEYS):
         raise AssertionError(f'compute_metrics returned keys {sorted(m)}; expected '
                              f'{list(core_metrics.KEYS)}')
@@ -98,17 +135,22 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     _clean(fig_dir)
     m = run_metrics(run, t_tail)
     events = run_events.read_events(run.path, run, run.warnings)
-    out = dict(m)
+    doc = dict(m)
+    doc[REJECTED_KEY] = run.rejected
     segments = None
     if any(e.get('kind') in ('retune', 'switch') for e in events):
         segments = run_events.run_segments(run, events)
-        out['segments'] = segments
-    (out_dir / 'metrics.json').write_text(json.dumps(out, indent=2, allow_nan=False) + '\n')
-
+        doc['segments'] = segments
+    (out_dir / 'metrics.json').write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
+    gaps = outages.find_gaps(run)
+    outs = outages.find_outages(run, outages.read_events(run.path))
+    shade = outages.spans(gaps, outs, float(run.signals['t'][-1]))
     figures = []
     for spec in figures_for(run.mode):
         number = spec.number(run.mode)
         fig = spec.draw(run, number, m)
+        if fig is not None and shade:
+            shade_spans(fig, shade)
         if fig is not None:
             run_events.draw_markers(fig, events)
         title = _title(number, run.mode, spec.what)
@@ -124,8 +166,8 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     export.write_plotjuggler_layout(out_dir / LAYOUT_NAME, CSV_NAME, cols,
                                     (run.signals['t'][0], run.signals['t'][-1]))
     rep = report.run_report(out_dir, run, m, figures, CSV_NAME, LAYOUT_NAME,
-                            export.foxglove_paths(run), t_tail, events=events,
-                            segments=segments)
+                            export.foxglove_paths(run), t_tail, gaps=gaps, outages=outs,
+                            events=events, segments=segments)
     return {'metrics': m, 'figures': figures, 'report': rep, 'out_dir': out_dir,
             'events': events, 'segments': segments}
 

@@ -1,6 +1,6 @@
 """Neural observer (Eq. 8-17) and an oracle that reports the true uncertainty.
 
-Continuous model (method.md)::
+Continuous model (docs/method.md)::
 
     sigma(xbar) = tanh(xbar),  xbar = [x1, x2, t]                          (Eq. 10)
     xhat' = A xhat + B u + W sigma(xbar),  W in R^{2x3}, xhat(0) = xhat0, W(0) = 0
@@ -22,7 +22,7 @@ forward Euler) takes one step of delay out of the adaptation loop. Measured on t
 paper loop (see config/neural_observer.yaml): both schemes meet the thresholds at the
 chosen eta, rho, the semi-implicit one over a wider range of eta and rho.
 
-Derivatives of ghat for the controllers (method.md, "Estimated uncertainty"):
+Derivatives of ghat for the controllers (docs/method.md, "Estimated uncertainty"):
 
 - x' is not measured. It is taken from the model with the measured state,
   x' ~ A x + B u + ghat = [x2 + ghat1, v + ghat2] with v the command still held at t_k
@@ -70,6 +70,26 @@ def lyapunov_P(common: CommonParams, Q_diag: Sequence[float]) -> np.ndarray:
     A = np.array(common.A)
     P = np.asarray(control.lyap(A.T, np.diag(np.asarray(Q_diag, dtype=float))))
     return 0.5 * (P + P.T)
+
+
+def law_gain(observer_params: ObserverParams, common: CommonParams) -> np.ndarray:
+    """K (2x2) of the weight law's gradient term m sigma^T with m = K xtil (Eq. 7, 17).
+
+    ``lyapunov``: K = eta P with P from A_L^T P + P A_L = -Q, A_L = A - l I the error
+    dynamics under the output injection l (``injection``; l = 0 is the paper's A).
+    ``paper``: K = -eta A^-T (Eq. 17).
+    """
+    A = np.array(common.A)
+    eta = observer_params.eta
+    if observer_params.law == 'lyapunov':
+        inj = float(getattr(observer_params, 'injection', 0.0))
+        if inj > 0.0:
+            import control
+            AL = A - inj * np.eye(2)
+            P = np.asarray(control.lyap(AL.T, np.diag(np.asarray(observer_params.Q, float))))
+            return eta * 0.5 * (P + P.T)
+        return eta * lyapunov_P(common, observer_params.Q)
+    return -eta * np.linalg.inv(A).T
 
 
 @dataclass
@@ -137,13 +157,15 @@ class NeuralObserver:
     def _set_params(self, p: ObserverParams) -> None:
         # Everything is computed before anything is assigned (python-control may fail).
         P = lyapunov_P(self.common, p.Q)
-        if p.law == 'lyapunov':
-            K = p.eta * P
-        else:
-            K = -p.eta * np.linalg.inv(self.A).T
+        K = law_gain(p, self.common)
         # m = K xtil is the column factor of the law's gradient term m sigma^T.
         self.P = P
         self._K = tuple(float(v) for v in K.reshape(-1))
+        self._inj = p.injection
+        self._wmax = p.w_max
+        self._gdmax = p.ghat_dot_max
+        self._gddmax = p.ghat_ddot_max
+        self._measured_start = p.start == 'measured'
         self._rho = p.rho
         self.params = p
 
@@ -324,13 +346,20 @@ class NeuralObserver:
             g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
             g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
             xh1, xh2 = self._xh
-            self._xh = [xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)]
+            if self._inj > 0.0:
+                li, xp1, xp2 = self._inj, self._xprev[0], self._xprev[1]
+                self._xh = [xh1 + h * (xh2 + g1 + li * (xp1 - xh1)),
+                            xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + li * (xp2 - xh2))]
+            else:
+                self._xh = [xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)]
             if self._vprev is not None and self._hprev is not None:
                 vdot = (vp - self._vprev) / self._hprev
             self._vprev = vp
             self._hprev = h
         else:
             vp = 0.0 if v_prev is None else float(v_prev)
+            if self._measured_start:
+                self._xh = [x1, x2]
         self._t = t
         self._xprev = (x1, x2)
 
@@ -347,6 +376,13 @@ class NeuralObserver:
               m2 * s0 - rho * n * W[3], m2 * s1 - rho * n * W[4], m2 * s2 - rho * n * W[5]]
         if h is not None:
             W = [W[i] + h * Wd[i] for i in range(6)]
+            if self._wmax > 0.0:
+                # projection onto ||W||_F <= w_max (sum in the batch engine's order)
+                wn = math.sqrt(((((W[0] * W[0] + W[1] * W[1]) + W[2] * W[2]) + W[3] * W[3])
+                                + W[4] * W[4]) + W[5] * W[5])
+                if wn > self._wmax:
+                    c = self._wmax / wn
+                    W = [w * c for w in W]
             self._W = W
             Wdd = [(Wd[i] - self._Wd[i]) / h for i in range(6)]
         else:
@@ -373,6 +409,12 @@ class NeuralObserver:
         g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
                 + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
                 + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+        if self._gdmax > 0.0:
+            m = self._gdmax
+            g1d, g2d = min(max(g1d, -m), m), min(max(g2d, -m), m)
+        if self._gddmax > 0.0:
+            m = self._gddmax
+            g1dd, g2dd = min(max(g1dd, -m), m), min(max(g2dd, -m), m)
         vals = (xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd)
         if not all(map(math.isfinite, vals)) or not all(map(math.isfinite, W)):
             check_finite(where, ('x1hat', 'x2hat', 'g1hat', 'g2hat', 'g1hat_dot', 'g2hat_dot',
