@@ -85,6 +85,10 @@ controller:
     # Reliability of the data topics (best_effort for a driver that offers only that).
     # rule: one of reliable, best_effort
     qos_reliability: reliable
+    # Managed node: configure and activate at start (true), or stay unconfigured for
+    # an operator or a lifecycle manager (false; run_loop.sh --manual-lifecycle).
+    # rule: true or false
+    autostart: true
     smc:
       # SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).
       # rule: two finite numbers > 0 (k2 s + k1 is Hurwitz)

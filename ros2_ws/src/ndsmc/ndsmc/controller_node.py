@@ -61,7 +61,7 @@ class ControllerNode(LifecycleNode):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()
         self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
-        autostart = node_support.declare_autostart(self)
+        autostart = bool(self._values['autostart'])
         params_ros.check_unknown(self, NODE_NAME)
         self._active = False
         self._configured = False

@@ -177,6 +177,13 @@ def declare_specs(node, specs: Iterable, source: Optional[str] = None):
     values = params.ParamValues()
     for spec in specs:
         origin = where.get(spec.name, source or 'defaults')
+        over = _override_value(node, spec.name)
+        if over is not None and spec.type in ('float', 'int') and spec.ros_range():
+            # The core's message, not rclpy's range refusal (the same as the pre-flight's).
+            try:
+                spec.validate(over, origin)
+            except params.ParameterError as exc:
+                raise ConfigError(str(exc)) from None
         values[spec.name] = _declare(node, spec.name, _ros_default(spec), _descriptor(spec),
                                      origin)
         if spec.name in where:
