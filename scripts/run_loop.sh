@@ -7,6 +7,7 @@
 #                       [--respawn [--respawn-delay S] [--respawn-max N]]
 #                       [--discovery-range LOCALHOST|SUBNET|SYSTEM_DEFAULT]
 #                       [--static-peers ADDR[,ADDR...]] [--nodes NODE[,NODE...]]
+#                       [--manual-lifecycle]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
 # plant simulator (unless --no-sim: then a hardware driver publishes /plant/state and
@@ -22,6 +23,10 @@
 # stops every node with SIGINT, reports any node that died (exit status 1 if one did),
 # runs `ndsmc-analyze` on the bag and prints the run's metrics and where its outputs
 # are: the bag in BAGS/NAME/, the node logs in BAGS/NAME.logs/.
+# The controller is a managed (lifecycle) node: by default it configures and activates
+# itself at start (autostart); --manual-lifecycle starts it unconfigured for an operator
+# (`lifecycle controller configure|activate|deactivate|...`, or `ros2 lifecycle set`),
+# and the plant waits up to an hour for it.
 # DDS stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on an explicit
 # ROS_DOMAIN_ID (--domain-id, else $ROS_DOMAIN_ID, else 0).
 #
@@ -44,6 +49,7 @@ respawn=0; respawn_delay=1.0; respawn_max=3
 # --- hosts (deploy): defaults of --discovery-range, --static-peers, --nodes ---
 discovery=LOCALHOST; static_peers=''; only_nodes=''
 # --- end hosts ---
+manual_lc=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="${2:?}"; shift 2 ;;
@@ -64,6 +70,7 @@ while [ $# -gt 0 ]; do
     --static-peers) static_peers="${2:?}"; shift 2 ;;
     --nodes) only_nodes="${2:?}"; shift 2 ;;
     # --- end hosts ---
+    --manual-lifecycle) manual_lc=1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
   esac
@@ -194,13 +201,20 @@ if [ "$record" = 1 ]; then
     -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']" \
     -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
 fi
+# --- lifecycle (issue 7): managed controller, automatic unless --manual-lifecycle ---
+lc_ctrl=(); lc_plant=()
+if [ "$manual_lc" = 1 ]; then
+  lc_ctrl=(-p "controller:autostart:=false")
+  lc_plant=(-p "plant_sim:wait_timeout_s:=3600.0")
+fi
+# --- end lifecycle ---
 exe_of controller
-start controller "${EXE[@]}" "${args_controller[@]}"
+start controller "${EXE[@]}" "${args_controller[@]}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}"
 exe_of neural_observer
 start neural_observer "${EXE[@]}" "${args_neural_observer[@]}"
 if [ "$sim" = 1 ]; then
   exe_of plant_sim
-  start plant_sim "${EXE[@]}" "${args_plant_sim[@]}"
+  start plant_sim "${EXE[@]}" "${args_plant_sim[@]}" "${lc_plant[@]+"${lc_plant[@]}"}"
 fi
 
 # --- hosts (deploy): the bag, its analysis and metrics belong to the recorder's host ---
@@ -208,6 +222,7 @@ if ! want recorder; then record=0; fi
 [ "$want_nodes" = " plant_sim neural_observer controller recorder " ] \
   || echo "run_loop: on this host:${want_nodes% }; discovery $ROS_AUTOMATIC_DISCOVERY_RANGE${ROS_STATIC_PEERS:+, static peers $ROS_STATIC_PEERS}"
 # --- end hosts ---
+[ "$manual_lc" = 1 ] && echo "run_loop: --manual-lifecycle: the controller is unconfigured; drive it with '$prefix/lifecycle controller configure' then '... activate' (ros2 lifecycle set /controller ...)"
 echo "run_loop: $mode, $timing, ${duration_f%0000} s$([ "$sim" = 1 ] || echo ', hardware driver (--no-sim)'), ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $log_dir"
 
 signal_and_wait() {  # signal_and_wait SECONDS WHICH(others|recorder): SIGINT, then wait

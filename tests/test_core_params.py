@@ -62,7 +62,9 @@ def test_paper_defaults():
 def test_config_equals_defaults(section):
     path = CONFIG / FILES[section]
     values = params.load([path], section)
-    specs = OWN_SPECS[section] + params.GRAPH_SPECS.get(section, ())
+    # An empty-list default is written as a commented example (rcl cannot type []).
+    specs = [s for s in OWN_SPECS[section] + params.GRAPH_SPECS.get(section, ())
+             if s.default != []]
     assert set(values) == {s.name for s in specs}
     assert VALIDATORS[section](values, str(path)) == CLASSES[section]()
     if section in params.GRAPH_SPECS:
@@ -173,6 +175,10 @@ def invalid_value(draw):
     elif t == 'str':
         value = draw(st.one_of(st.text(max_size=12).filter(lambda v: v not in spec.choices),
                                st.integers(), st.booleans(), st.none()))
+    elif t == 'str_array':
+        value = draw(st.one_of(_wrong_type.filter(lambda v: not isinstance(v, dict) or v),
+                               st.lists(st.one_of(st.integers(), st.none()), min_size=1,
+                                        max_size=3)))
     else:  # float_array
         n = spec.length
         good = st.floats(min_value=0.1, max_value=100.0)
@@ -204,3 +210,17 @@ def test_random_invalid_parameters_are_refused_naming_the_parameter(case):
     assert f"'{spec.name}'" in msg
     assert 'random.yaml' in msg
     assert spec.rule in msg
+
+
+def test_docs_parameter_table_is_generated_from_the_specs():
+    text = (ROOT / 'docs' / 'nodes.md').read_text()
+    start = text.index(configgen.TABLE_BEGIN) + len(configgen.TABLE_BEGIN)
+    table = text[start:text.index(configgen.TABLE_END)].strip('\n') + '\n'
+    assert table == configgen.params_table()
+    rows = [r for r in table.splitlines()[2:]]
+    names = {(r.split('|')[1].strip(' `'), r.split('|')[2].strip(' `')) for r in rows}
+    for node in params.NODE_NAMES:
+        for s in params.SPECS[node]:
+            owner = params.COMMON_SECTION if s in params.COMMON_SPECS else node
+            assert (owner, s.name) in names, (node, s.name)
+    assert '| `controller` | `h1` | float | `2.0` | live | (0, inf) |' in table

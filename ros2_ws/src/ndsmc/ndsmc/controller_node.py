@@ -1,15 +1,31 @@
 """controller: SMC, DSMC or DSMC-LTRO of ndsmc_core as a ROS node (parameter ``mode``).
 
-Subscribes ``/plant/state`` and, in ``smc`` and ``dsmc`` modes, ``/observer/estimate``;
-publishes ``/controller/command`` [t, v] (the plant input for the state stamped t),
+Subscribes ``/plant/state`` and ``/observer/estimate``; publishes
+``/controller/command`` [t, v] (the plant input for the state stamped t),
 ``/controller/internals`` (its label says which fields, see
-``topics.internals_layout``) and ``/diagnostics``.
+``topics.internals_layout``; it follows the law in force), ``/controller/events`` (the
+change log, ``ndsmc_core.events``) and ``/diagnostics``.
+
+A managed (lifecycle) node (docs/nodes.md, "Lifecycle"): parameters are validated in
+configure (a bad one fails the transition with the core's message and nothing is
+created), the publishers activate in activate, deactivate publishes the safe command
+once and stops, cleanup/shutdown release everything. With ``autostart`` (default) the
+node configures and activates itself at start. The lifecycle state is on /diagnostics
+and every transition in the change log.
+
+Live parameters (docs/nodes.md): every gain and law setting, ``mode`` included, may be
+set through the parameter services while the loop runs. The core's
+``SwitchingController`` validates a change like at start-up (a refusal is the
+``SetParametersResult`` reason, and a ``refused`` event) and applies it at the next
+step; a change of ``mode`` switches the law bumplessly. The ``schedule`` parameter's
+controller entries are applied at the first state whose stamp reaches their time.
 
 Synchronisation by stamp (design.md): the controller steps when the state and the
 estimate with the same stamp are both in; in ``dsmc_ltro`` mode its own LTRO is the
-observer and it steps on the state alone (the neural observer may keep running, so both
-estimates are recorded). The core advances the controller states over the actual
-interval between stamps.
+observer and it steps on the state alone (a step that switches to or from another law
+waits for the estimate of its stamp, which the new law starts from; the neural observer
+runs in every mode, so both estimates are recorded). The core advances the controller
+states over the actual interval between stamps.
 
 Every input goes through the pipeline of ``ndsmc_core.inputs`` (docs/nodes.md, "Input
 gates"): layout and finiteness, the magnitude gates ``state_limit`` and
@@ -28,41 +44,143 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
-from ndsmc_core import controllers, inputs, observer, params, topics
+from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
 from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'controller'
 _MAX_PENDING = 100
 
 
-class ControllerNode(Node):
-    """The controller node (see the module docstring)."""
+class ControllerNode(LifecycleNode):
+    """The controller node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        self._src = params_ros.source_text()
+        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
+        autostart = bool(self._values['autostart'])
+        params_ros.check_unknown(self, NODE_NAME)
+        self._active = False
+        self._configured = False
+        self._entities = []
+        self._config_error = None
+        self._live_cb = None
+        self._lifecycle_state = 'unconfigured'
+        if autostart:
+            node_support.autostart(self)
+
+    # -------------------------------------------------------------- lifecycle
+    def on_configure(self, state):
+        """Validate every parameter and build the controller, publishers, subscriptions
+        and timers (publishers inactive). A bad parameter fails the transition with the
+        core's message, and nothing is created."""
+        try:
+            self._configure()
+        except params_ros.ConfigError as exc:
+            self._config_error = str(exc)
+            self.get_logger().error(f'configure failed: {exc}')
+            self._teardown()
+            return TransitionCallbackReturn.FAILURE
+        self._configured = True
+        self._lifecycle('configure', 'inactive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Publishers active, stepping on; after a deactivation the law restarts
+        bumplessly from the last command published (the safe command)."""
+        if self.steps:
+            self._reinit = True
+        self._active = True
+        self._lifecycle('activate', 'active')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        """Publish the safe command once (stamped with the newest state) and stop."""
+        t = self._in_state.stamps.reference if self._in_state.stamps is not None else None
+        if t is None:
+            t = self._last_step_t
+        if t is not None:
+            v = float(self.settings.safe_command)
+            self._pub_cmd.publish(messages.to_msg(topics.COMMAND, [t, v]))
+            self._last_v = v
+            self.safe_commands += 1
+        self._active = False
+        self._lifecycle('deactivate', 'inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Release publishers, subscriptions, timers and the controller."""
+        self._teardown()
+        self._lifecycle('cleanup', 'unconfigured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        self._active = False
+        self._teardown()
+        self._lifecycle_state = 'finalized'
+        return TransitionCallbackReturn.SUCCESS
+
+    def _lifecycle(self, transition, reached):
+        self._lifecycle_state = reached
+        if getattr(self, '_events', None) is not None:
+            self._events.publish({'kind': 'lifecycle', 't': self._last_step_t,
+                                  'transition': transition, 'state': reached})
+        if getattr(self, '_diag', None) is not None:
+            self._publish_diagnostics()
+
+    def _teardown(self):
+        self._active = False
+        self._configured = False
+        if self._live_cb is not None:
+            self.remove_on_set_parameters_callback(self._live_cb)
+            self._live_cb = None
+        for kind, ent in reversed(self._entities):
+            try:
+                if kind == 'lpub':
+                    self.destroy_lifecycle_publisher(ent)
+                elif kind == 'pub':
+                    self.destroy_publisher(ent)
+                elif kind == 'sub':
+                    self.destroy_subscription(ent)
+                elif kind == 'timer':
+                    self.destroy_timer(ent)
+            except Exception as exc:  # cleanup must release the rest
+                self.get_logger().warning(f'cleanup: {exc}')
+        self._entities = []
+        self._diag = None
+        self._events = None
+
+    def _configure(self):
+        values, src = self._values, self._src
         self.common = params_ros.build(params.common_params, values, src)
         self.controller_params = params_ros.build(params.controller_params, values, src)
         st = self.settings = params_ros.build(
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
         qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
                                                  st.qos_reliability)
-        params_ros.check_unknown(self, NODE_NAME)
-        params_ros.refuse_runtime_changes(self)
-        self.controller = controllers.make_controller(self.controller_params, self.common)
-        self.mode = self.controller.mode
-        self.uses_observer = self.mode != 'dsmc_ltro'
-        self._internals = topics.internals_layout(self.mode)
+        self.controller = controllers.SwitchingController(self.controller_params,
+                                                          self.common)
+        self.schedule = params_ros.build(
+            lambda v, s: schedule.Schedule(self.common.schedule, s, self.common, None,
+                                           self.controller_params), values, src)
+        self._cursor = self.schedule.cursor(NODE_NAME)
+        self._events = node_support.EventLog(self)
+        self._entities.append(('pub', self._events._pub))
+        self._events_seen = 0
+        self._echo = False
+        self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
+                                                   self._live_change)
 
-        self._pub_cmd = self.create_publisher(Float64MultiArray, topics.COMMAND.topic,
-                                              qos_pub)
-        self._pub_int = self.create_publisher(Float64MultiArray, self._internals.topic,
-                                              qos_pub)
+        self._pub_cmd = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.COMMAND.topic, qos_pub)
+        self._pub_int = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.INTERNALS.topic, qos_pub)
+        self._entities += [('lpub', self._pub_cmd), ('lpub', self._pub_int)]
         self._diag = node_support.Diagnostics(self, hardware_id='controller')
+        self._entities.append(('pub', self._diag._pub))
         log = self.get_logger()
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
@@ -77,12 +195,12 @@ class ControllerNode(Node):
         # Lockstep (sim time) waits by design; the plant's lockstep timeout guards it.
         self._watchdog = inputs.Watchdog(0.0 if sim else st.input_timeout_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
-            self, [topics.STATE.topic] + ([topics.ESTIMATE.topic] if self.uses_observer
-                                          else []))
-        self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
-        if self.uses_observer:
-            self.create_subscription(Float64MultiArray, topics.ESTIMATE.topic,
-                                     self._on_estimate, qos)
+            self, [topics.STATE.topic, topics.ESTIMATE.topic])
+        self._entities.append(('sub', self.create_subscription(
+            Float64MultiArray, topics.STATE.topic, self._on_state, qos)))
+        # The neural observer runs in every mode, so that a switch finds it ready.
+        self._entities.append(('sub', self.create_subscription(
+            Float64MultiArray, topics.ESTIMATE.topic, self._on_estimate, qos)))
 
         self._last_step_t = None      # stamp of the last core step
         self._last_v = None           # last command published (bumpless re-init)
@@ -93,14 +211,58 @@ class ControllerNode(Node):
         self.safe_commands = 0
         self._exec = node_support.PeriodStats(float(self.common.dt))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(st.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self._entities.append(('timer', self.create_timer(
+            st.diagnostics_period_s, self._publish_diagnostics, clock=steady)))
         if self._watchdog.timeout > 0:
-            self.create_timer(float(self.common.dt), self._on_watchdog, clock=steady)
+            self._entities.append(('timer', self.create_timer(
+                float(self.common.dt), self._on_watchdog, clock=steady)))
         log.info(f'mode {self.mode}'
                  + ('' if self.uses_observer else ' (LTRO, no neural observer)')
+                 + (f', schedule {schedule.describe(self.schedule.for_node(NODE_NAME))}'
+                    if self.schedule.for_node(NODE_NAME) else '')
                  + f', v_max {self.controller_params.v_max}, watchdog '
                  + (f'{self._watchdog.timeout} s -> v = {st.safe_command}'
                     if self._watchdog.timeout > 0 else 'off (sim time)' if sim else 'off'))
+
+    @property
+    def mode(self) -> str:
+        """The law in force."""
+        return self.controller.mode
+
+    @property
+    def uses_observer(self) -> bool:
+        """True while the next step needs the neural observer's estimate."""
+        return self.controller.needs_estimate()
+
+    # ------------------------------------------------------------ live changes
+    def _live_change(self, changes, source):
+        """Parameter service: validate and queue for the next step (or refuse)."""
+        if self._echo:      # our own set_parameters after a scheduled change
+            return
+        try:
+            self.controller.change(changes, source)
+        except params.ParameterError as exc:
+            self._events.publish({'kind': 'refused', 't': self._last_step_t,
+                                  'changes': changes, 'source': source,
+                                  'reason': str(exc)})
+            raise
+
+    def _after_step(self):
+        """Publish the applied changes; show scheduled ones as the parameters' values."""
+        new = self.controller.events[self._events_seen:]
+        self._events_seen = self._events.publish_new(self.controller.events,
+                                                     self._events_seen)
+        for ev in new:
+            if not str(ev.get('source', '')).startswith("parameter 'schedule'"):
+                continue
+            from rclpy.parameter import Parameter
+            self._echo = True
+            try:
+                self.set_parameters([Parameter(n, value=(
+                    [float(x) for x in v] if isinstance(v, list) else v))
+                    for n, v in ev['changes'].items()])
+            finally:
+                self._echo = False
 
     # ------------------------------------------------------------------ inputs
     def _resync(self, what: str):
@@ -116,12 +278,20 @@ class ControllerNode(Node):
         self._reinit = True
 
     def _on_state(self, msg, info):
+        if not self._active:
+            return
         data, verdict = self._in_state.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:
             self._resync('state')
         t = float(data[0])
+        due = self._cursor.due(t)
+        if due:
+            try:
+                loop.apply_due(due, {NODE_NAME: self.controller})
+            except params.ParameterError as exc:   # validated at start-up; say so if not
+                self.get_logger().error(f'schedule: {exc}')
         if not self.uses_observer:
             if not self._pairing.is_stale(t):
                 self._step(t, data[1:3], None)
@@ -132,11 +302,15 @@ class ControllerNode(Node):
             self._step(*pair)
 
     def _on_estimate(self, msg, info):
+        if not self._active:
+            return
         data, verdict = self._in_est.accept(msg, info)
         if data is None:
             return
         if verdict == inputs.RESYNC:
             self._resync('estimate')
+        if not self.uses_observer:
+            return      # dsmc_ltro: its own LTRO is the observer
         t = float(data[0])
         pair = self._pairing.add_estimate(t, data)
         self._report_unmatched(t)
@@ -175,12 +349,17 @@ class ControllerNode(Node):
         self._watchdog.kick(time.monotonic())
         self._last_v = out.v
         self._pub_cmd.publish(messages.to_msg(topics.COMMAND, out.command_message(t)))
-        self._pub_int.publish(messages.to_msg(self._internals, out.internals_message(t)))
+        self._pub_int.publish(messages.to_msg(topics.internals_layout(out.mode),
+                                              out.internals_message(t)))
         self._exec.busy(time.monotonic() - began)
         self.steps += 1
+        if len(self.controller.events) != self._events_seen:
+            self._after_step()
 
     def _on_watchdog(self):
         """Steady timer: publish the safe command while the inputs are stale."""
+        if not self._active:
+            return
         was = self._watchdog.tripped
         if not self._watchdog.poll(time.monotonic()):
             return
@@ -203,12 +382,12 @@ class ControllerNode(Node):
     def _publish_diagnostics(self):
         self._pub_watch.poll()
         s = self._exec.summary()
-        s.update(mode=self.mode, steps=self.steps, states_dropped=self._in_state.dropped,
+        s.update(lifecycle=self._lifecycle_state, mode=self.mode, steps=self.steps,
+                 states_dropped=self._in_state.dropped,
                  estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)
         s.update(self._in_state.counters())
-        if self.uses_observer:
-            s.update(self._in_est.counters())
+        s.update(self._in_est.counters())
         s.update(resyncs=self._in_state.resyncs + self._in_est.resyncs,
                  gap_resets=self._interval.resets, reinitialisations=self.reinits,
                  watchdog_trips=self._watchdog.trips, watchdog_active=self._watchdog.tripped,

@@ -168,8 +168,19 @@ def spin_until_stopped(executor, stopped: Callable[[], bool], finished=None,
     Here the future is only polled. The waits are bounded by the caller's steady timer
     (:data:`STOP_POLL_S`), so ``stopped`` is looked at within that time.
     """
+    lost = 0
     while not stopped() and (finished is None or not finished.done()):
-        executor.spin_once()
+        try:
+            executor.spin_once()
+        except RuntimeError as exc:
+            # rclpy's take glitch under heavy load: one message lost, the node is fine
+            if _TAKE_GLITCH not in str(exc):
+                raise
+            lost += 1
+            if lost in (1, 10, 100) or lost % 1000 == 0:
+                rclpy.logging.get_logger('ndsmc').warning(
+                    f'rclpy could not take a message ({exc}); it is lost, the node runs on '
+                    f'[{lost} so far]')
         if each is not None:
             each()
 
@@ -292,6 +303,12 @@ def _end_process(code: int) -> None:
     os._exit(code)
 
 
+#: rclpy fails now and then to convert a taken message under heavy load
+#: (ros/joint_state_publisher#117: "Unable to convert call argument '0' to Python
+#: object" from take_message); the message is lost, the node is fine.
+_TAKE_GLITCH = 'Unable to convert call argument'
+
+
 _EXIT_GRACE_S = 5.0
 #: faulthandler's GIL-free exit (status 1, every thread's stack dumped) [s].
 _HARD_EXIT_S = 8.0
@@ -397,3 +414,61 @@ ERROR = DiagnosticStatus.ERROR
 def wall_now() -> float:
     """Seconds since the epoch (what /plant/timing carries)."""
     return time.time()
+
+
+class EventLog:
+    """The node's change log: ``/<node>/events`` (std_msgs/String, one JSON event each).
+
+    Reliable and transient-local (the last 1000 kept), so that a recorder or a tool that
+    subscribes late still gets every change. Events are ``ndsmc_core.events`` dicts;
+    each is also logged as one line.
+    """
+
+    def __init__(self, node):
+        from std_msgs.msg import String
+        from ndsmc_core import events
+        self._events = events
+        self._String = String
+        self._node = node
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.topic = events.topic_of(node.get_name())
+        self._pub = node.create_publisher(String, self.topic, qos)
+        self.published = 0
+
+    def publish(self, event) -> None:
+        ev = dict(event)
+        ev.setdefault('node', self._node.get_name())
+        ev.setdefault('wall', time.time())
+        self._pub.publish(self._String(data=self._events.encode(ev)))
+        self.published += 1
+        self._node.get_logger().info(f'{ev["kind"]} at t={ev.get("t")!r}: '
+                                     f'{self._events.label(ev)}'
+                                     + (f' (jump {ev["jump"]:+.4g}, bound '
+                                        f'{ev["jump_bound"]:.4g})' if 'jump' in ev else '')
+                                     + (f': {ev["reason"]}' if 'reason' in ev else ''))
+
+    def publish_new(self, events, seen: int) -> int:
+        """Publish ``events[seen:]``; returns the new count seen."""
+        for ev in events[seen:]:
+            self.publish(ev)
+        return len(events)
+
+
+def declare_autostart(node) -> bool:
+    """The ``autostart`` parameter of a managed node (read-only)."""
+    return bool(node.declare_parameter('autostart', True, ParameterDescriptor(
+        description='Managed node: configure and activate at start (true), or stay '
+                    'unconfigured for an operator or a lifecycle manager (false; '
+                    'run_loop.sh --manual-lifecycle). Read-only: it acts at start-up.',
+        read_only=True)).value)
+
+
+def autostart(node) -> None:
+    """configure, then activate; a failed configure raises ConfigError (exit status 2
+    before anything is published, as for an unmanaged node)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        raise ConfigError(getattr(node, '_config_error', None) or 'configure failed')
+    node.trigger_activate()

@@ -87,6 +87,9 @@ class TopicData:
     msgtype: str
     log_ns: np.ndarray
     rows: np.ndarray
+    #: Fields NaN in part of the messages: /controller/internals of a run that switched
+    #: into or out of dsmc_ltro holds both layouts (the LTRO fields only in its segments).
+    optional: Tuple[str, ...] = ()
 
     @property
     def topic(self) -> str:
@@ -199,6 +202,11 @@ class _Rejected(Exception):
         self.reason = reason
 
 
+#: Layouts one topic may mix (a run switching into or out of dsmc_ltro): the wide one
+#: extends the narrow one's fields; the rows take the wide layout, NaN where absent.
+_MIXABLE = {topics.INTERNALS.topic: (topics.INTERNALS, topics.INTERNALS_LTRO)}
+
+
 def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
             rejected: Dict[str, int]):
     """Decode all raw messages of one topic; see the module docstring.
@@ -257,7 +265,16 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
         return None
     label = max(votes, key=lambda k: (len(votes[k]), -votes[k][0]))
     layout = next(lay_of[i] for i in votes[label])
-    other = sum(len(v) for k, v in votes.items() if k != label)
+    accepted = (layout,)
+    optional: Tuple[str, ...] = ()
+    mix = _MIXABLE.get(topic)
+    if mix is not None and set(votes) == {lay.label for lay in mix}:
+        # a switching run: both internals layouts are the topic's; LTRO fields optional
+        accepted = mix
+        layout = mix[1]
+        optional = mix[1].fields[mix[0].size:]
+        label = None
+    other = sum(len(v) for k, v in votes.items() if k != label and label is not None)
     if other:
         rejected['other_layout'] = rejected.get('other_layout', 0) + other
         first_detail.setdefault('other_layout', f'{topic}: layouts {sorted(votes)}; '
@@ -265,18 +282,18 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
     keep = np.zeros(n, dtype=bool)
     rows_out = np.full((n, layout.size), np.nan)
     for idx_b, lay_b, rows_b in blocks:
-        if lay_b is layout:
-            rows_out[idx_b] = rows_b
+        if lay_b in accepted:
+            rows_out[idx_b, :lay_b.size] = rows_b
             keep[idx_b] = True
     for i, data in data_of.items():
-        if lay_of[i] is layout:
-            rows_out[i] = data
+        if lay_of[i] in accepted:
+            rows_out[i, :lay_of[i].size] = data
             keep[i] = True
     if layout is topics.PLANT_TIMING:
         # NaN is a value of /plant/timing: the arrival of a command that never came.
         finite = np.isfinite(rows_out[:, 0])
     else:
-        finite = np.isfinite(rows_out).all(axis=1)
+        finite = np.isfinite(rows_out[:, :layout.size - len(optional)]).all(axis=1)
     bad = keep & ~finite
     if bad.any():
         rejected['non_finite'] = rejected.get('non_finite', 0) + int(bad.sum())
@@ -296,7 +313,7 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
     sel = np.flatnonzero(keep)
     log = np.asarray(log_ns, dtype=np.int64)[sel]
     order = np.argsort(log, kind='stable')
-    return layout, log[order], rows_out[sel][order]
+    return layout, log[order], rows_out[sel][order], optional
 
 
 def _stamp_outliers(t: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -529,9 +546,9 @@ def read_run(path, mode: Optional[str] = None) -> Run:
             if rej:
                 rejected[topic] = dict(sorted(rej.items()))
             if got is not None:
-                layout, log, rows = got
+                layout, log, rows, optional = got
                 tdata[topic] = TopicData(layout=layout, msgtype=msgtypes[topic], log_ns=log,
-                                         rows=rows)
+                                         rows=rows, optional=optional)
 
     missing = [tp for tp in REQUIRED_TOPICS if tp not in tdata]
     if missing:
@@ -591,7 +608,8 @@ def _resolve_mode(path: Path, mode: Optional[str], custom: Dict[str, str],
                        f'no "mode"); pass --mode with one of {list(MODES)}')
     if chosen not in MODES:
         raise BagError(f'{path}: mode {chosen!r} is not one of {list(MODES)}')
-    if internals is not None and internals is not topics.internals_layout(chosen):
+    if internals is not None and not td.optional and \
+            internals is not topics.internals_layout(chosen):
         raise BagError(f'{path}: mode {chosen!r} but /controller/internals has the layout '
                        f'{internals.label!r}; expected {topics.internals_layout(chosen).label!r}')
     if mode and stored and mode != stored:
@@ -634,7 +652,7 @@ def _align(tdata: Dict[str, TopicData], warn: List[str]):
             rows[pos_c[hit]] = td.rows[uf[hit]]
             log = np.full(n, -1, dtype=np.int64)
             log[pos_c[hit]] = td.log_ns[uf[hit]]
-            complete &= np.isfinite(rows).all(axis=1)
+            complete &= np.isfinite(rows[:, :td.layout.size - len(td.optional)]).all(axis=1)
         logs[topic] = log
         for j, name in enumerate(td.layout.fields):
             if name == 't':
