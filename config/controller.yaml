@@ -85,6 +85,10 @@ controller:
     # Reliability of the data topics (best_effort for a driver that offers only that).
     # rule: one of reliable, best_effort
     qos_reliability: reliable
+    # Managed node: configure and activate at start (true), or stay unconfigured for
+    # an operator or a lifecycle manager (false; run_loop.sh --manual-lifecycle).
+    # rule: true or false
+    autostart: true
     smc:
       # SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).
       # rule: two finite numbers > 0 (k2 s + k1 is Hurwitz)
@@ -103,8 +107,12 @@ controller:
       lam: [10.0, 1.0]
     ltro:
       # LTRO Riccati weight phi (Eq. 66, Section 7).
-      # rule: finite and > 0
+      # rule: finite and > 0; with mu and dt: the LTRO error dynamics E - L G stepped
+      # by forward Euler at dt must be stable (spectral radius of I + dt (E - L G) <
+      # 1, Eq. 63-67)
       phi: 10000.0
       # LTRO Riccati weight mu; L = P G^T / mu (Eq. 66-67, Section 7).
-      # rule: finite and > 0
+      # rule: finite and > 0; with phi and dt: the LTRO error dynamics E - L G stepped
+      # by forward Euler at dt must be stable (spectral radius of I + dt (E - L G) <
+      # 1, Eq. 63-67)
       mu: 1.0

@@ -139,24 +139,134 @@ class NeuralObserver:
         dt is not used (the actual interval between stamps is); a1, a2 give A and u.
     """
 
+    #: The observer's state (attribute names); :meth:`state` drops the underscore.
+    _state_attrs = ('_xh', '_W', '_Wd', '_sig', '_xprev', '_vprev', '_hprev')
+
     def __init__(self, observer_params: ObserverParams = ObserverParams(),
                  common_params: CommonParams = CommonParams()):
-        self.params = observer_params
         self.common = common_params
-        a1, a2 = common_params.a1, common_params.a2
         self.A = np.array(common_params.A)
-        self.P = lyapunov_P(common_params, observer_params.Q)
-        K = law_gain(observer_params, common_params)
-        # m = K xtil is the column factor of the law's gradient term m sigma^T.
-        self._K = tuple(float(v) for v in K.reshape(-1))
-        self._inj = observer_params.injection
-        self._wmax = observer_params.w_max
-        self._gdmax = observer_params.ghat_dot_max
-        self._gddmax = observer_params.ghat_ddot_max
-        self._measured_start = observer_params.start == 'measured'
-        self._a1, self._a2 = a1, a2
-        self._rho = observer_params.rho
+        self._a1, self._a2 = common_params.a1, common_params.a2
+        self._set_params(observer_params)
+        self.initial_params = observer_params
+        self._pending = None
+        #: Applied live changes, one dict per change (``ndsmc_core.events``).
+        self.events: list = []
         self.reset()
+
+    def _set_params(self, p: ObserverParams) -> None:
+        # Everything is computed before anything is assigned (python-control may fail).
+        P = lyapunov_P(self.common, p.Q)
+        K = law_gain(p, self.common)
+        # m = K xtil is the column factor of the law's gradient term m sigma^T.
+        self.P = P
+        self._K = tuple(float(v) for v in K.reshape(-1))
+        self._inj = p.injection
+        self._wmax = p.w_max
+        self._gdmax = p.ghat_dot_max
+        self._gddmax = p.ghat_ddot_max
+        self._measured_start = p.start == 'measured'
+        self._rho = p.rho
+        self.params = p
+
+    def retune(self, observer_params: ObserverParams) -> None:
+        """Take a new law, eta, rho or Q (P recomputed) from the next step on.
+
+        xhat and W are kept: the estimate continues, the adaptation changes. Call it
+        between steps; on a failure nothing has changed. ``xhat0`` only matters at
+        :meth:`reset`.
+        """
+        self._set_params(observer_params)
+
+    @property
+    def pending(self) -> Optional[ObserverParams]:
+        """Parameters queued for a coming step, or None."""
+        return None if self._pending is None else self._pending[0]
+
+    def change(self, changes, source: str = '<live change>',
+               at: Optional[float] = None) -> ObserverParams:
+        """Validate a live change (ROS name -> value) and queue it.
+
+        It is applied at the start of the first :meth:`step` whose stamp reaches ``at``
+        (the next step without ``at``), never inside a step; P of the new Q is solved
+        now, so that a failure is a refusal here.
+
+        Raises
+        ------
+        ParameterError
+            Refused (nothing queued): unknown, read-only or breaking its rule.
+        """
+        from .params import apply_changes
+        base = self.pending if self._pending is not None else self.params
+        new = apply_changes(base, changes, source, self.common)
+        lyapunov_P(self.common, new.Q)
+        merged = dict(self._pending[1]) if self._pending is not None else {}
+        merged.update(changes)
+        self._pending = (new, merged, source, at)
+        return new
+
+    def restore_initial(self) -> None:
+        """Back to the start-up parameters, nothing queued, no events (a new run)."""
+        if self.params != self.initial_params:
+            self._set_params(self.initial_params)
+        self._pending = None
+        self.events = []
+
+    def _apply_pending(self, t: float) -> None:
+        new, changes, source, at = self._pending
+        if at is not None and t < at - 1e-9:
+            return
+        self._set_params(new)
+        self._pending = None
+        # rebound, not appended: a failing step (atomic_step) must not keep the event
+        self.events = self.events + [{'kind': 'retune', 'node': 'neural_observer', 't': t,
+                                      'changes': dict(changes), 'source': source}]
+
+    def state(self) -> dict:
+        """Previous stamp, xhat, W, W' and the held values (lists and floats)."""
+        out = {'t': self._t}
+        for name in self._state_attrs:
+            v = getattr(self, name)
+            out[name.lstrip('_')] = list(v) if isinstance(v, (list, tuple)) else v
+        return out
+
+    def load_state(self, state) -> None:
+        """Set the state from :meth:`state` (missing entries keep their value).
+
+        Raises
+        ------
+        ValueError
+            On an unknown entry, a wrong length or a non-finite value.
+        """
+        names = {n.lstrip('_'): n for n in self._state_attrs}
+        new = {}
+        for key, value in state.items():
+            if key == 't':
+                continue
+            if key not in names:
+                raise ValueError(f'neural observer: unknown state entry {key!r} '
+                                 f'(expected {", ".join(sorted(names))})')
+            old = getattr(self, names[key])
+            if value is None:
+                if key not in ('vprev', 'hprev'):
+                    raise ValueError(f'neural observer: state {key!r} cannot be None')
+                new[names[key]] = None
+                continue
+            if isinstance(old, (list, tuple)):
+                vals = [float(v) for v in value]
+                if len(vals) != len(old):
+                    raise ValueError(f'neural observer: state {key!r} needs {len(old)} '
+                                     f'values, got {len(vals)}')
+                value = type(old)(vals)
+            else:
+                vals = [float(value)]
+                value = vals[0]
+            check_finite('neural observer state', [key] * len(vals), vals)
+            new[names[key]] = value
+        t = state.get('t', self._t)
+        self._t = None if t is None else float(t)
+        for name, value in new.items():
+            setattr(self, name, value)
 
     def reset(self) -> None:
         """Back to xhat = xhat0, W = 0, no previous stamp."""
@@ -214,6 +324,8 @@ class NeuralObserver:
             If t does not increase.
         """
         t = float(t)
+        if self._pending is not None:   # a live change, at the step boundary
+            self._apply_pending(t)
         x1, x2 = float(x[0]), float(x[1])
         where = f'neural observer at t={t!r}'
         if not (math.isfinite(t) and math.isfinite(x1) and math.isfinite(x2)):
