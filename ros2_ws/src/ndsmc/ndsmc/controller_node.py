@@ -42,13 +42,12 @@ from __future__ import annotations
 
 import time
 
+from ndsmc import input_adapter, messages, node_support, params_ros
+from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
-
-from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
-from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'controller'
 _MAX_PENDING = 100
@@ -74,9 +73,11 @@ class ControllerNode(LifecycleNode):
 
     # -------------------------------------------------------------- lifecycle
     def on_configure(self, state):
-        """Validate every parameter and build the controller, publishers, subscriptions
-        and timers (publishers inactive). A bad parameter fails the transition with the
-        core's message, and nothing is created."""
+        """Validate every parameter and build the controller, publishers, subscriptions, timers.
+
+        The publishers are inactive. A bad parameter fails the transition with the core's
+        message, and nothing is created.
+        """
         try:
             self._configure()
         except params_ros.ConfigError as exc:
@@ -89,8 +90,11 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
-        """Publishers active, stepping on; after a deactivation the law restarts
-        bumplessly from the last command published (the safe command)."""
+        """Activate the publishers and turn stepping on.
+
+        After a deactivation the law restarts bumplessly from the last command published
+        (the safe command).
+        """
         if self.steps:
             self._reinit = True
         self._active = True
@@ -226,12 +230,12 @@ class ControllerNode(LifecycleNode):
 
     @property
     def mode(self) -> str:
-        """The law in force."""
+        """Return the law in force."""
         return self.controller.mode
 
     @property
     def uses_observer(self) -> bool:
-        """True while the next step needs the neural observer's estimate."""
+        """Return True while the next step needs the neural observer's estimate."""
         return self.controller.needs_estimate()
 
     # ------------------------------------------------------------ live changes

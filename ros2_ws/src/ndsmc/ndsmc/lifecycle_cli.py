@@ -52,7 +52,7 @@ def main(argv=None) -> int:
             rclpy.spin_until_future_complete(node, fut, timeout_sec=args.timeout)
             if not fut.done() or not fut.result().success:
                 print(f'lifecycle: {name} {args.transition} failed (state '
-                      f'{_get(node, get, args.timeout)}; see the node\'s log)', file=sys.stderr)
+                      f"{_get(node, get, args.timeout)}; see the node's log)", file=sys.stderr)
                 return 1
         print(f'{name}: {_get(node, get, args.timeout)}')
         return 0

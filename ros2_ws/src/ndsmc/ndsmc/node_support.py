@@ -1,28 +1,28 @@
-"""Plumbing shared by the loop nodes: QoS, the main() runner, loop statistics and
-/diagnostics. No control math here.
+"""Plumbing shared by the loop nodes: QoS, the main() runner, loop statistics, /diagnostics.
+
+No control math here.
 """
 
 from __future__ import annotations
 
+from collections import deque
 import faulthandler
 import os
 import signal
 import sys
 import threading
 import time
-from collections import deque
 from typing import Callable, Dict, Optional
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ndsmc.params_ros import ConfigError
+import numpy as np
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor, IntegerRange
 from rclpy.signals import SignalHandlerOptions
-
-from ndsmc.params_ros import ConfigError
 
 #: Exit status of a node whose parameters are invalid (before it publishes anything).
 EXIT_BAD_PARAMETERS = 2
@@ -119,12 +119,14 @@ class StopSignals:
 
     @staticmethod
     def while_building() -> None:
-        """Until the node is built, SIGINT and SIGTERM end the process at once (default
-        actions; nothing has been published yet, so nothing is lost). An exception
-        raised into the middle of rclpy's C++ calls instead (Python's KeyboardInterrupt)
-        was seen to abort the process (status -6), and rclpy's handlers shut the context
-        down under the constructor (an RCLError, then a hang in the final garbage
-        collection that no signal ended)."""
+        """Until the node is built, SIGINT and SIGTERM end the process at once.
+
+        These are the default actions; nothing has been published yet, so nothing is lost.
+        An exception raised into the middle of rclpy's C++ calls instead (Python's
+        KeyboardInterrupt) was seen to abort the process (status -6), and rclpy's handlers
+        shut the context down under the constructor (an RCLError, then a hang in the final
+        garbage collection that no signal ended).
+        """
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_DFL)
         faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
@@ -186,7 +188,7 @@ def spin_until_stopped(executor, stopped: Callable[[], bool], finished=None,
 
 
 def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
-    """The Jazzy main(): build the node, spin it until it is finished or stopped, exit.
+    """Run the Jazzy main(): build the node, spin it until it is finished or stopped, exit.
 
     A ``ConfigError`` raised while the node is built (invalid parameters) is logged and
     ends the process with status 2 before anything was published. A node may expose
@@ -316,8 +318,10 @@ _watchdog_armed = False
 
 
 def _arm_exit_watchdog(code_of) -> None:
-    """After _EXIT_GRACE_S, end the process with ``code_of()`` whatever it is doing; after
-    _HARD_EXIT_S, from C even if the GIL is never released again."""
+    """After _EXIT_GRACE_S, end the process with ``code_of()`` whatever it is doing.
+
+    After _HARD_EXIT_S, end it from C even if the GIL is never released again.
+    """
     global _watchdog_armed
     if _watchdog_armed:
         return
@@ -380,8 +384,10 @@ class PeriodStats:
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus of this node on /diagnostics (like
-    diagnostic_updater, which is not available as a wheel here)."""
+    """Publishes one DiagnosticStatus of this node on /diagnostics.
+
+    Like diagnostic_updater, which is not available as a wheel here.
+    """
 
     def __init__(self, node, hardware_id: str = 'ndsmc'):
         self._node = node
@@ -457,7 +463,7 @@ class EventLog:
 
 
 def declare_autostart(node) -> bool:
-    """The ``autostart`` parameter of a managed node (read-only)."""
+    """Declare and return the ``autostart`` parameter of a managed node (read-only)."""
     return bool(node.declare_parameter('autostart', True, ParameterDescriptor(
         description='Managed node: configure and activate at start (true), or stay '
                     'unconfigured for an operator or a lifecycle manager (false; '
@@ -466,8 +472,11 @@ def declare_autostart(node) -> bool:
 
 
 def autostart(node) -> None:
-    """configure, then activate; a failed configure raises ConfigError (exit status 2
-    before anything is published, as for an unmanaged node)."""
+    """Configure, then activate.
+
+    A failed configure raises ConfigError (exit status 2 before anything is published, as
+    for an unmanaged node).
+    """
     from rclpy.lifecycle import TransitionCallbackReturn
     if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
         raise ConfigError(getattr(node, '_config_error', None) or 'configure failed')

@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import time
 
+from ndsmc import input_adapter, messages, node_support, params_ros
+from ndsmc_core import inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-
-from ndsmc_core import inputs, loop, observer, params, schedule, topics
-from ndsmc import input_adapter, messages, node_support, params_ros
 
 NODE_NAME = 'neural_observer'
 _MAX_PENDING = 10000

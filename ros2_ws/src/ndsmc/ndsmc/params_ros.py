@@ -28,7 +28,7 @@ import sys
 from typing import Dict, Iterable, List, Optional, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                 ParameterType)
+                                ParameterType)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 
@@ -105,7 +105,7 @@ def _ros_default(spec):
 
 
 def descriptor(spec) -> ParameterDescriptor:
-    """The ROS descriptor of a core ParamSpec (type, live/read-only, rule, range)."""
+    """Return the ROS descriptor of a core ParamSpec (type, live/read-only, rule, range)."""
     d = ParameterDescriptor(
         description=spec.describe(), additional_constraints=spec.rule,
         type=getattr(ParameterType, spec.ros_type), read_only=bool(spec.read_only))
@@ -285,7 +285,7 @@ def live_parameters(node, specs: Iterable, apply) -> None:
 
 
 def _plain(value):
-    """A parameter value as the core validators take it (lists for arrays)."""
+    """Return a parameter value as the core validators take it (lists for arrays)."""
     if isinstance(value, (str, bytes, bool, int, float)) or value is None:
         return value
     try:

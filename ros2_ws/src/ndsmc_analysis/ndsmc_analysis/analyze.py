@@ -1,5 +1,6 @@
-"""``ndsmc-analyze BAG [BAG ...] [--out DIR]``: metrics, the paper's figures and a report
-from the rosbag2 bag(s) of ndsmc runs.
+"""``ndsmc-analyze BAG [BAG ...] [--out DIR]``: metrics, the paper's figures and a report.
+
+They are made from the rosbag2 bag(s) of ndsmc runs.
 
 Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
 
@@ -29,19 +30,19 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 from ndsmc_core import metrics as core_metrics
 
 from . import events as run_events
 from . import export, outages, report
-from .figures import figures_for
 from .figures import compare as compare_figs
+from .figures import figures_for
 from .figures.common import MODE_NAMES, save, shade_spans
-from .signals import MODES, BagError, Run, read_run
+from .signals import BagError, MODES, read_run, Run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
@@ -55,7 +56,7 @@ LAYOUT_NAME = 'plotjuggler_layout.xml'
 
 
 def surface_gains(run: Run) -> Dict:
-    """The surface gains of the run's controller, for the true-surface metrics.
+    """Return the surface gains of the run's controller, for the true-surface metrics.
 
     From the parameter files the recorder stored in ``custom_data`` (``params:<path>``,
     merged in their order as ROS does), else the paper defaults (what the nodes declare
@@ -88,7 +89,7 @@ def surface_gains(run: Run) -> Dict:
 
 
 def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
-    """The metrics.json of a run: compute_metrics on its signals, timing and counts."""
+    """Return the metrics.json of a run: compute_metrics on its signals, timing and counts."""
     timing = None
     if run.timing is not None:
         timing = {'t': run.timing['t'], 'state_pub_wall': run.timing['state_pub_wall'],
@@ -104,8 +105,10 @@ def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
 
 
 def default_out_dir(bag: Path) -> Path:
-    """Where a run's outputs go without --out: the bag directory itself (a bare .mcap
-    file: ``<stem>_analysis/`` beside it)."""
+    """Return where a run's outputs go without --out: the bag directory itself.
+
+    For a bare .mcap file: ``<stem>_analysis/`` beside it.
+    """
     bag = Path(bag)
     if bag.is_file():
         if bag.name == 'metadata.yaml':
@@ -233,7 +236,7 @@ def _run_dirs(bags: Sequence[Path], runs: Sequence[Run], out: Optional[Path]) ->
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='ndsmc-analyze',
-        description='Metrics (metrics.json), the paper\'s figures (PNG), report.md and a '
+        description="Metrics (metrics.json), the paper's figures (PNG), report.md and a "
                     'CSV export from the rosbag2 bag(s) of ndsmc runs; with several bags, '
                     'a comparison too.')
     p.add_argument('bags', nargs='+', metavar='BAG', type=Path,
@@ -242,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, metavar='DIR',
                    help='write each run into DIR/<bag name>/ and the comparison into DIR '
                         '(default: each run into its bag directory, the comparison into '
-                        '<first bag\'s parent>/comparison)')
+                        "<first bag's parent>/comparison)")
     p.add_argument('--mode', choices=MODES,
                    help='controller mode, for bags whose custom_data does not say it')
     p.add_argument('--t-tail', type=float, metavar='S',

@@ -19,13 +19,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-import numpy as np
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
-
 from ndsmc_core import events as core_events
 from ndsmc_core import metrics as core_metrics
 from ndsmc_core import topics
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_typestore, Stores
 
 __all__ = ['read_events', 'draw_markers', 'run_segments', 'PARAM_EVENTS']
 
@@ -55,7 +54,7 @@ def _storage(path: Path) -> List[Path]:
 
 
 def read_events(path, run=None, warnings: Optional[List[str]] = None) -> List[Dict]:
-    """The change log of the bag at ``path``, in time order.
+    """Return the change log of the bag at ``path``, in time order.
 
     Parameters
     ----------
@@ -167,7 +166,7 @@ def run_segments(run, events: Sequence[Dict], t_tail_rel=None) -> List[Dict]:
 
 
 def draw_markers(fig, events: Sequence[Dict]) -> int:
-    """A labelled vertical line at each event on every time axis of ``fig``.
+    """Draw a labelled vertical line at each event on every time axis of ``fig``.
 
     Time axes are those labelled ``t [s]`` (``figures.common.time_axis``). Returns the
     number of markers drawn per axis.

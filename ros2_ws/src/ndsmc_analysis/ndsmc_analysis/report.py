@@ -236,7 +236,7 @@ def _changes_section(events: Sequence[Dict], segments: Optional[Sequence[Dict]]
     if not events:
         return []
     lines = ['', '## Changes during the run', '',
-             'From the nodes\' change logs (`/<node>/events`) and `/parameter_events`; '
+             "From the nodes' change logs (`/<node>/events`) and `/parameter_events`; "
              'each is a dashed marker on the time-series figures.', '',
              '| t [s] | node | kind | what | command jump at the switch | source |',
              '| ---: | --- | --- | --- | --- | --- |']

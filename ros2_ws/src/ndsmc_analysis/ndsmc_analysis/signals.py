@@ -25,17 +25,16 @@ on its own. So a 10 min bag needs no Python work per message besides the read it
 
 from __future__ import annotations
 
-import math
-import warnings as _warnings
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
-
-import numpy as np
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
+import warnings as _warnings
 
 from ndsmc_core import topics
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_typestore, Stores
 
 __all__ = ['BagError', 'TopicData', 'Run', 'read_run', 'STEP_TOPICS', 'MSGTYPE',
            'timing_from_log_times', 'MODES', 'REJECT_REASONS']
@@ -133,7 +132,7 @@ class Run:
 
     @property
     def has_truth(self) -> bool:
-        """True if the bag holds the true uncertainty g (a simulator run)."""
+        """Return True if the bag holds the true uncertainty g (a simulator run)."""
         return topics.UNCERTAINTY.topic in self.topics
 
     @property
@@ -142,7 +141,7 @@ class Run:
 
 
 def _storage_paths(path: Path) -> Tuple[List[Path], bool]:
-    """The paths to open, and whether they form one rosbag2 directory."""
+    """Return the paths to open, and whether they form one rosbag2 directory."""
     if not path.exists():
         raise BagError(f'{path}: no such file or directory; expected a rosbag2 bag '
                        f'directory (with metadata.yaml) or an .mcap file')
@@ -317,9 +316,11 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
 
 
 def _stamp_outliers(t: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Stamps far outside the bulk of the topic's stamps (robust: 1st-99th percentile,
-    then a margin of that span, at least 1 s); a run with a gap or a restarted clock
-    keeps all its stamps, a lone 1e12 among seconds does not."""
+    """Flag the stamps far outside the bulk of the topic's stamps.
+
+    Robust: 1st-99th percentile, then a margin of that span, at least 1 s. A run with a
+    gap or a restarted clock keeps all its stamps, a lone 1e12 among seconds does not.
+    """
     out = np.zeros(t.size, dtype=bool)
     if keep.sum() < 10:
         return out
@@ -374,7 +375,7 @@ def _decode_one(topic: str, raw: bytes, warn: List[str]) -> Tuple[topics.Layout,
 
 
 def _unique_first(t: np.ndarray) -> np.ndarray:
-    """Indices of the first occurrence of each stamp, in stamp order."""
+    """Return the indices of the first occurrence of each stamp, in stamp order."""
     _, first = np.unique(t, return_index=True)
     return first
 
@@ -393,8 +394,11 @@ def _positive(value) -> Optional[float]:
 
 
 def _dt_from_custom(custom: Dict[str, str]) -> Optional[float]:
-    """dt from ``custom_data``: a ``dt`` entry, else the ``/**`` section's ``dt`` of a
-    recorded parameter file (``params:<path>``, the recorder's convention)."""
+    """Return dt from ``custom_data``.
+
+    A ``dt`` entry, else the ``/**`` section's ``dt`` of a recorded parameter file
+    (``params:<path>``, the recorder's convention).
+    """
     dt = _positive(custom.get('dt'))
     if dt is not None:
         return dt
@@ -613,7 +617,7 @@ def _resolve_mode(path: Path, mode: Optional[str], custom: Dict[str, str],
         raise BagError(f'{path}: mode {chosen!r} but /controller/internals has the layout '
                        f'{internals.label!r}; expected {topics.internals_layout(chosen).label!r}')
     if mode and stored and mode != stored:
-        _warnings.warn(f'{path}: --mode {mode} overrides the bag\'s mode {stored}')
+        _warnings.warn(f"{path}: --mode {mode} overrides the bag's mode {stored}")
     return chosen
 
 
@@ -679,7 +683,7 @@ def _timing(tdata, signals, signals_log, warn):
         return None, None
     warn.append(f'no {topics.PLANT_TIMING.topic}: latency, jitter and deadline misses from '
                 f'the receive times of {topics.STATE.topic} and {topics.COMMAND.topic} '
-                f'(approximations: the recorder\'s take-up times, not the plant\'s)')
+                f"(approximations: the recorder's take-up times, not the plant's)")
     return (timing_from_log_times(signals['t'], signals_log[topics.STATE.topic],
                                   signals_log[topics.COMMAND.topic]),
             'log times')

@@ -129,7 +129,7 @@ def _cell(text: str) -> str:
 
 
 def params_table() -> str:
-    """The Markdown table of every parameter of every node, from the specs.
+    """Return the Markdown table of every parameter of every node, from the specs.
 
     One row per (node, parameter): type, default, live or read-only (with the reason),
     the ROS range of a scalar number, and the rule. Common (``/**``) parameters are

@@ -141,7 +141,7 @@ class Controller:
         self._set_params(controller_params)
 
     def state(self) -> Dict[str, object]:
-        """The law's state: previous stamp, integrator states and held derivatives.
+        """Return the law's state: previous stamp, integrator states and held derivatives.
 
         Returns
         -------
@@ -309,7 +309,7 @@ class SMC(Controller):
         self._u = 0.0
 
     def continuous_u(self, xd2: float, est) -> float:
-        """u of Eq. 39 at x_d2 = ``xd2`` without the switching terms (sw = 0).
+        """Return u of Eq. 39 at x_d2 = ``xd2`` without the switching terms (sw = 0).
 
         u = c0 - (k1/k2) x_d2 + (switching terms), and the switching terms are bounded
         by h2 (1/k2 + 1/lam1); :class:`SwitchingController` uses this to start SMC with
@@ -532,7 +532,7 @@ def switch_jump_bound(controller_params: ControllerParams) -> float:
 
 def bumpless_state(new: Controller, old_out: Output, x: Sequence[float], est,
                    common: CommonParams) -> Dict[str, Any]:
-    """The state that starts law ``new`` at the switch stamp continuing ``old_out``.
+    """Return the state that starts law ``new`` at the switch stamp continuing ``old_out``.
 
     From the signals of the switch stamp: the previous law's u, x_d2, x_d2' (its
     ``old_out`` at t_k), the measured x and the neural observer's estimate ``est``.
@@ -609,7 +609,7 @@ class SwitchingController:
 
     @classmethod
     def wrap(cls, law: Controller) -> 'SwitchingController':
-        """A SwitchingController around an existing law object (kept as is)."""
+        """Return a SwitchingController around an existing law object (kept as is)."""
         obj = cls.__new__(cls)
         obj.common = law.common
         obj.initial_params = law.params
@@ -624,25 +624,30 @@ class SwitchingController:
 
     @property
     def params(self) -> ControllerParams:
-        """The parameters in force (a queued change not yet applied is not included)."""
+        """Return the parameters in force (a queued change not yet applied is not included)."""
         return self.law.params
 
     @property
     def pending(self) -> Optional[ControllerParams]:
-        """The parameters queued for the next step, or None."""
+        """Return the parameters queued for the next step, or None."""
         return None if self._pending is None else self._pending[0]
 
     def needs_estimate(self) -> bool:
-        """True if the next step needs the neural observer's estimate: the law in force
-        is not dsmc_ltro, or a queued switch goes to or from a law that uses it."""
+        """Return True if the next step needs the neural observer's estimate.
+
+        That is when the law in force is not dsmc_ltro, or a queued switch goes to or from
+        a law that uses it.
+        """
         if self.law.mode != 'dsmc_ltro':
             return True
         return self._pending is not None and self._pending[0].mode != 'dsmc_ltro'
 
     def reinitialize(self, v0: Optional[float] = None,
                      x: Optional[Sequence[float]] = None) -> None:
-        """Clean restart of the law in force (see ``Controller.reinitialize``); the live
-        parameters and anything queued are kept."""
+        """Restart the law in force cleanly (see ``Controller.reinitialize``).
+
+        The live parameters and anything queued are kept.
+        """
         self.law.reinitialize(v0, x)
 
     def reset(self) -> None:

@@ -46,7 +46,7 @@ class EventError(ValueError):
 
 
 def topic_of(node_name: str) -> str:
-    """The change-log topic of a node: ``/<node>/events``."""
+    """Return the change-log topic of a node: ``/<node>/events``."""
     return '/' + node_name.strip('/') + TOPIC_SUFFIX
 
 
@@ -79,7 +79,7 @@ def encode(event: Mapping[str, Any]) -> str:
 
 
 def decode(text: str) -> Dict[str, Any]:
-    """The event of a change-log message.
+    """Return the event of a change-log message.
 
     Raises
     ------
@@ -112,7 +112,7 @@ def _fmt(v) -> str:
 
 
 def label(event: Mapping[str, Any]) -> str:
-    """A short marker label: ``-> smc``, ``h1=3``, ``deactivate``."""
+    """Return a short marker label: ``-> smc``, ``h1=3``, ``deactivate``."""
     kind = event.get('kind')
     if kind == 'lifecycle':
         return f'{event.get("node", "")}: {event.get("transition", "?")}'
@@ -127,7 +127,7 @@ def label(event: Mapping[str, Any]) -> str:
 
 
 def segment_events(events: Sequence[Mapping[str, Any]]) -> List[Dict[str, Any]]:
-    """The events that start segments (retune, switch with a stamp), in time order."""
+    """Return the events that start segments (retune, switch with a stamp), in time order."""
     out = [dict(e) for e in events
            if e.get('kind') in SEGMENT_KINDS and e.get('t') is not None]
     out.sort(key=lambda e: float(e['t']))
@@ -135,7 +135,7 @@ def segment_events(events: Sequence[Mapping[str, Any]]) -> List[Dict[str, Any]]:
 
 
 def first_mode(events: Sequence[Mapping[str, Any]], default: Optional[str]) -> Optional[str]:
-    """The mode before the first switch (``from_mode`` of the first switch), else default."""
+    """Return the mode before the first switch (its ``from_mode``), else default."""
     for e in segment_events(events):
         if e.get('kind') == 'switch' and e.get('from_mode'):
             return e['from_mode']

@@ -82,7 +82,7 @@ class ClosedLoop:
 
     @property
     def mode(self) -> str:
-        """The controller mode the run starts in."""
+        """Return the controller mode the run starts in."""
         return self.initial_mode
 
     def modes(self) -> tuple:

@@ -54,7 +54,7 @@ def surface_gains(controller_params) -> Dict[str, tuple]:
 
 
 def true_surfaces(mode: str, k, lam, x1, x2, g1, g2, g1d, v, xd2, xd2_dot):
-    """The controller's surfaces evaluated on the plant's true state and derivatives.
+    """Return the controller's surfaces evaluated on the plant's true state and derivatives.
 
     With the recorded ground truth g (plant_sim's /plant/uncertainty), x1' = x2 + g1,
     x2' = v + g2 (v held over the step) and x1'' = x2' + g1'::

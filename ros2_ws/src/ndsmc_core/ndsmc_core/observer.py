@@ -185,7 +185,7 @@ class NeuralObserver:
 
     def change(self, changes, source: str = '<live change>',
                at: Optional[float] = None) -> ObserverParams:
-        """Validate a live change (ROS name -> value) and queue it.
+        """Validate a live change of parameters (ROS name -> value) and queue it.
 
         It is applied at the start of the first :meth:`step` whose stamp reaches ``at``
         (the next step without ``at``), never inside a step; P of the new Q is solved

@@ -24,11 +24,11 @@ YAML files use the ROS 2 layout::
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import math
 import numbers
 import pathlib
 import sys
-from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 import yaml
@@ -112,7 +112,7 @@ class ParamSpec:
     """
 
     name: str
-    type: str
+    type: str  # noqa: A003 (field name is part of the ParamSpec API)
     default: Any
     description: str
     rule: str
@@ -132,7 +132,7 @@ class ParamSpec:
 
     @property
     def live(self) -> bool:
-        """True if the parameter may change while the loop runs."""
+        """Return True if the parameter may change while the loop runs."""
         return not self.read_only
 
     def ros_range(self) -> Optional[Tuple[float, float]]:
@@ -159,14 +159,14 @@ class ParamSpec:
         return cast(lo), cast(hi)
 
     def describe(self) -> str:
-        """The descriptor text: meaning, then live or read-only with the reason."""
+        """Return the descriptor text: meaning, then live or read-only with the reason."""
         if self.read_only:
             return f'{self.description} Read-only: {self.reason}'
         return f'{self.description} Live: may change while the loop runs.'
 
     @property
     def field(self) -> str:
-        """The dataclass field holding this parameter."""
+        """Return the dataclass field holding this parameter."""
         return self.name.replace('.', '_')
 
     @property
@@ -184,7 +184,7 @@ class ParamSpec:
         def fail(why: str) -> ParameterError:
             return ParameterError(
                 f"{source}: parameter '{self.name}' = {value!r} is refused: {why} "
-                f"(rule: {self.rule})")
+                f'(rule: {self.rule})')
 
         t = self.type
         if t == 'float':
@@ -276,6 +276,7 @@ _WHY_TIMING = 'the stepping of the graph (timer or lockstep) is chosen at start-
 _LTRO_RULE = ('the LTRO error dynamics E - L G stepped by forward Euler at dt must be '
               'stable (spectral radius of I + dt (E - L G) < 1, Eq. 63-67)')
 
+
 def _parse_schedule(entries, source):
     from .schedule import parse
     return parse(entries, source)
@@ -362,7 +363,7 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               'initial error x(0) - xhat0.', 'one of fixed, measured', choices=STARTS,
               read_only=True, reason=_WHY_X0),
     ParamSpec('injection', 'float', 0.0,
-              'Output injection l of xhat\' = A xhat + B u + W sigma + l (x - xhat); 0 = off '
+              "Output injection l of xhat' = A xhat + B u + W sigma + l (x - xhat); 0 = off "
               '(the paper). With it the lyapunov law uses P of A - l I.',
               'finite and >= 0', nonnegative=True, read_only=True,
               reason='the injection shapes P (A - l I) and the start-up of the estimate; '
@@ -385,10 +386,10 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               "(Eq. 61-77, the controller's own LTR observer).",
               'one of smc, dsmc, dsmc_ltro', choices=MODES),
     ParamSpec('h1', 'float', 2.0,
-              'Reaching law gain h1 of s\' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).',
+              "Reaching law gain h1 of s' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).",
               'finite and > 0', positive=True),
     ParamSpec('h2', 'float', 0.5,
-              'Reaching law gain h2 of s\' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).',
+              "Reaching law gain h2 of s' = -h1 s - h2 sign(s) (Eq. 33, 39, 49, 55).",
               'finite and > 0', positive=True),
     ParamSpec('smc.k', 'float_array', [1.0, 0.1],
               'SMC surface s1 = k1 xhat1 + k2 (x_d2 + ghat1): [k1, k2] (Eq. 31).',
@@ -397,11 +398,11 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               'SMC surface s2 = lam1 (xhat2 - x_d2): [lam1] (Eq. 35).',
               'one finite number > 0', length=1, positive=True),
     ParamSpec('dsmc.k', 'float_array', [10.0, 1.0, 0.1],
-              'DSMC surface s1 = k1 xhat1 + k2 xhat1\' + k3 xhat1\'\': [k1, k2, k3] '
+              "DSMC surface s1 = k1 xhat1 + k2 xhat1' + k3 xhat1'': [k1, k2, k3] "
               '(Eq. 45; also used by dsmc_ltro, Eq. 70).',
               _K_RULE.format(n='three', poly='k3 s^2 + k2 s + k1'), length=3, positive=True),
     ParamSpec('dsmc.lam', 'float_array', [10.0, 1.0],
-              'DSMC surface s2 = lam1 e + lam2 e\', e = xhat2 - x_d2: [lam1, lam2] '
+              "DSMC surface s2 = lam1 e + lam2 e', e = xhat2 - x_d2: [lam1, lam2] "
               '(Eq. 51; also used by dsmc_ltro, Eq. 73).',
               _K_RULE.format(n='two', poly='lam2 s + lam1'), length=2, positive=True),
     ParamSpec('ltro.phi', 'float', 10000.0,
@@ -436,7 +437,7 @@ NODE_NAMES = ('plant_sim', 'neural_observer', 'controller')
 
 
 def owner_of(name: str) -> Optional[str]:
-    """The node whose own (non-common) parameter ``name`` is, or None."""
+    """Return the node whose own (non-common) parameter ``name`` is, or None."""
     for node in NODE_NAMES:
         if any(s.name == name for s in SPECS[node] if s not in COMMON_SPECS):
             return node
@@ -471,7 +472,7 @@ def _field_default(spec: ParamSpec):
 
 def spec_dataclass(name: str, specs: Sequence[ParamSpec], doc: str,
                    namespace: Optional[Mapping[str, Any]] = None):
-    """A frozen dataclass with one field per spec (name ``spec.field``, the spec's default).
+    """Return a frozen dataclass with one field per spec (name ``spec.field``, the spec's default).
 
     Construction validates every field by its spec (``ParameterError`` naming it), and
     stores the canonical value (floats, tuples). ``cls.SPECS`` is the spec tuple.
@@ -491,7 +492,7 @@ def spec_dataclass(name: str, specs: Sequence[ParamSpec], doc: str,
 
 
 def _A(self) -> Tuple[Tuple[float, float], Tuple[float, float]]:
-    """A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
+    """Return A = [[0, 1], [-a1, -a2]] of x' = A x + B u + g (Eq. 5)."""
     return ((0.0, 1.0), (-self.a1, -self.a2))
 
 
@@ -517,7 +518,7 @@ _CLASSES = {
 
 
 def specs_of(p) -> Tuple[ParamSpec, ...]:
-    """The specs of a params dataclass instance (or class)."""
+    """Return the specs of a params dataclass instance (or class)."""
     specs = getattr(p, 'SPECS', None)
     if specs is None:
         raise TypeError(f'not an ndsmc params dataclass: {type(p).__name__}')
@@ -525,7 +526,7 @@ def specs_of(p) -> Tuple[ParamSpec, ...]:
 
 
 def defaults(node_name: str) -> Dict[str, Any]:
-    """The paper defaults of a node (including the common ones), by ROS name."""
+    """Return the paper defaults of a node (including the common ones), by ROS name."""
     return {s.name: s.default for s in SPECS[node_name]}
 
 
@@ -685,7 +686,7 @@ def check_cross(p, common: Optional['CommonParams'] = None, source: str = '<para
 
 def apply_changes(p, changes: Mapping[str, Any], source: str = '<live change>',
                   common: Optional['CommonParams'] = None):
-    """A live change: the params ``p`` with ``changes`` (ROS name -> value) applied.
+    """Return a live change: the params ``p`` with ``changes`` (ROS name -> value) applied.
 
     Validated with the start-up rules, cross-field ones included; nothing is applied
     unless everything is valid (the caller keeps ``p`` on an error).
@@ -913,8 +914,11 @@ for _node, _extra in GRAPH_SPECS.items():
 
 
 class NodeSettings(Mapping):
-    """Validated graph-level settings of one node: a read-only mapping with attribute
-    access by field name (``s.max_stamp_gap``, ``s['max_stamp_gap']``)."""
+    """Validated graph-level settings of one node.
+
+    A read-only mapping with attribute access by field name (``s.max_stamp_gap``,
+    ``s['max_stamp_gap']``).
+    """
 
     def __init__(self, node_name: str, values: Mapping[str, Any]):
         self.node_name = node_name

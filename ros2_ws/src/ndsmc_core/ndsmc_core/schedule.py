@@ -22,9 +22,9 @@ included), so a schedule that would break a rule at 12 s is refused before step 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import re
-from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import yaml
@@ -40,23 +40,22 @@ REACH_TOL = 1e-9
 NODES = ('controller', 'neural_observer')
 
 
-
 class _Loader(yaml.SafeLoader):
     """YAML as ROS reads a value: ``1e9`` is a float (PyYAML's YAML 1.1 wants ``1.0e9``)."""
 
 
 _Loader.add_implicit_resolver(
     'tag:yaml.org,2002:float',
-    re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                |[-+]?\.(?:inf|Inf|INF)
-               |\.(?:nan|NaN|NAN))$''', re.X),
+               |\.(?:nan|NaN|NAN))$""", re.X),
     list('-+0123456789.'))
 
 
 def read_value(text: str):
-    """A value as written after ``name=`` (YAML, with ``1e9`` a float as in ROS)."""
+    """Return a value as written after ``name=`` (YAML, with ``1e9`` a float as in ROS)."""
     return yaml.load(text, Loader=_Loader)
 
 
@@ -85,7 +84,7 @@ class Change:
     index: int
 
     def as_dict(self) -> Dict[str, Any]:
-        """name -> value (lists for arrays, as ROS and JSON want them)."""
+        """Return name -> value (lists for arrays, as ROS and JSON want them)."""
         return {n: (list(v) if isinstance(v, tuple) else v) for n, v in self.values}
 
     @property
@@ -235,15 +234,15 @@ class Schedule:
         return bool(self.changes)
 
     def for_node(self, node: str) -> Tuple[Change, ...]:
-        """The changes of one node's parameters, in order."""
+        """Return the changes of one node's parameters, in order."""
         return tuple(c for c in self.changes if c.node == node)
 
     def cursor(self, node: Optional[str] = None) -> 'Cursor':
-        """A cursor over the changes (of ``node`` only, if given)."""
+        """Return a cursor over the changes (of ``node`` only, if given)."""
         return Cursor(self.changes if node is None else self.for_node(node))
 
     def modes(self) -> Tuple[str, ...]:
-        """The controller modes the schedule switches to, in order."""
+        """Return the controller modes the schedule switches to, in order."""
         return tuple(v for c in self.for_node('controller') for n, v in c.values
                      if n == 'mode')
 
@@ -256,7 +255,7 @@ class Cursor:
         self._next = 0
 
     def due(self, t: float) -> List[Change]:
-        """The not yet applied changes whose time the stamp ``t`` reaches."""
+        """Return the not yet applied changes whose time the stamp ``t`` reaches."""
         out = []
         while self._next < len(self._changes) and \
                 t >= self._changes[self._next].t - REACH_TOL:
@@ -273,7 +272,7 @@ class Cursor:
 
 
 def merged(changes: Sequence[Change]) -> Dict[str, Any]:
-    """name -> value of several changes of one node (later ones win)."""
+    """Return name -> value of several changes of one node (later ones win)."""
     out: Dict[str, Any] = {}
     for c in changes:
         out.update(c.as_dict())
@@ -282,7 +281,7 @@ def merged(changes: Sequence[Change]) -> Dict[str, Any]:
 
 def from_params(common: params.CommonParams, observer_params=None, controller_params=None,
                 source: str = '<schedule>') -> Schedule:
-    """The Schedule of ``common.schedule``, checked against the start-up parameters."""
+    """Return the Schedule of ``common.schedule``, checked against the start-up parameters."""
     return Schedule(common.schedule, source, common, observer_params, controller_params)
 
 
