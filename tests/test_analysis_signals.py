@@ -70,9 +70,29 @@ def test_lost_and_duplicated_messages(tmp_path, run_samples):
     run = read_run(bag.path)
     assert run.steps == 297
     assert not np.isin(run_samples['t'][[10, 11, 200]], run.signals['t']).any()
-    assert run.counts['per_topic'][topics.COMMAND.topic] == {'expected': 300, 'recorded': 298}
+    assert run.counts['per_topic'][topics.COMMAND.topic] == {'expected': 300, 'recorded': 298,
+                                                            'repeated': 0}
     assert run.counts['expected'] - run.counts['recorded'] == 3
     assert any('3 of 300 step(s) incomplete' in w for w in run.warnings)
+
+
+def test_repeated_command_stamps_are_no_further_steps(tmp_path, run_samples):
+    """The watchdog's repeated safe command for the last state: counted once, named."""
+    t_last = float(run_samples['t'][-1])
+    raws = synth.serialize_rows(topics.COMMAND, np.array([[t_last, 0.0]] * 5))
+    ns0 = int(round(t_last * 1e9)) + 10**9
+    # Log times equal to the stamps, so the repetitions are logged after the real command.
+    bag = synth.write_bag(tmp_path / 'rep', run_samples, 'dsmc', timing_model=None, extra={
+        topics.COMMAND.topic: [(ns0 + k * 10**7, r) for k, r in enumerate(raws)]})
+    run = read_run(bag.path)
+    clean = read_run(synth.write_bag(tmp_path / 'clean', run_samples, 'dsmc',
+                                     timing_model=None).path)
+    assert run.counts['per_topic'][topics.COMMAND.topic] == {
+        'expected': 300, 'recorded': 300, 'repeated': 5}
+    assert run.counts['recorded'] == run.counts['expected'] == clean.counts['recorded']
+    # The first message of each stamp is used: the recorded command, not the safe one.
+    np.testing.assert_array_equal(run.signals['v'], clean.signals['v'])
+    assert any('5 duplicate stamp(s) (the controller watchdog' in w for w in run.warnings)
 
 
 def _write_raw(path, topic_msgs, custom=None):

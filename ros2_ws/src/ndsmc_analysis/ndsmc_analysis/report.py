@@ -176,14 +176,18 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
                      f'{_threshold_cell(mode, key, metrics[key])} |')
     lines += _changes_section(events, segments)
     lines += ['', '## Messages', '',
-              '| topic | expected | recorded | missing |', '| --- | ---: | ---: | ---: |']
+              '| topic | expected | recorded | missing | repeated stamps |',
+              '| --- | ---: | ---: | ---: | ---: |']
     for topic, c in run.counts['per_topic'].items():
         lines.append(f'| `{topic}` | {c["expected"]} | {c["recorded"]} | '
-                     f'{c["expected"] - c["recorded"]} |')
+                     f'{c["expected"] - c["recorded"]} | {c.get("repeated", 0)} |')
     for topic, (typ, cnt) in sorted(run.other_topics.items()):
-        lines.append(f'| `{topic}` ({typ}) | - | {cnt} | - |')
+        lines.append(f'| `{topic}` ({typ}) | - | {cnt} | - | - |')
     lines += ['', f'Expected: one message per step on every ndsmc topic over the '
-                  f'{run.counts["steps"]} steps from the first to the last stamp; other '
+                  f'{run.counts["steps"]} steps from the first to the last stamp; '
+                  f'recorded counts each stamp once, and a message repeating a stamp is '
+                  f'counted under repeated stamps (the controller watchdog repeats its '
+                  f'safe command for the newest state while its inputs are stale); other '
                   f'topics are listed with their counts only.', '']
     if run.rejected:
         lines += _rejected_section(run.rejected)

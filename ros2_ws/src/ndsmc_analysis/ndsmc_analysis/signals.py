@@ -643,8 +643,11 @@ def _align(tdata: Dict[str, TopicData], warn: List[str]):
         else:
             uf = _unique_first(td.t)
             if uf.size != td.count:
-                warn.append(f'{topic}: {td.count - uf.size} duplicate stamp(s); the first '
-                            f'message of each stamp is used')
+                why = (' (the controller watchdog repeats its safe command while its '
+                       'inputs are stale, e.g. after the plant stopped)'
+                       if topic == topics.COMMAND.topic else '')
+                warn.append(f'{topic}: {td.count - uf.size} duplicate stamp(s){why}; the '
+                            f'first message of each stamp is used')
             st = td.t[uf]
             pos = np.searchsorted(base, st)
             pos_c = np.minimum(pos, n - 1)
@@ -694,17 +697,22 @@ def _counts(tdata: Dict[str, TopicData], dt: float) -> Dict[str, object]:
 
     Every ndsmc topic is published once per step, so over the run's span of steps (the
     first to the last stamp seen on any ndsmc topic) each topic is expected once per
-    step; what the recorder did not write shows as the difference.
+    step; what the recorder did not write shows as the difference. A message repeating
+    the stamp of an earlier one (the controller's watchdog repeats its safe command for
+    the newest state while its inputs are stale, e.g. after the plant stopped) is no
+    further step: ``recorded`` counts each stamp once, ``repeated`` the repetitions.
     """
     stamps = np.concatenate([td.t[np.isfinite(td.t)] for td in tdata.values()])
     t0, t1 = float(stamps.min()), float(stamps.max())
     steps = int(round((t1 - t0) / dt)) + 1
     per_topic = {}
     for topic, td in tdata.items():
-        per_topic[topic] = {'expected': steps, 'recorded': td.count}
+        distinct = int(np.unique(td.t).size)
+        per_topic[topic] = {'expected': steps, 'recorded': distinct,
+                            'repeated': int(td.count) - distinct}
     return {
         'expected': steps * len(tdata),
-        'recorded': int(sum(td.count for td in tdata.values())),
+        'recorded': int(sum(c['recorded'] for c in per_topic.values())),
         'steps': steps,
         'per_topic': per_topic,
     }
