@@ -231,6 +231,21 @@ def test_state_pairing_pairs_by_stamp_and_discards_the_older():
     assert p.add_state(0.02, [0, 0]) is None and p.unmatched == 2   # already used
 
 
+def test_state_pairing_uses_the_estimate_that_came_before_a_switch():
+    """dsmc_ltro -> smc: the estimate stamped t came before the state that queued the switch."""
+    p = inputs.StatePairing()
+    p.consume(3.99)                                     # dsmc_ltro stepped on its state
+    p.remember_estimate(4.0, np.full(9, 4.0))           # not paired while in dsmc_ltro
+    t, x, est = p.add_state(4.0, [1.0, 2.0])            # the switch needs it now
+    assert t == 4.0 and list(x) == [1.0, 2.0] and est[0] == 4.0
+    assert p.unmatched == 0
+    # A spare of another stamp is never paired, and is gone after the next state.
+    p.consume(4.0)
+    p.remember_estimate(4.01, np.zeros(9))
+    assert p.add_state(4.02, [0, 0]) is None and p.spare is None
+    assert p.add_estimate(4.02, np.zeros(9))[0] == 4.02
+
+
 def test_state_pairing_is_bounded():
     p = inputs.StatePairing(max_pending=5)
     for k in range(100):

@@ -313,9 +313,12 @@ class ControllerNode(LifecycleNode):
             return
         if verdict == inputs.RESYNC:
             self._resync('estimate')
-        if not self.uses_observer:
-            return      # dsmc_ltro: its own LTRO is the observer
         t = float(data[0])
+        if not self.uses_observer:
+            # dsmc_ltro: its own LTRO is the observer; the newest estimate is kept for a
+            # switch to a law that needs it, queued when the state of this stamp comes.
+            self._pairing.remember_estimate(t, data)
+            return
         pair = self._pairing.add_estimate(t, data)
         self._report_unmatched(t)
         if pair is not None:

@@ -326,6 +326,17 @@ class StatePairing:
         self.states: Dict[float, np.ndarray] = {}
         self.estimates: Dict[float, np.ndarray] = {}
         self.last_t: Optional[float] = None
+        self.spare: Optional[Tuple[float, np.ndarray]] = None
+
+    def remember_estimate(self, t: float, data) -> None:
+        """Keep the newest estimate while the law in force does not pair (dsmc_ltro).
+
+        A switch to a law that needs the estimate is queued when the state stamped t
+        arrives, which can be after the estimate stamped t: :meth:`add_state` then
+        pairs the state with this spare instead of waiting for an estimate that has
+        already come (in lockstep, that wait never ends). Not counted as unmatched.
+        """
+        self.spare = (float(t), np.array(data, dtype=float))
 
     def is_stale(self, t: float) -> bool:
         """Tell whether ``t`` is not newer than the last stamp used (counted)."""
@@ -339,6 +350,10 @@ class StatePairing:
         if self.is_stale(t):
             return None
         self.states[t] = np.array(x, dtype=float)
+        if self.spare is not None:
+            if self.spare[0] == t and t not in self.estimates:
+                self.estimates[t] = self.spare[1]
+            self.spare = None
         return self._match(t)
 
     def add_estimate(self, t: float, data) -> Optional[Tuple[float, np.ndarray, np.ndarray]]:
