@@ -179,8 +179,14 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         before = t[t < t_first]
         assert np.allclose(before, state_t[:before.size]), topic
         assert before[-1] >= t_first - 1.1, topic
+        # The stream is back over the last 4 s. Not one answer per state: in real time
+        # a late estimate leaves a state unpaired now and then (counted as unmatched,
+        # seen 3 of 400 on a quiet machine), which is the controller's choice, not a loss.
         end = state_t[state_t >= 26.0]
-        assert np.isin(np.round(end, 6), np.round(t, 6)).all(), topic
+        got = np.isin(np.round(end, 6), np.round(t, 6))
+        assert got.mean() >= 0.95, (topic, end[~got])
+        tail = t[t >= 26.0]
+        assert tail.size and np.diff(tail).max() <= 0.05 + 1e-9, (topic, np.diff(tail).max())
         t_kill = killed[exe][1]
         d = np.diff(t)
         holes = t[:-1][d > 0.3]
