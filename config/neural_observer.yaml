@@ -79,12 +79,16 @@ neural_observer:
     # is followed within this plus one period. 0: never.
     # rule: finite and >= 0
     resync_after_s: 0.5
-    # Never integrate over an interval longer than this [s] (50 periods; a loaded
-    # machine stalls a process for 0.1-0.3 s now and then): a longer gap between two
-    # steps (a stalled driver) restarts the integrators cleanly instead of one huge
-    # Euler step.
+    # Never integrate over an interval longer than this [s] (5 periods): a longer gap
+    # between two steps (a stalled driver, states lost) restarts the integrators
+    # cleanly at the measurement, keeping the learnt W, instead of one long Euler step
+    # (scripts/recovery_study.py: one step over 0.2 s in the first 2 s of a run lost
+    # the loop in 8 of 17 runs, the restart in none). The observer's first state
+    # counts from t = 0: a first stamp later than this joins a running loop (a
+    # respawn, a driver started earlier), and the estimate starts at the measured
+    # state, not at xhat0.
     # rule: finite and > 0
-    max_interval_s: 0.5
+    max_interval_s: 0.05
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
     # runs: |x1| <= 1.13, |x2| <= 7.7).
     # rule: two finite numbers > 0 (|field| above its limit drops the message)

@@ -107,25 +107,16 @@ def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     env = rosgraph.ros_env(ros_domain)
     env['PYTHONPATH'] = os.pathsep.join([str(graph_util.ROOT / 'tests'),
                                          env.get('PYTHONPATH', '')])
-    # At most two runs. Known weakness, not hidden: a stall of the driver's process of
-    # ~0.2 s on a shared machine (seen once on a quiet CI machine at t = 1 s) lets the
-    # paper's neural observer diverge, and its restarts from xhat0 do not bring the
-    # chaotic loop back; the second run is reported with the first one's failure.
-    failures = []
-    for attempt in range(2):
-        run_dir = tmp_path / f'run{attempt}'
-        stats = _closed_loop_run(run_dir, env, ros_domain)
-        # 10 s at 100 Hz: 1000 ticks; a timer on a loaded 2-core machine loses some
-        # (late ticks are skipped rather than bunched), and each sample must get its
-        # command
-        assert stats['samples'] >= 800 and stats['commands'] >= 0.9 * stats['samples'], \
-            stats
-        m = graph_util.metrics(run_dir / 'driver')
-        assert m['samples'] >= 0.9 * stats['samples'], (m, stats)
-        assert m['ghat_err_tail_rms'] is None            # hardware: no ground truth
-        try:
-            graph_util.assert_converged(run_dir / 'driver')
-            return
-        except AssertionError as exc:
-            failures.append(f'run {attempt}: {exc}')
-    raise AssertionError('the loop did not converge in either run: ' + '; '.join(failures))
+    # One run. A stall of the driver's process of ~0.2 s on a shared machine (seen at
+    # t = 1 s) once made the loop diverge; the max_interval_s restart covers it now
+    # (tests/test_core_faults.py shows the stall case with and without the rule).
+    run_dir = tmp_path / 'run'
+    stats = _closed_loop_run(run_dir, env, ros_domain)
+    # 10 s at 100 Hz: 1000 ticks; a timer on a loaded 2-core machine loses some
+    # (late ticks are skipped rather than bunched), and each sample must get its
+    # command
+    assert stats['samples'] >= 800 and stats['commands'] >= 0.9 * stats['samples'], stats
+    m = graph_util.metrics(run_dir / 'driver')
+    assert m['samples'] >= 0.9 * stats['samples'], (m, stats)
+    assert m['ghat_err_tail_rms'] is None            # hardware: no ground truth
+    graph_util.assert_converged(run_dir / 'driver')

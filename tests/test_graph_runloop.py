@@ -193,15 +193,18 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         assert np.any(np.abs(holes - t_kill) < 1.5), (topic, holes, t_kill)
     metrics = graph_util.metrics(bag)
     assert metrics['messages_rejected'] == {}
-    # Re-convergence is NOT asserted: a known open defect. During the outage the watchdog
-    # holds v = 0, which is no safe state of this chaotic plant, and the restarted
-    # observer starts from xhat0 = 0 and W = 0 far from the plant; on a quiet machine the
-    # loop came back in one of two fresh-clone runs and diverged in the other. What the
-    # loop does guarantee: the published values stay finite and within the gates.
+    # The loop re-converges: over the last 4 s |y| is back within the bounds of
+    # graph_util.assert_converged (median 0.01, peak 0.1). The restarted observer joins
+    # late and starts at the measured state (max_interval_s rule), which is what makes
+    # this hold: from xhat0 it was lost in about half the runs.
     sig = graph_util.read_signals(bag)
+    st, y = np.asarray(sig['t']), np.abs(np.asarray(sig['x1']))
+    assert np.median(y[st >= 26.0]) <= 0.01 and y[st >= 26.0].max() <= 0.1, \
+        (float(np.median(y[st >= 26.0])), float(y[st >= 26.0].max()))
     assert np.all(np.isfinite(np.asarray(sig['v'])))
     assert np.abs(np.asarray(sig['v'])).max() <= 1000.0 + 1e-9      # v_max
-    assert np.abs(np.asarray(sig['x1'])).max() <= 1000.0             # state_limit
+    log = (bags / 'resp.logs' / 'neural_observer.log').read_text()
+    assert 'joined a running loop' in log, log[-2000:]
     report = (bag / 'report.md').read_text()
     assert '## Gaps and outages' in report
     rows = [ln for ln in report.splitlines()

@@ -19,7 +19,9 @@ gates"): states through layout, finiteness, ``state_limit`` and the stamp gate
 restarts cleanly); commands through layout, finiteness and ``command_limit``; the
 state/command pairing is ``inputs.CommandPairing``. An interval longer than
 ``max_interval_s`` restarts the observer at the measured state with its weights kept
-(a stalled driver), never one huge Euler step.
+(a stalled driver), never one long Euler step; a first state stamped more than
+``max_interval_s`` after t = 0 (a respawned observer joining a running loop) starts the
+estimate at the measured state instead of xhat0.
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ class ObserverNode(Node):
 
         self._est_limit = np.asarray(st.estimate_limit, dtype=float)
         self._failed = False          # the last step attempt raised (diverging)
+        self._first = True            # no step attempted yet (joins_late applies)
         self.steps = 0
         self.errors = 0
         self.reinits = 0
@@ -163,6 +166,15 @@ class ObserverNode(Node):
                 self._throttle.warn('late', f'command for t={self._pairing.prev_t!r} missing '
                                     'when the next state arrived; using the latest '
                                     f'[{self._pairing.late_commands} so far]')
+            if self._first and self._interval.joins_late(t):
+                # The loop ran without this observer (a respawn, a driver started
+                # earlier): xhat0 is the estimate of t = 0, not of now.
+                self.observer.reinitialize(x)
+                self.get_logger().warning(
+                    f'joined a running loop at t={t!r} (> max_interval_s '
+                    f'{self._interval.max_interval} after t = 0): the estimate starts at '
+                    'the measured state, W = 0')
+            self._first = False
             if self._interval.needs_reset(self._pairing.prev_t, t):
                 # A stalled stream: start again at the measurement, keep the learnt W
                 # (unless the steps were failing: then W is what diverged).
@@ -223,6 +235,7 @@ class ObserverNode(Node):
         s.update(self._in_cmd.counters())
         s['commands_evicted'] = p.commands_evicted
         s.update(resyncs=self._in_state.resyncs, gap_resets=self._interval.resets,
+                 late_joins=self._interval.joins,
                  reinitialisations=self.reinits, divergence_resets=self.divergence_resets)
         s.update(self._pub_watch.counters())
         bad = (self._in_state.dropped or self._in_cmd.dropped or self.errors

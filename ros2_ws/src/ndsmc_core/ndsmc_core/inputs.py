@@ -289,17 +289,35 @@ class IntervalRule:
     ``needs_reset(t_prev, t)`` is True when the interval since the last core step
     exceeds ``max_interval`` (a stalled driver, a long outage): the node then resets
     the integrators and starts again at t instead of one huge Euler step.
+    ``joins_late(t_first)`` applies the same rule to the interval from t = 0 to a
+    node's first step.
     """
 
     def __init__(self, max_interval: float):
         self.max_interval = float(max_interval)
         self.resets = 0
+        self.joins = 0
 
     def needs_reset(self, t_prev: Optional[float], t: float) -> bool:
         """Tell whether ``t - t_prev > max_interval`` (counted); False for the first step."""
         if t_prev is None or not t - t_prev > self.max_interval + 1e-9:
             return False
         self.resets += 1
+        return True
+
+    def joins_late(self, t_first: float) -> bool:
+        """Tell whether a node's first step at ``t_first`` joins a loop that ran without it.
+
+        The stamps are the run's time (sigma of Eq. 10 takes t, and the paper's
+        xhat(0) = xhat0 is the estimate of t = 0), so the interval before the first step
+        counts from t = 0: a first stamp more than ``max_interval`` away from 0 (a
+        respawned node, a driver started before the nodes, a re-synchronised clock that
+        does not start at 0) means the node did not see the start, and it starts at
+        the measurement like after any other long gap. Counted in ``joins``.
+        """
+        if not abs(float(t_first)) > self.max_interval + 1e-9:
+            return False
+        self.joins += 1
         return True
 
 

@@ -799,12 +799,16 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'loops), take it as the new reference and reset the integrators [s]; a '
               'persistent change is followed within this plus one period. 0: never.',
               'finite and >= 0', nonnegative=True, read_only=True, reason=_WHY_GRAPH),
-    ParamSpec('max_interval_s', 'float', 0.5,
-              'Never integrate over an interval longer than this [s] (50 periods; a loaded '
-              'machine stalls a process for 0.1-0.3 s now and then): a longer gap between two '
-              'steps (a stalled driver) restarts the integrators cleanly instead of one '
-              'huge Euler step.', 'finite and > 0', positive=True,
-              read_only=True, reason=_WHY_GRAPH),
+    ParamSpec('max_interval_s', 'float', 0.05,
+              'Never integrate over an interval longer than this [s] (5 periods): a longer '
+              'gap between two steps (a stalled driver, states lost) restarts the '
+              'integrators cleanly at the measurement, keeping the learnt W, instead of '
+              'one long Euler step (scripts/recovery_study.py: one step over 0.2 s in the '
+              'first 2 s of a run lost the loop in 8 of 17 runs, the restart in none). The '
+              "observer's first state counts from t = 0: a first stamp later than this "
+              'joins a running loop (a respawn, a driver started earlier), and the '
+              'estimate starts at the measured state, not at xhat0.',
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
               'Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped '
               '(paper runs: |x1| <= 1.13, |x2| <= 7.7).',

@@ -1,0 +1,171 @@
+"""Offline fault emulation: the closed loop with driver stalls and node outages.
+
+The loop of ``loop.ClosedLoop`` (plant, neural observer, controller at dt), with the
+faults the graph meets next to hardware, and the graph's recovery rules applied as the
+nodes apply them (docs/nodes.md, "Input gates"):
+
+- a **stall** ``(t, duration)``: the driver publishes no state for ``duration`` s from
+  t, while the plant goes on under the held command (a DAC holds its value);
+- an **outage** ``(node, t, duration)``: the controller or the neural observer is dead
+  for ``duration`` s from t and then comes back as a new process (its states as at
+  start-up). While the controller is dead the plant holds its last command
+  (plant_sim's ``stale_command: hold``); while the observer is dead the controller
+  publishes nothing for ``input_timeout_s``, then ``safe_command`` with its states
+  frozen, and re-initialises bumplessly when estimates return.
+
+Recovery rules (``inputs.IntervalRule``): a gap longer than ``max_interval_s`` restarts
+the observer at the measurement (W kept) and the controller bumplessly; an observer
+whose first step is later than ``max_interval_s`` after t = 0 starts at the measurement
+(``joins_late``). ``recover=False`` leaves both out (one long Euler step over a gap, a
+restarted observer from xhat0), to measure what the rules buy.
+
+Used by ``scripts/recovery_study.py`` (the figures of docs/nodes.md) and
+tests/test_core_faults.py. Stamps are on the dt grid, as plant_sim's are.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, Sequence, Tuple
+
+import numpy as np
+
+from . import inputs
+from .controllers import SwitchingController
+from .errors import NonFiniteError
+from .observer import NeuralObserver
+from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
+from .plant import DuffingHolmes
+
+NODES = ('controller', 'neural_observer')
+
+
+def run(duration: float, stalls: Sequence[Tuple[float, float]] = (),
+        outages: Sequence[Tuple[str, float, float]] = (), *,
+        common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
+        observer: ObserverParams = ObserverParams(),
+        controller: ControllerParams = ControllerParams(),
+        max_interval_s: float = 0.05, input_timeout_s: float = 0.5,
+        safe_command: float = 0.0, recover: bool = True) -> Dict[str, np.ndarray]:
+    """Run the loop for ``duration`` s with the given faults.
+
+    Parameters
+    ----------
+    duration : float
+        Seconds of plant time.
+    stalls : sequence of (t, duration)
+        Intervals without states (the plant goes on).
+    outages : sequence of (node, t, duration)
+        ``node`` is 'controller' or 'neural_observer'.
+    common, plant, observer, controller
+        The parameters of the run (defaults: the paper's).
+    max_interval_s, input_timeout_s, safe_command : float
+        The nodes' settings of the same names.
+    recover : bool
+        Apply the ``max_interval_s`` rules (True, as the nodes do).
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``t``, ``x1``, ``x2``, ``v`` (the applied command) per dt; ``diverged``: a
+        1-element array, 1.0 when a component raised ``NonFiniteError`` or |x| passed
+        1e6 (the run then stops; the arrays are cut there).
+
+    Raises
+    ------
+    ValueError
+        An unknown node, or a negative duration.
+    """
+    for node, _t, d in outages:
+        if node not in NODES:
+            raise ValueError(f'outage of {node!r}: expected one of {", ".join(NODES)}')
+        if not d >= 0:
+            raise ValueError(f'outage of {node!r} for {d!r} s: expected a duration >= 0')
+    for _t, d in stalls:
+        if not d >= 0:
+            raise ValueError(f'stall of {d!r} s: expected a duration >= 0')
+    dt = common.dt
+    pl = DuffingHolmes(plant)
+    new_obs = (lambda: NeuralObserver(observer, common))
+    new_ctrl = (lambda: SwitchingController(controller, common))
+    obs, ctrl = new_obs(), new_ctrl()
+    rule = inputs.IntervalRule(max_interval_s)
+    x1, x2 = (float(v) for v in plant.x0)
+    v = 0.0                    # the command the plant holds
+    v_prev = None              # the command of the observer's previous step
+    obs_t = ctrl_t = None      # last step stamps
+    obs_first = True
+    frozen = False
+    last_est_t = None
+    alive = {n: True for n in NODES}
+    rows = []
+
+    def down(node, t):
+        return any(n == node and t0 <= t < t0 + d for n, t0, d in outages)
+
+    diverged = False
+    try:
+        for k in range(int(round(duration / dt))):
+            t = k * dt
+            for node in NODES:   # a node that comes back is a new process
+                dead = down(node, t)
+                if alive[node] and dead:
+                    alive[node] = False
+                elif not alive[node] and not dead:
+                    alive[node] = True
+                    if node == 'controller':
+                        ctrl, ctrl_t = new_ctrl(), None
+                    else:
+                        obs, obs_t, obs_first, v_prev = new_obs(), None, True, None
+            if not any(t0 <= t < t0 + d for t0, d in stalls):
+                x = (x1, x2)
+                est = None
+                if alive['neural_observer']:
+                    vp = v_prev
+                    if recover and obs_first and rule.joins_late(t):
+                        obs.reinitialize(x)
+                    if recover and rule.needs_reset(obs_t, t):
+                        obs.reinitialize(x, keep_weights=True)
+                        vp = None
+                    obs_first = False
+                    est = obs.step(t, x, vp)
+                    obs_t = last_est_t = t
+                if alive['controller']:
+                    if est is not None:
+                        if frozen or (recover and rule.needs_reset(ctrl_t, t)):
+                            ctrl.reinitialize(v, x)
+                            frozen = False
+                        v = ctrl.step(t, x, est).v
+                        ctrl_t = t
+                    elif last_est_t is None or t - last_est_t > input_timeout_s:
+                        frozen = True
+                        v = float(safe_command)
+                v_prev = v
+            elif (alive['controller'] and ctrl_t is not None
+                  and t - ctrl_t > input_timeout_s):
+                frozen = True   # the watchdog: no state for the timeout
+                v = float(safe_command)
+            rows.append((t, x1, x2, v))
+            x1, x2 = pl.step_floats(t, x1, x2, v, dt)
+            if not (math.isfinite(x1) and math.isfinite(x2)) or max(abs(x1), abs(x2)) > 1e6:
+                diverged = True
+                break
+    except NonFiniteError:
+        diverged = True
+    data = np.array(rows, dtype=float).reshape(-1, 4)
+    out = {c: data[:, i].copy() for i, c in enumerate(('t', 'x1', 'x2', 'v'))}
+    out['diverged'] = np.array([1.0 if diverged else 0.0])
+    return out
+
+
+def tail_max(result: Dict[str, np.ndarray], t_from: float, duration: float) -> float:
+    """Max |y| = |x1| over t >= t_from; inf when the run diverged or stopped before it.
+
+    ``duration`` is the run's length (a diverged run's arrays end early).
+    """
+    t, y = result['t'], result['x1']
+    if result['diverged'][0] or t.size == 0 or t[-1] < duration - 1.5 * (t[1] - t[0]
+                                                                         if t.size > 1 else 0):
+        return math.inf
+    m = t >= t_from - 1e-9
+    return float(np.abs(y[m]).max()) if m.any() else math.inf
