@@ -352,6 +352,15 @@ def test_publisher_watch_names_both_and_warns_once_per_change():
     assert w.update(['bad_driver', 'plant_sim']) is None
     assert w.update(['plant_sim']) is None
     assert w.update(['plant_sim', 'replay']) is not None and w.events == 2
+    assert 'two drivers or a stray replay' in w.update(['plant_sim', 'other'])
+
+
+def test_publisher_watch_says_when_one_name_is_there_twice():
+    """After a respawn DDS still lists the SIGKILLed instance: the warning says so."""
+    w = inputs.PublisherWatch('/controller/command')
+    text = w.update(['controller', 'controller'])
+    assert text.startswith('2 publishers on /controller/command: controller, controller')
+    assert 'restarted node' in text and 'lease' in text and w.events == 1
 
 
 # ------------------------------------------------------------------- hypothesis

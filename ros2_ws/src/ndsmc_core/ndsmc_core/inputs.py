@@ -747,5 +747,13 @@ class PublisherWatch:
             return None
         self._warned = names
         self.events += 1
+        if len(set(names)) == 1:
+            # What a respawn leaves: DDS keeps a SIGKILLed process's publisher until its
+            # liveliness lease runs out.
+            why = ('one node name twice: a restarted node whose killed instance DDS has '
+                   'not yet dropped (it goes when its lease expires), or two drivers of '
+                   'one name?')
+        else:
+            why = 'two drivers or a stray replay?'
         return (f'{len(names)} publishers on {self.topic}: {", ".join(names)}; '
-                'expected one (two drivers or a stray replay?)')
+                f'expected one ({why})')
