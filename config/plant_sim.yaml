@@ -68,9 +68,11 @@ plant_sim:
     # Period of /diagnostics [s].
     # rule: finite and > 0
     diagnostics_period_s: 1.0
-    # History depth (keep last N) of the data topic subscriptions.
+    # History depth (keep last N) of the data topic subscriptions (1 s at 100 Hz: a
+    # node descheduled for 0.1-0.3 s on a loaded machine works off the backlog instead
+    # of losing the oldest states).
     # rule: an integer > 0
-    qos_depth: 10
+    qos_depth: 100
     # History depth (keep last N) of the data topic publishers: how many
     # unacknowledged messages a reliable writer keeps for a slow reader.
     # rule: an integer > 0

@@ -17,7 +17,7 @@ from typing import Callable, Dict, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ndsmc.params_ros import ConfigError
 import numpy as np
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -33,52 +33,21 @@ _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
                 'best_effort': ReliabilityPolicy.BEST_EFFORT}
 
 
-def declare_qos_parameters(node):
-    """Declare the QoS parameters and return ``(publisher_qos, subscription_qos)``.
-
-    design.md: reliable, keep last 10, volatile; ``qos_depth`` is that 10, the history
-    of every subscription. Publishers keep a longer history (``qos_publisher_depth``,
-    default 1000): with KEEP_LAST a reliable writer drops a sample that a slow reader
-    has not acknowledged once its history is full, so depth 10 lets a recorder that
-    stalls for 30 ms lose messages of a lockstep run going 5 times faster than real
-    time. The longer writer history costs memory only (about 0.2 MB per topic), never
-    latency: a reader that keeps up sees the same stream. Best effort is offered for a
-    hardware driver that publishes best effort (a reliable reader would not match it).
-    """
-    depth = node.declare_parameter(
-        'qos_depth', 10, ParameterDescriptor(
-            description='History depth (keep last N) of the data topic subscriptions.',
-            read_only=True,
-            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
-    pub_depth = node.declare_parameter(
-        'qos_publisher_depth', 1000, ParameterDescriptor(
-            description='History depth (keep last N) of the data topic publishers: how many '
-                        'unacknowledged messages a reliable writer keeps for a slow reader.',
-            read_only=True,
-            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
-    rel = node.declare_parameter(
-        'qos_reliability', 'reliable', ParameterDescriptor(
-            description='Reliability of the data topics: reliable | best_effort.',
-            read_only=True)).value
-    if rel not in _RELIABILITY:
-        from ndsmc.params_ros import origins
-        where = origins(node.get_name()).get('qos_reliability', 'defaults')
-        raise ConfigError(
-            f"{where}: parameter 'qos_reliability' = {rel!r} is refused: unknown value "
-            f"(rule: one of {', '.join(sorted(_RELIABILITY))})")
-
-    def profile(n):
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(n),
-                          reliability=_RELIABILITY[rel], durability=DurabilityPolicy.VOLATILE)
-    return profile(pub_depth), profile(depth)
-
-
 def qos_profiles(publisher_depth: int, depth: int, reliability: str):
     """``(publisher_qos, subscription_qos)`` from settings validated by the core.
 
     The values are the ``qos_publisher_depth``, ``qos_depth`` and ``qos_reliability``
-    parameters of ``ndsmc_core.params.SPECS`` (see :func:`declare_qos_parameters` for
-    why the publisher history is longer).
+    parameters of ``ndsmc_core.params.SPECS``: reliable, keep last, volatile. With
+    KEEP_LAST a reliable writer drops a sample that a slow reader has not acknowledged
+    once its history is full, and a reader whose history is full loses the oldest sample
+    it has not taken yet; so both keep more than a few periods. The publishers keep
+    1000 (a recorder that stalls for 30 ms must not lose messages of a lockstep run
+    going 5 times faster than real time), the subscriptions 100 (1 s at 100 Hz: a node
+    descheduled for 0.1-0.3 s on a loaded machine works off the backlog instead of
+    losing states, which would leave a hole and restart its integrators). A longer
+    history costs memory only (about 0.2 MB per 1000 messages of a topic), never
+    latency: a reader that keeps up sees the same stream. Best effort is offered for a
+    hardware driver that publishes best effort (a reliable reader would not match it).
     """
     def profile(n):
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(n),

@@ -835,8 +835,10 @@ _ESTIMATE_LIMIT = ParamSpec(
     _LIMIT_RULE.format(n='eight'), length=8, positive=True, read_only=True, reason=_WHY_GRAPH)
 
 _QOS_SPECS: Tuple[ParamSpec, ...] = (
-    ParamSpec('qos_depth', 'int', 10,
-              'History depth (keep last N) of the data topic subscriptions.',
+    ParamSpec('qos_depth', 'int', 100,
+              'History depth (keep last N) of the data topic subscriptions (1 s at 100 Hz: '
+              'a node descheduled for 0.1-0.3 s on a loaded machine works off the backlog '
+              'instead of losing the oldest states).',
               'an integer > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
     ParamSpec('qos_publisher_depth', 'int', 1000,
               'History depth (keep last N) of the data topic publishers: how many '
