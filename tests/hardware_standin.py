@@ -14,6 +14,9 @@ publisher, lets the graph settle, then runs ``--duration`` seconds and exits 0.
 
 ``--restart-clock-at S`` restarts the stamp clock at 0 (then advancing again) S seconds
 into the run, as a driver that was restarted does; the physics goes on.
+``--stall-at S --stall-for D`` publishes no sample from S to S + D seconds into the run
+(a driver process descheduled or blocked), while the physics goes on under the held
+input; sampling then resumes on the same clock.
 """
 
 from __future__ import annotations
@@ -71,6 +74,9 @@ def main(argv=None):
     ap.add_argument('--restart-clock-at', type=float, default=None, metavar='S',
                     help='S seconds into the run, restart the stamp clock at 0 (as a '
                          'restarted driver does); the physics goes on')
+    ap.add_argument('--stall-at', type=float, default=None, metavar='S',
+                    help='S seconds into the run, publish nothing for --stall-for seconds')
+    ap.add_argument('--stall-for', type=float, default=0.3, metavar='D')
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
 
@@ -114,6 +120,13 @@ def main(argv=None):
         due = max(due, rig.t)
         while now() < due:
             rclpy.spin_once(node, timeout_sec=max(0.0, min(0.002, due - now())))
+        if (args.stall_at is not None
+                and args.stall_at <= k * args.period < args.stall_at + args.stall_for):
+            if k * args.period < args.stall_at + args.period:
+                print(f'hardware_standin: stalled at t={now():.3f} for {args.stall_for} s',
+                      file=sys.stderr, flush=True)
+            k += 1
+            continue
         t = now()
         rig.advance_to(t, state['v'])
         if args.restart_clock_at is not None and offset == 0.0 and t >= args.restart_clock_at:

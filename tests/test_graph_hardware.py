@@ -42,3 +42,37 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     sig = graph_util.read_signals(bag)
     h = np.diff(sig['t'])
     assert h.std() > 5e-4, 'the stand-in stamps were expected to jitter'
+
+
+def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path, ros_domain):
+    """The stand-in publishes nothing for 0.3 s at t = 1 s (in the transient), the physics
+    going on: the observer and the controller each restart once at the gap
+    (max_interval_s) instead of one long Euler step, and the loop converges.
+    Without the restart this stall loses the loop (tests/test_core_faults.py)."""
+    env = rosgraph.ros_env(ros_domain)
+    bag = tmp_path / 'stall'
+    loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
+                '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
+                '--bags-dir', str(tmp_path), '--bag', 'stall']
+    standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
+                   '--duration', '10', '--jitter-ms', '3', '--subscribers', '3',
+                   '--stall-at', '1.0', '--stall-for', '0.3']
+    logs = tmp_path / 'test_logs'
+    with graph_util.Spawned(loop_cmd, env, logs, 'run_loop') as loop, \
+            graph_util.Spawned(standin_cmd, env, logs, 'standin') as standin:
+        assert standin.wait(120) == 0, standin.stderr
+        assert 'stalled at t=' in standin.stderr, standin.stderr
+        assert loop.proc.poll() is None, loop.stdout + loop.stderr
+        loop.proc.send_signal(signal.SIGINT)
+        rc = loop.wait(120)
+        out, err = loop.stdout, loop.stderr
+    assert rc == 0, out[-4000:] + err[-4000:]
+    sig = graph_util.read_signals(bag)
+    t = np.asarray(sig['t'])
+    gaps = t[:-1][np.diff(t) > 0.25]
+    assert gaps.size == 1 and 0.9 <= gaps[0] <= 1.1, gaps     # the stall, in the bag
+    obs_log = (tmp_path / 'stall.logs' / 'neural_observer.log').read_text()
+    ctrl_log = (tmp_path / 'stall.logs' / 'controller.log').read_text()
+    assert 'observer restarted at t=' in obs_log, obs_log[-3000:]
+    assert 'after a gap' in ctrl_log, ctrl_log[-3000:]
+    graph_util.assert_converged(bag)
