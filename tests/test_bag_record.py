@@ -242,11 +242,21 @@ def test_replay_refuses_bad_arguments(tmp_path):
 
 
 @pytest.mark.parametrize('params, says', [
-    (['custom_data:=mode=dsmc'], "expecting type 'STRING_ARRAY'"),
-    (["custom_data:=['nokey']"], "is not 'key=value'"),
-    (["params_files:=['no/such.yaml']"], 'is not a readable file'),
-    (['rotate_s:=-1.0'], 'need rotate_s >= 0'),
-    (['regex:=(unclosed'], 'is not a regular expression'),
+    (['custom_data:=mode=dsmc'], "parameter 'custom_data' = 'mode=dsmc' is refused: not a "
+                                 'string array'),
+    (["custom_data:=['nokey']"], "parameter 'custom_data' = ['nokey'] is refused: entry "
+                                 "'nokey' is not 'key=value' (rule: "),
+    (["params_files:=['no/such.yaml']"], "parameter 'params_files' = ['no/such.yaml'] is "
+                                         "refused: entry 'no/such.yaml' is not a readable file"),
+    (['rotate_s:=-1.0'], "parameter 'rotate_s' = -1.0 is refused: negative (rule: finite "
+                         'and >= 0)'),
+    (['depth:=0'], "parameter 'depth' = 0 is refused: not positive (rule: an integer > 0)"),
+    (['regex:=(unclosed'], "parameter 'regex' = '(unclosed' is refused: not a regular "
+                           'expression'),
+    (['recorder:rotat_s:=1.0'], "parameter 'rotat_s' is refused: unknown parameter of "
+                                'recorder'),
+    (['qos_overrides./plant/state.subscription.depth:=5'],
+     "parameter 'qos_overrides./plant/state.subscription.depth' is refused: qos_overrides"),
 ])
 def test_recorder_refuses_bad_parameters(ros_domain, tmp_path, params, says):
     import subprocess

@@ -219,8 +219,55 @@ def test_docs_parameter_table_is_generated_from_the_specs():
     assert table == configgen.params_table()
     rows = [r for r in table.splitlines()[2:]]
     names = {(r.split('|')[1].strip(' `'), r.split('|')[2].strip(' `')) for r in rows}
-    for node in params.NODE_NAMES:
+    for node in params.ALL_NODES:
         for s in params.SPECS[node]:
             owner = params.COMMON_SECTION if s in params.COMMON_SPECS else node
             assert (owner, s.name) in names, (node, s.name)
     assert '| `controller` | `h1` | float | `2.0` | live | (0, inf) |' in table
+    assert '| `recorder` | `rotate_s` | float | `5.0` | read-only: ' in table
+    assert {n for o, n in names if o == 'recorder'} == {s.name for s in params.RECORDER_SPECS}
+
+
+# ------------------------------------------------------------------ recorder settings
+
+def test_recorder_settings_are_specs_with_the_recorders_defaults():
+    got = params.node_settings(params.RECORDER)
+    assert dict(got) == {
+        'output': '', 'topics': (), 'regex': '', 'exclude': '', 'include_hidden': False,
+        'custom_data': (), 'params_files': (), 'rotate_s': 5.0, 'discovery_s': 0.5,
+        'period_s': 0.01, 'depth': 1000, 'start_paused': False}
+    assert all(s.read_only and s.reason for s in params.SPECS[params.RECORDER])
+    # no common parameters: the recorder has no dt, a1, a2 or schedule
+    assert not {s.name for s in params.SPECS[params.RECORDER]} & {
+        s.name for s in params.COMMON_SPECS}
+    assert params.validate_node(params.RECORDER, {'depth': 10})['settings'].depth == 10
+
+
+@pytest.mark.parametrize('name, value, says', [
+    ('rotate_s', -1.0, 'negative (rule: finite and >= 0)'),
+    ('discovery_s', 0.0, 'not positive (rule: finite and > 0)'),
+    ('depth', 0, 'not positive (rule: an integer > 0)'),
+    ('depth', 2.5, 'not an integer'),
+    ('regex', '(unclosed', 'not a regular expression'),
+    ('exclude', '[', 'not a regular expression'),
+    ('custom_data', ['mode=dsmc', '=x'], "entry '=x' is not 'key=value'"),
+    ('custom_data', 'mode=dsmc', 'not a list'),
+    ('params_files', ['no/such.yaml'], "entry 'no/such.yaml' is not a readable file"),
+    ('start_paused', 1, 'not a boolean'),
+])
+def test_recorder_refuses_bad_settings_naming_parameter_value_and_rule(name, value, says):
+    spec = {s.name: s for s in params.RECORDER_SPECS}[name]
+    with pytest.raises(params.ParameterError) as exc:
+        params.node_settings(params.RECORDER, {name: value}, 'cmd')
+    msg = str(exc.value)
+    assert msg.startswith(f"cmd: parameter '{name}' = {value!r} is refused: ")
+    assert says in msg and f'(rule: {spec.rule})' in msg
+
+
+def test_recorder_accepts_what_run_loop_passes(tmp_path):
+    f = tmp_path / 'common.yaml'
+    f.write_text('/**: {ros__parameters: {dt: 0.01}}\n')
+    got = params.node_settings(params.RECORDER, {
+        'output': str(tmp_path / 'bag'), 'params_files': [str(f)],
+        'custom_data': ['mode=dsmc', 'timing=lockstep', 'note=a=b']})
+    assert got.params_files == (str(f),) and got.custom_data[2] == 'note=a=b'

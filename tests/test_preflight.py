@@ -117,3 +117,23 @@ def test_cli_exits_2_with_one_line_per_refused_node():
     ok = subprocess.run(cmd[:cmd.index('-p')] + cmd[cmd.index('-p') + 2:],
                         capture_output=True, text=True, timeout=60)
     assert ok.returncode == 0, ok.stderr
+
+
+def test_the_recorder_is_checked_like_the_other_nodes(tmp_path):
+    ok = preflight.parse_node_args('recorder', ['-p', f'output:={tmp_path / "bag"}',
+                                                '-p', 'rotate_s:=0.0', '-p', 'depth:=10'])
+    assert preflight.check_node(ok) == []
+    bad = preflight.parse_node_args('recorder', ['-p', 'rotate_s:=-1.0'])
+    with pytest.raises(preflight.PreflightError, match="'rotate_s' = -1.0 is refused: "
+                                                       'negative'):
+        preflight.check_node(bad)
+    typo = preflight.parse_node_args('recorder', ['-p', 'recorder:depht:=10'])
+    with pytest.raises(preflight.PreflightError, match='unknown parameter of recorder'):
+        preflight.check_node(typo)
+
+
+def test_qos_overrides_are_refused_by_name_as_the_nodes_refuse_them():
+    msg = refusal('controller', 'controller:qos_overrides./plant/state.subscription.depth:=5')
+    assert "parameter 'qos_overrides./plant/state.subscription.depth' is refused: " \
+        'qos_overrides (QosOverridingOptions) are not supported' in msg
+    assert 'qos_depth' in msg

@@ -218,10 +218,7 @@ def check_unknown(node, node_name: str, argv: Optional[Sequence[str]] = None) ->
         if name in builtin or node.has_parameter(name):
             continue
         if name.startswith('qos_overrides.'):
-            raise ConfigError(
-                f"{origin}: parameter '{name}' is refused: qos_overrides (QosOverridingOptions)"
-                f' are not supported by the ndsmc nodes; set qos_depth, qos_publisher_depth '
-                f'or qos_reliability instead (docs/nodes.md)')
+            raise ConfigError(params.qos_overrides_refusal(origin, name, node_name))
         if name in shared:
             node.get_logger().warning(
                 f"{origin}: parameter '{name}' (for every node) is not one of {node_name}'s; "

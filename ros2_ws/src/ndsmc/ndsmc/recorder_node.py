@@ -4,36 +4,13 @@ Raw (serialized CDR) subscriptions, no deserialization. Bag layout, rotation, ti
 and the per-topic count/gap report are described in docs/bags.md; the file writing is
 ``ndsmc_bag.bagmeta`` (no ROS there).
 
-Parameters
-----------
-output : str
-    Bag directory to create (e.g. ``bags/<run name>``); must not exist. Default
-    ``bags/rosbag2_<UTC date_time>``.
-topics : string array
-    Record exactly these topics (plus ``regex`` matches). Empty with an empty ``regex``:
-    every topic (``-a``).
-regex : str
-    Record the topics matching this regular expression (``re.search``).
-exclude : str
-    Leave out the topics matching this regular expression.
-include_hidden : bool
-    Also record hidden topics (a path element starting with ``_``).
-custom_data : string array
-    ``key=value`` strings stored in the bag's ``custom_data`` (e.g. ``mode=dsmc``).
-params_files : string array
-    The run's parameter files; each file's text goes into ``custom_data`` as
-    ``params:<path>``.
-rotate_s : float
-    Finish the open part and start the next one every ``rotate_s`` wall seconds
-    (0: one part only). Default 5.
-discovery_s : float
-    Period of topic discovery in wall seconds. Default 0.5.
-period_s : float
-    Nominal period of the periodic topics for the gap report. Default 0.01.
-depth : int
-    Subscription history depth (keep last). Default 1000.
-start_paused : bool
-    Start without writing until ``~/resume`` is called. Default false.
+Parameters: ``ndsmc_core.params.RECORDER_SPECS`` (output, topics, regex, exclude,
+include_hidden, custom_data, params_files, rotate_s, discovery_s, period_s, depth,
+start_paused), declared read-only with descriptors generated from the specs and
+validated by the core (``params.node_settings('recorder', ...)``); the table of
+docs/nodes.md lists them with their rules. A bad value, an unknown name meant for the
+recorder or a ``qos_overrides.*`` parameter is refused with a message naming the
+parameter, the value and the rule, and the recorder exits 2 before creating the bag.
 
 Services (std_srvs/srv/Trigger, as rosbag2's recorder): ``~/pause``, ``~/resume``,
 ``~/is_paused`` (success = paused), ``~/split_bagfile`` (finish the open part now), and
@@ -56,18 +33,22 @@ import sys
 import time
 from typing import Dict, Optional
 
+from ndsmc import params_ros
 from ndsmc_bag import bagmeta
 from ndsmc_core import __version__ as NDSMC_VERSION
+from ndsmc_core import params
 from ndsmc_core import topics as topic_contract
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
+
+
+NODE_NAME = params.RECORDER
 
 
 def _duration_dict(d) -> dict:
@@ -132,52 +113,32 @@ class Recorder(Node):
     """Records the selected topics raw into a split MCAP bag (see module docstring)."""
 
     def __init__(self):
-        super().__init__('recorder')
-        sa = Parameter.Type.STRING_ARRAY
+        super().__init__(NODE_NAME)
+        # The settings are specs (ndsmc_core.params.RECORDER_SPECS): declared read-only
+        # with their rules, validated by the core; a bad one is refused by name.
+        src = params_ros.source_text()
+        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        params_ros.check_unknown(self, NODE_NAME)
+        st = self.settings = params_ros.build(
+            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
         stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y_%m_%d-%H_%M_%S')
-        self.declare_parameter('output', f'bags/rosbag2_{stamp}')
-        self.declare_parameter('topics', sa)
-        self.declare_parameter('regex', '')
-        self.declare_parameter('exclude', '')
-        self.declare_parameter('include_hidden', False)
-        self.declare_parameter('custom_data', sa)
-        self.declare_parameter('params_files', sa)
-        self.declare_parameter('rotate_s', 5.0)
-        self.declare_parameter('discovery_s', 0.5)
-        self.declare_parameter('period_s', 0.01)
-        self.declare_parameter('depth', 1000)
-        self.declare_parameter('start_paused', False)
-
-        def gp(name):
-            try:
-                return self.get_parameter(name).value
-            except ParameterUninitializedException:  # typed array parameter left unset
-                return None
-
-        self.output = Path(gp('output'))
-        self.topic_list = list(gp('topics') or [])
-        try:
-            self.regex = re.compile(gp('regex')) if gp('regex') else None
-            self.exclude = re.compile(gp('exclude')) if gp('exclude') else None
-        except re.error as err:
-            raise ValueError(f'regex/exclude {err.pattern!r} is not a regular expression: '
-                             f'{err}') from None
-        self.include_hidden = bool(gp('include_hidden'))
-        self.rotate_s = float(gp('rotate_s'))
-        self.discovery_s = float(gp('discovery_s'))
-        self.period_s = float(gp('period_s'))
-        self.depth = int(gp('depth'))
-        self.paused = bool(gp('start_paused'))
+        self.output = Path(st.output or f'bags/rosbag2_{stamp}')
+        self.topic_list = list(st.topics)
+        self.regex = re.compile(st.regex) if st.regex else None
+        self.exclude = re.compile(st.exclude) if st.exclude else None
+        self.include_hidden = st.include_hidden
+        self.rotate_s = st.rotate_s
+        self.discovery_s = st.discovery_s
+        self.period_s = st.period_s
+        self.depth = st.depth
+        self.paused = st.start_paused
         self.skipped_paused = 0
-        if self.rotate_s < 0 or self.discovery_s <= 0 or self.period_s <= 0 or self.depth < 1:
-            raise ValueError(
-                f'need rotate_s >= 0 (got {self.rotate_s}), discovery_s > 0 '
-                f'(got {self.discovery_s}), period_s > 0 (got {self.period_s}), depth >= 1 '
-                f'(got {self.depth})')
         if self.output.exists():
-            raise ValueError(f'output {self.output} exists already, not overwriting')
-        self.custom_data = self._custom_data(list(gp('custom_data') or []),
-                                             list(gp('params_files') or []))
+            raise params_ros.ConfigError(
+                f"{values.origin.get('output', src)}: parameter 'output' = "
+                f"'{self.output}' is refused: it exists already, not overwriting "
+                '(rule: a path that does not exist yet, or empty)')
+        self.custom_data = self._custom_data(list(st.custom_data), list(st.params_files))
 
         from rosbags.typesys import Stores, get_typestore
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -209,16 +170,11 @@ class Recorder(Node):
     # ------------------------------------------------------------------ set-up
     def _custom_data(self, pairs, params_files) -> Dict[str, str]:
         data: Dict[str, str] = {}
-        for item in pairs:
-            key, sep, value = item.partition('=')
-            if not sep or not key.strip():
-                raise ValueError(f"custom_data entry {item!r} is not 'key=value'")
+        for item in pairs:     # validated by the spec: key=value with a key
+            key, _sep, value = item.partition('=')
             data[key.strip()] = value.strip()
-        for pf in params_files:
-            path = Path(pf)
-            if not path.is_file():
-                raise ValueError(f'params_files entry {pf!r} is not a readable file')
-            data[f'params:{pf}'] = path.read_text(encoding='utf8')
+        for pf in params_files:     # validated by the spec: readable files
+            data[f'params:{pf}'] = Path(pf).read_text(encoding='utf8')
         data['params_files'] = json.dumps(params_files)
         data['ndsmc_version'] = NDSMC_VERSION
         sha = git_sha([*params_files, os.getcwd(), Path(__file__).resolve().parent])

@@ -138,7 +138,7 @@ def params_table() -> str:
     lines = ['| node | parameter | type | default | live? | range | rule |',
              '| --- | --- | --- | --- | --- | --- | --- |']
     seen = set()
-    for node in (params.COMMON_SECTION,) + params.NODE_NAMES:
+    for node in (params.COMMON_SECTION,) + params.ALL_NODES:
         for s in params.SPECS[node]:
             if node != params.COMMON_SECTION and s in params.COMMON_SPECS:
                 continue

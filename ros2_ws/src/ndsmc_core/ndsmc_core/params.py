@@ -38,7 +38,8 @@ __all__ = [
     'ControllerParams', 'SPECS', 'COMMON_SECTION', 'NODE_NAMES', 'ParamValues', 'load',
     'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults',
     'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS', 'apply_changes',
-    'check_cross', 'specs_of', 'spec_dataclass', 'owner_of',
+    'check_cross', 'specs_of', 'spec_dataclass', 'owner_of', 'RECORDER', 'RECORDER_SPECS',
+    'ALL_NODES', 'qos_overrides_refusal',
 ]
 
 #: The sampling and integration step of the paper, seconds (100 Hz).
@@ -107,8 +108,10 @@ class ParamSpec:
         Inclusive bounds of a number (of every element of an array), besides
         ``positive``/``nonnegative``; they and those flags give :meth:`ros_range`.
     check : callable, optional
-        ``check(value, source)`` after the type checks, for rules of their own (the
-        schedule's entries); raises ParameterError.
+        ``check(value, source)`` after the type checks (strings and string arrays), for
+        rules of their own (the schedule's entries, the recorder's regular
+        expressions); raises ParameterError, or a ValueError saying what is wrong
+        (it becomes the usual message: source, parameter, value, rule).
     """
 
     name: str
@@ -208,6 +211,7 @@ class ParamSpec:
                 raise fail('not a string')
             if self.choices is not None and value not in self.choices:
                 raise fail(f'unknown value, expected one of {", ".join(self.choices)}')
+            self._run_check(value, source, fail)
             return value
         if t in ('float_array', 'str_array'):
             if isinstance(value, (str, bytes, Mapping)) or not _is_sequence(value):
@@ -223,8 +227,7 @@ class ParamSpec:
                     if bad:
                         raise fail(f'unknown element {bad[0]!r}, expected among '
                                    f'{", ".join(self.choices)}')
-                if self.check is not None:
-                    self.check(tuple(items), source)
+                self._run_check(tuple(items), source, fail)
                 return tuple(items)
             out = []
             for v in items:
@@ -235,6 +238,19 @@ class ParamSpec:
                 out.append(f)
             return tuple(out)
         raise AssertionError(f'spec {self.name}: unknown type {t}')
+
+    def _run_check(self, value: Any, source: str,
+                   fail: Callable[[str], ParameterError]) -> None:
+        # A check raises ParameterError with its own message, or a plain ValueError
+        # saying what is wrong, which gets the usual form (source, name, value, rule).
+        if self.check is None:
+            return
+        try:
+            self.check(value, source)
+        except ParameterError:
+            raise
+        except ValueError as exc:
+            raise fail(str(exc)) from None
 
     def _check_number(self, x: float, fail: Callable[[str], ParameterError]) -> None:
         if not math.isfinite(x):
@@ -964,6 +980,107 @@ def node_settings(node_name: str, values: Optional[Mapping[str, Any]] = None,
     return NodeSettings(node_name, out)
 
 
+# ---------------------------------------------------------------- recorder settings
+#
+# The recorder (ndsmc.recorder_node, docs/bags.md) is a node of the graph like the
+# others: its settings are specs, declared with descriptors from them, validated by
+# node_settings('recorder', ...) and listed in the docs/nodes.md table. It has no math
+# parameters and no common ('/**') ones.
+
+RECORDER = 'recorder'
+_WHY_RECORDER = ('the recorder takes its settings at start-up, like ros2 bag record; '
+                 'restart it to change them')
+
+
+def _check_regex(value, _source):
+    import re
+    if value:
+        try:
+            re.compile(value)
+        except re.error as exc:
+            raise ValueError(f'not a regular expression ({exc})') from None
+
+
+def _check_key_values(items, _source):
+    for item in items:
+        key, sep, _value = item.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f"entry {item!r} is not 'key=value'")
+
+
+def _check_files(items, _source):
+    for item in items:
+        if not pathlib.Path(item).is_file():
+            raise ValueError(f'entry {item!r} is not a readable file')
+
+
+RECORDER_SPECS: Tuple[ParamSpec, ...] = (
+    ParamSpec('output', 'str', '',
+              'Bag directory to create (e.g. bags/<run name>); empty: '
+              'bags/rosbag2_<UTC date_time>.',
+              'a path that does not exist yet, or empty', read_only=True,
+              reason=_WHY_RECORDER),
+    ParamSpec('topics', 'str_array', [],
+              'Record exactly these topics (plus the regex matches); with an empty regex '
+              'and no topics: every topic (ros2 bag record -a).',
+              'a list of topic names', read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('regex', 'str', '',
+              'Record the topics matching this regular expression (re.search).',
+              'a Python regular expression, or empty', read_only=True,
+              reason=_WHY_RECORDER, check=_check_regex),
+    ParamSpec('exclude', 'str', '',
+              'Leave out the topics matching this regular expression (re.search).',
+              'a Python regular expression, or empty', read_only=True,
+              reason=_WHY_RECORDER, check=_check_regex),
+    ParamSpec('include_hidden', 'bool', False,
+              'Also record hidden topics (a name part starting with _).',
+              'true or false', read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('custom_data', 'str_array', [],
+              "'key=value' strings stored in the bag's custom_data (e.g. mode=dsmc).",
+              "a list of 'key=value' strings with a non-empty key", read_only=True,
+              reason=_WHY_RECORDER, check=_check_key_values),
+    ParamSpec('params_files', 'str_array', [],
+              "The run's parameter files; each file's text goes into custom_data as "
+              "'params:<path>'.", 'a list of readable files', read_only=True,
+              reason=_WHY_RECORDER, check=_check_files),
+    ParamSpec('rotate_s', 'float', 5.0,
+              'Finish the open part and start the next one every rotate_s wall seconds '
+              '[s]; 0: one part only.', 'finite and >= 0', nonnegative=True,
+              read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('discovery_s', 'float', 0.5,
+              'Period of topic discovery [s, wall clock].', 'finite and > 0', positive=True,
+              read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('period_s', 'float', 0.01,
+              'Nominal period of the periodic topics for the gap report [s].',
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('depth', 'int', 1000,
+              'Subscription history depth (keep last N).', 'an integer > 0', positive=True,
+              read_only=True, reason=_WHY_RECORDER),
+    ParamSpec('start_paused', 'bool', False,
+              'Start without writing until ~/resume is called.', 'true or false',
+              read_only=True, reason=_WHY_RECORDER),
+)
+SPECS[RECORDER] = RECORDER_SPECS
+GRAPH_SPECS[RECORDER] = RECORDER_SPECS
+#: Every node with specs: the loop nodes, then the recorder.
+ALL_NODES = NODE_NAMES + (RECORDER,)
+
+
+def qos_overrides_refusal(origin: str, name: str, node_name: str) -> str:
+    """Return the refusal of a ``qos_overrides.*`` parameter (rclpy's QosOverridingOptions).
+
+    The nodes do not take them: their QoS is set by their own specs. The same text for
+    the node and the pre-flight check.
+    """
+    if node_name == RECORDER:
+        instead = ("its subscriptions take the publishers' QoS (as rosbag2's recorder) with "
+                   'the history depth of depth')
+    else:
+        instead = 'set qos_depth, qos_publisher_depth or qos_reliability instead'
+    return (f"{origin}: parameter '{name}' is refused: qos_overrides (QosOverridingOptions) "
+            f'are not supported by the ndsmc nodes; {instead} (docs/nodes.md)')
+
+
 _BUILDERS = {'plant_sim': plant_params, 'neural_observer': observer_params,
              'controller': controller_params}
 
@@ -979,7 +1096,8 @@ def validate_node(node_name: str, values: Optional[Mapping[str, Any]] = None,
     Returns
     -------
     dict
-        ``common``, ``params`` (the node's dataclass) and ``settings``.
+        ``common``, ``params`` (the node's dataclass) and ``settings`` (for the
+        recorder only ``settings``; the others are None).
 
     Raises
     ------
@@ -988,6 +1106,9 @@ def validate_node(node_name: str, values: Optional[Mapping[str, Any]] = None,
     """
     values = ParamValues({} if values is None else values,
                          origin=getattr(values, 'origin', {}))
+    if node_name == RECORDER:       # settings only: no math, no common parameters
+        return {'common': None, 'params': None,
+                'settings': node_settings(node_name, values, source)}
     if node_name == 'plant_sim' and values.get('duration') == 0:
         values['duration'] = defaults('plant_sim')['duration']
     return {'common': common_params(values, source),

@@ -47,7 +47,7 @@ ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
 #: Exit status of a refused pre-flight (that of a node refusing its parameters).
 EXIT_BAD_PARAMETERS = 2
 
-_NODES = ('plant_sim', 'neural_observer', 'controller')
+_NODES = ('plant_sim', 'neural_observer', 'controller', 'recorder')
 
 #: Spec type -> the ROS type name a node's refusal uses (rclpy's names).
 _TYPE_WORDS = {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
@@ -235,8 +235,11 @@ def check_node(a: NodeArgs) -> List[str]:
     known = {s.name for s in specs}
     warnings = []
     for name in values:
-        if name in known or name in ROS_BUILTIN or name.startswith('qos_overrides.'):
+        if name in known or name in ROS_BUILTIN:
             continue
+        if name.startswith('qos_overrides.'):
+            raise PreflightError(params.qos_overrides_refusal(origin.get(name, src), name,
+                                                              a.node))
         if name in shared:
             warnings.append(f"{origin.get(name, src)}: parameter '{name}' (for every node) "
                             f"is not one of {a.node}'s; ignored here")
