@@ -68,6 +68,31 @@ def test_live_change_is_validated_like_start_up(changes, match):
         params.apply_changes(params.ControllerParams(), changes, 'live', C)
 
 
+@pytest.mark.parametrize('changes, says', [
+    ({'h2': -0.5}, "parameter 'h2' = -0.5 is refused: not positive (rule: finite and > 0)"),
+    ({'h1': 0.0}, "parameter 'h1' = 0.0 is refused: not positive"),
+    ({'dt': 0.02}, "parameter 'dt' = 0.02 is refused: read-only, the step"),
+    ({'qos_depth': 5}, "parameter 'qos_depth' = 5 is refused: read-only, a graph-level"),
+    ({'etaa': 1.0}, "parameter 'etaa' = 1.0 is refused: unknown parameter (rule: one of "),
+    ({'mode': 'pid'}, 'expected one of smc, dsmc, dsmc_ltro'),
+])
+def test_check_change_refuses_each_parameter_before_rclpy_would(changes, says):
+    # what the nodes run ahead of rclpy's descriptor checks (range, read-only)
+    with pytest.raises(params.ParameterError, match='^parameter service: ') as exc:
+        params.check_change(params.SPECS['controller'], changes, 'parameter service')
+    assert says in str(exc.value)
+
+
+def test_check_change_returns_canonical_values_and_leaves_cross_rules_to_apply_changes():
+    got = params.check_change(params.SPECS['controller'],
+                              {'h1': 3, 'dsmc.k': [10, 2, 0.1], 'mode': 'smc'})
+    assert got == {'h1': 3.0, 'dsmc.k': (10.0, 2.0, 0.1), 'mode': 'smc'}
+    # phi, mu valid one by one; the combination with dt is apply_changes' rule
+    assert params.check_change(params.SPECS['controller'], {'ltro.phi': 1e12})
+    with pytest.raises(params.ParameterError, match='LTRO'):
+        params.apply_changes(params.ControllerParams(), {'ltro.phi': 1e12, 'ltro.mu': 1e-9})
+
+
 def test_cross_field_rule_also_at_start_up():
     with pytest.raises(params.ParameterError, match='unstable'):
         params.controller_params({'ltro.phi': 1e9}, 'x.yaml')

@@ -1,7 +1,9 @@
 """Live experiments on the real graph (issue 7): parameter service, switching, schedule.
 
-- Real time, one run: invalid live changes (a non-Hurwitz k, a negative h2, an unknown
-  mode) are refused with their reason while the loop runs on; the law is switched
+- Real time, one run: invalid live changes (a non-Hurwitz k, a negative h2 out of the
+  descriptor's range, an unknown mode, a read-only dt, a negative observer eta) are
+  refused with their reason while the loop runs on, each a ``refused`` event in the
+  change log; the law is switched
   dsmc -> dsmc_ltro -> smc -> dsmc through /controller/set_parameters, each switch is
   accepted, the command jump at each stays within the stated bound, the loop converges
   in every segment and the analysis gives one segment per law; a live gain change
@@ -82,6 +84,11 @@ class _Operator:
         return fut.result().values[0]
 
 
+#: Refused while the loop runs: by the core's rules (a non-Hurwitz k, an unknown mode),
+#: by a descriptor's floating_point_range (h2 < 0) and as read-only (dt).
+BAD_CHANGES = ({'dsmc__k': [10.0, -1.0, 0.1]}, {'h2': -0.5}, {'mode': 'pid'}, {'dt': 0.02})
+
+
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory):
     bags = tmp_path_factory.mktemp('live')
@@ -95,12 +102,16 @@ def live_run(tmp_path_factory):
         try:
             with graph_util.Spawned(cmd, env, bags / 'live.test', 'run_loop') as sp:
                 op = _Operator(lst)
-                assert op.ready(90), sp.stdout[-3000:] + sp.stderr[-3000:]
+                obs = _Operator(lst, 'neural_observer')
+                assert op.ready(90) and obs.ready(90), sp.stdout[-3000:] + sp.stderr[-3000:]
                 op.wait_t(3.0)
-                for bad in ({'dsmc__k': [10.0, -1.0, 0.1]}, {'h2': -0.5}, {'mode': 'pid'}):
+                for bad in BAD_CHANGES:
                     (res,) = op.set(**bad)
                     out['refused'].append((bad, res.successful, res.reason, op.t_now()))
+                (res,) = obs.set(eta=-1.0)      # the observer's live parameters too
+                out['obs_refused'] = (res.successful, res.reason)
                 out['h2_after'] = op.get('h2').double_value
+                out['eta_after'] = obs.get('eta').double_value
                 for t, mode in SWITCHES:
                     op.wait_t(t)
                     (res,) = op.set(mode=mode)
@@ -119,21 +130,33 @@ def live_run(tmp_path_factory):
 
 def test_invalid_live_changes_are_refused_with_their_reason(live_run):
     reasons = {json.dumps(b): (ok, why) for b, ok, why, _t in live_run['refused']}
-    assert len(reasons) == 3
+    assert len(reasons) == len(BAD_CHANGES)
     for bad, (ok, why) in reasons.items():
         assert not ok, bad
     assert 'not positive' in reasons['{"dsmc__k": [10.0, -1.0, 0.1]}'][1]
     assert 'Hurwitz' in reasons['{"dsmc__k": [10.0, -1.0, 0.1]}'][1]
-    # refused by rclpy already, by the descriptor's floating_point_range (from the spec)
-    assert 'h2' in reasons['{"h2": -0.5}'][1] and 'range' in reasons['{"h2": -0.5}'][1]
+    # out of the descriptor's floating_point_range: refused with the core's message
+    # (checked ahead of rclpy's range check), not rclpy's
+    assert reasons['{"h2": -0.5}'][1] == (
+        "parameter service: parameter 'h2' = -0.5 is refused: not positive (rule: finite "
+        'and > 0)')
     assert 'expected one of smc, dsmc, dsmc_ltro' in reasons['{"mode": "pid"}'][1]
+    assert "parameter 'dt' = 0.02 is refused: read-only, " in reasons['{"dt": 0.02}'][1]
     assert live_run['h2_after'] == 0.5          # the old value stays
+    ok, why = live_run['obs_refused']
+    assert not ok and "parameter 'eta' = -1.0 is refused: not positive" in why
+    assert live_run['eta_after'] == 2.0
     from ndsmc_analysis import events
     evs = events.read_events(live_run['bag'])
-    # the two refusals by the core are in the change log with their reason
+    # every refusal is in the change log with its reason, the range and read-only
+    # ones included, and the observer's in its own
     refused = [e for e in evs if e['kind'] == 'refused']
-    assert [sorted(e['changes']) for e in refused] == [['dsmc.k'], ['mode']]
-    assert all('is refused' in e['reason'] for e in refused)
+    ctrl = [e for e in refused if e['node'] == 'controller']
+    assert [sorted(e['changes']) for e in ctrl] == [['dsmc.k'], ['h2'], ['mode'], ['dt']]
+    for e, (_b, (_ok, why)) in zip(ctrl, reasons.items()):
+        assert e['reason'] == why and 'is refused' in why
+    (o,) = [e for e in refused if e['node'] == 'neural_observer']
+    assert o['changes'] == {'eta': -1.0} and o['reason'] == live_run['obs_refused'][1]
     # the loop ran on unchanged: no change applied before the first switch
     first = min(e['t'] for e in evs if e['kind'] in ('retune', 'switch'))
     assert first >= SWITCHES[0][0]

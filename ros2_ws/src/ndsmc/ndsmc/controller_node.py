@@ -139,7 +139,7 @@ class ControllerNode(LifecycleNode):
         self._active = False
         self._configured = False
         if self._live_cb is not None:
-            self.remove_on_set_parameters_callback(self._live_cb)
+            params_ros.stop_live(self, self._live_cb)
             self._live_cb = None
         for kind, ent in reversed(self._entities):
             try:
@@ -176,7 +176,7 @@ class ControllerNode(LifecycleNode):
         self._events_seen = 0
         self._echo = False
         self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
-                                                   self._live_change)
+                                                   self._live_change, self._refused)
 
         self._pub_cmd = self.create_lifecycle_publisher(
             Float64MultiArray, topics.COMMAND.topic, qos_pub)
@@ -243,13 +243,13 @@ class ControllerNode(LifecycleNode):
         """Parameter service: validate and queue for the next step (or refuse)."""
         if self._echo:      # our own set_parameters after a scheduled change
             return
-        try:
-            self.controller.change(changes, source)
-        except params.ParameterError as exc:
+        self.controller.change(changes, source)
+
+    def _refused(self, changes, source, reason):
+        """Log a refused live change (any check: descriptor, type, core rules)."""
+        if self._events is not None:
             self._events.publish({'kind': 'refused', 't': self._last_step_t,
-                                  'changes': changes, 'source': source,
-                                  'reason': str(exc)})
-            raise
+                                  'changes': changes, 'source': source, 'reason': reason})
 
     def _after_step(self):
         """Publish the applied changes; show scheduled ones as the parameters' values."""

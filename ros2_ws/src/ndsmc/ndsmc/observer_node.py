@@ -63,7 +63,8 @@ class ObserverNode(Node):
         self._events = node_support.EventLog(self)
         self._events_seen = 0
         self._echo = False
-        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change)
+        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change,
+                                   self._refused)
 
         self._pub_est = self.create_publisher(Float64MultiArray, topics.ESTIMATE.topic,
                                               qos_pub)
@@ -100,13 +101,12 @@ class ObserverNode(Node):
         """Parameter service: validate and queue for the next step (or refuse)."""
         if self._echo:
             return
-        try:
-            self.observer.change(changes, source)
-        except params.ParameterError as exc:
-            self._events.publish({'kind': 'refused', 't': self._pairing.prev_t,
-                                  'changes': changes, 'source': source,
-                                  'reason': str(exc)})
-            raise
+        self.observer.change(changes, source)
+
+    def _refused(self, changes, source, reason):
+        """Log a refused live change (any check: descriptor, type, core rules)."""
+        self._events.publish({'kind': 'refused', 't': self._pairing.prev_t,
+                              'changes': changes, 'source': source, 'reason': reason})
 
     def _after_step(self):
         new = self.observer.events[self._events_seen:]

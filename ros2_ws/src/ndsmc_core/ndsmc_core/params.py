@@ -39,7 +39,7 @@ __all__ = [
     'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults',
     'MODES', 'LAWS', 'MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS', 'apply_changes',
     'check_cross', 'specs_of', 'spec_dataclass', 'owner_of', 'RECORDER', 'RECORDER_SPECS',
-    'ALL_NODES', 'qos_overrides_refusal',
+    'ALL_NODES', 'qos_overrides_refusal', 'check_change',
 ]
 
 #: The sampling and integration step of the paper, seconds (100 Hz).
@@ -713,23 +713,52 @@ def apply_changes(p, changes: Mapping[str, Any], source: str = '<live change>',
         An unknown name, a read-only parameter (with the reason), a value breaking its
         rule, or a cross-field rule broken by the combination.
     """
-    specs = {s.name: s for s in specs_of(p)}
-    kwargs = {}
-    common_specs = {s.name: s for s in COMMON_SPECS}
+    own = specs_of(p)
+    checked = check_change(tuple(own) + COMMON_SPECS, changes, source)
+    fields = {s.name: s.field for s in own}
+    new = dataclasses.replace(p, **{fields[n]: v for n, v in checked.items()})
+    check_cross(new, common, source)
+    return new
+
+
+def check_change(specs: Iterable[ParamSpec], changes: Mapping[str, Any],
+                 source: str = '<live change>') -> Dict[str, Any]:
+    """Check a live change parameter by parameter, before anything else looks at it.
+
+    Every name must be one of ``specs`` (a node's, e.g. ``SPECS['controller']``) and
+    live, and every value must pass its spec (type, range, rule). Cross-field rules are
+    :func:`apply_changes`'. The ROS nodes run this ahead of rclpy's descriptor checks, so
+    that a value out of a descriptor's range is refused with the core's message and
+    logged like every refused change.
+
+    Returns
+    -------
+    dict
+        Name -> canonical value.
+
+    Raises
+    ------
+    ParameterError
+        An unknown name, a read-only parameter (with the reason) or a value breaking its
+        rule; the first one found.
+    """
+    by_name: Dict[str, ParamSpec] = {}
+    for spec in specs:
+        by_name.setdefault(spec.name, spec)
+    out = {}
     for name, value in changes.items():
-        spec = specs.get(name, common_specs.get(name))
+        spec = by_name.get(name)
         if spec is None:
+            live = sorted(n for n, s in by_name.items() if s.live)
             raise ParameterError(
                 f"{source}: parameter '{name}' = {value!r} is refused: unknown parameter "
-                f"(rule: one of {', '.join(sorted(s for s in specs if specs[s].live))})")
-        if spec.read_only or spec.name not in specs:
+                f"(rule: one of {', '.join(live)})")
+        if spec.read_only:
             raise ParameterError(
                 f"{source}: parameter '{name}' = {value!r} is refused: read-only, "
                 f'{spec.reason}')
-        kwargs[spec.field] = spec.validate(value, source)
-    new = dataclasses.replace(p, **kwargs)
-    check_cross(new, common, source)
-    return new
+        out[name] = spec.validate(value, source)
+    return out
 
 
 def common_params(values: Optional[Mapping[str, Any]] = None, source: str = '<parameters>', *,
