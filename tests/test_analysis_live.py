@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.typesys import Stores, get_typestore
 
 import synth
@@ -56,10 +57,21 @@ def test_segments_in_metrics_json_and_report(switched, tmp_path):
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc']
     assert [s['t_start'] for s in segs] == [0.0, 2.0, 4.0, 6.0]
     # one source of the numbers: the same as the offline loop's segments
-    ref = metrics.segments(sig, events, 'dsmc', duration=8.0)
+    ref = metrics.segments(sig, events, 'dsmc', duration=8.0,
+                           controller=params.ControllerParams())
     for a, b in zip(segs, ref):
         for key in ('y_tail_max', 's1_tail_max', 'v_tail_tv', 'obs_err_tail_max'):
             assert a['metrics'][key] == pytest.approx(b['metrics'][key], rel=1e-12), key
+    # the true surfaces per segment too, with the gains of the segment's own mode
+    for a, b in zip(segs, ref):
+        for key in ('s1_true_tail_max', 's2_true_tail_max'):
+            assert a['metrics'][key] is not None and b['metrics'][key] is not None, key
+            assert a['metrics'][key] == pytest.approx(b['metrics'][key], rel=1e-9), key
+    smc = (sig['t'] >= 4.0 - 1e-9) & (sig['t'] < 6.0 - 1e-9)
+    alone = metrics.compute_metrics({k: np.asarray(v)[smc] for k, v in sig.items()}, 'smc',
+                                    duration=2.0, gains={'k': (1.0, 0.1), 'lam': (1.0,)})
+    assert segs[2]['metrics']['s1_true_tail_max'] == pytest.approx(
+        alone['s1_true_tail_max'], rel=1e-9)
     assert segs[2]['switch']['jump'] == pytest.approx(events[1]['jump'])
     assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound'] + 1e-9  # rounding
     assert segs[2]['switch']['dv'] == pytest.approx(sig['v'][400] - sig['v'][399])
@@ -69,6 +81,37 @@ def test_segments_in_metrics_json_and_report(switched, tmp_path):
     assert '## Changes during the run' in rep and '### Segments' in rep
     assert '| 2 | 4 .. 6 | `smc` |' in rep
     assert res['segments'] == segs
+
+
+def test_true_surfaces_per_segment_use_the_gains_in_force(tmp_path):
+    """The recorded parameter files give the start's gains; a live k change the later ones."""
+    k0, k1 = [10.0, 1.5, 0.1], [20.0, 2.0, 0.1]
+    sched = ('3.0: dsmc.k=[20.0, 2.0, 0.1]', '6.0: mode=smc')
+    common = dataclasses.replace(params.CommonParams(), schedule=sched)
+    ctrl = params.ControllerParams(dsmc_k=tuple(k0), smc_k=(2.0, 0.2))
+    cl = loop.build(common, params.PlantParams(duration=9.0), params.ObserverParams(), ctrl)
+    sig = cl.run(9.0)
+    files = {'controller': {'ros__parameters': {'dsmc': {'k': k0}, 'smc': {'k': [2.0, 0.2]}}}}
+    synth.write_bag(tmp_path / 'retuned', sig, 'dsmc', events=cl.events,
+                    custom_data={'params:controller.yaml': yaml.safe_dump(files)})
+    analyze.analyse_run(read_run(tmp_path / 'retuned'), tmp_path / 'out')
+    segs = json.loads((tmp_path / 'out' / 'metrics.json').read_text())['segments']
+    assert [(s['t_start'], s['mode']) for s in segs] == [(0.0, 'dsmc'), (3.0, 'dsmc'),
+                                                         (6.0, 'smc')]
+    expected = [('dsmc', {'k': k0, 'lam': [10.0, 1.0]}), ('dsmc', {'k': k1, 'lam': [10.0, 1.0]}),
+                ('smc', {'k': [2.0, 0.2], 'lam': [1.0]})]
+    for seg, (mode, gains) in zip(segs, expected):
+        sel = (sig['t'] >= seg['t_start'] - 1e-9) & (sig['t'] < seg['t_end'] - 1e-9)
+        part = {k: np.asarray(v)[sel] for k, v in sig.items()}
+        want = metrics.compute_metrics(part, mode, duration=3.0, gains=gains)
+        for key in ('s1_true_tail_max', 's2_true_tail_max'):
+            assert seg['metrics'][key] == pytest.approx(want[key], rel=1e-9), (seg['index'], key)
+    # the retuned segment is measured with the new k, not the start's
+    sel = (sig['t'] >= 3.0 - 1e-9) & (sig['t'] < 6.0 - 1e-9)
+    old = metrics.compute_metrics({k: np.asarray(v)[sel] for k, v in sig.items()}, 'dsmc',
+                                  duration=3.0, gains={'k': k0, 'lam': [10.0, 1.0]})
+    assert segs[1]['metrics']['s1_true_tail_max'] != pytest.approx(old['s1_true_tail_max'],
+                                                                   rel=1e-3)
 
 
 def test_a_run_without_changes_has_no_segments(tmp_path):

@@ -58,9 +58,18 @@ LAYOUT_NAME = 'plotjuggler_layout.xml'
 def surface_gains(run: Run) -> Dict:
     """Return the surface gains of the run's controller, for the true-surface metrics.
 
+    Those of :func:`run_controller` (the parameter files recorded in the bag).
+    """
+    return core_metrics.surface_gains(run_controller(run))
+
+
+def run_controller(run: Run):
+    """Return the run's controller parameters at its start (``params.ControllerParams``).
+
     From the parameter files the recorder stored in ``custom_data`` (``params:<path>``,
     merged in their order as ROS does), else the paper defaults (what the nodes declare
-    without a file). A file that does not validate falls back to the defaults.
+    without a file). A file that does not validate falls back to the defaults. The mode
+    is the run's.
     """
     import yaml
     from ndsmc_core import params as core_params
@@ -82,10 +91,9 @@ def surface_gains(run: Run) -> Dict:
                 values.update(flat)
     values['mode'] = run.mode
     try:
-        ctrl = core_params.controller_params(values, 'bag custom_data', strict=False)
+        return core_params.controller_params(values, 'bag custom_data', strict=False)
     except core_params.ParameterError:
-        ctrl = core_params.ControllerParams(mode=run.mode)
-    return core_metrics.surface_gains(ctrl)
+        return core_params.ControllerParams(mode=run.mode)
 
 
 def run_metrics(run: Run, t_tail: Optional[float] = None) -> Dict:
@@ -142,7 +150,7 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     doc[REJECTED_KEY] = run.rejected
     segments = None
     if any(e.get('kind') in ('retune', 'switch') for e in events):
-        segments = run_events.run_segments(run, events)
+        segments = run_events.run_segments(run, events, controller=run_controller(run))
         doc['segments'] = segments
     (out_dir / 'metrics.json').write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
     gaps = outages.find_gaps(run)

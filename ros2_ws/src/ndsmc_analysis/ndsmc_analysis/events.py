@@ -140,11 +140,15 @@ def _from_parameter_events(raw, nodes_with_log, run) -> List[Dict]:
     return out
 
 
-def run_segments(run, events: Sequence[Dict], t_tail_rel=None) -> List[Dict]:
+def run_segments(run, events: Sequence[Dict], t_tail_rel=None,
+                 controller=None) -> List[Dict]:
     """``metrics.segments`` of a run from its change log (retunes and switches).
 
     The initial mode is the ``from_mode`` of the first logged switch, else the run's.
     A switch read from /parameter_events has no ``from_mode``: it is filled in here.
+    ``controller``, the controller's parameters at the start (``analyze.run_controller``:
+    the recorded parameter files), gives each segment's surface gains, for its
+    true-surface metrics (None: those are null).
     """
     seg_events = core_events.segment_events(events)
     mode = core_events.first_mode(seg_events, run.mode)
@@ -153,7 +157,7 @@ def run_segments(run, events: Sequence[Dict], t_tail_rel=None) -> List[Dict]:
         if e['kind'] == 'switch':
             e.setdefault('from_mode', current)
             current = e.get('to_mode', current)
-    segs = core_metrics.segments(run.signals, seg_events, mode)
+    segs = core_metrics.segments(run.signals, seg_events, mode, controller=controller)
     v = run.signals['v']
     t = run.signals['t']
     for s in segs:

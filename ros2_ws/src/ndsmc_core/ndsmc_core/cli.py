@@ -109,7 +109,7 @@ def run_mode(mode: str, common, plant, obs, ctrl, duration: Optional[float]):
     T = duration if duration is not None else plant.duration
     m = metrics.compute_metrics(sig, mode, duration=T, gains=metrics.surface_gains(ctrl))
     if cl.schedule:
-        m['segments'] = metrics.segments(sig, cl.events, mode, duration=T)
+        m['segments'] = metrics.segments(sig, cl.events, mode, duration=T, controller=ctrl)
     return sig, m, elapsed, cl.events
 
 

@@ -6,6 +6,7 @@ safe: plain floats and ints, ``None`` where a number cannot be computed (never N
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Dict, Mapping, Optional
 
@@ -230,7 +231,7 @@ def _timing_metrics(timing: Mapping[str, Any]) -> Dict[str, Any]:
 
 
 def segments(signals: Mapping[str, Any], events, initial_mode: str, *,
-             duration: Optional[float] = None) -> list:
+             duration: Optional[float] = None, controller=None) -> list:
     """Metrics per segment between the applied changes of a run (the ``segments`` entry).
 
     Parameters
@@ -246,6 +247,12 @@ def segments(signals: Mapping[str, Any], events, initial_mode: str, *,
         The controller mode at the start of the run.
     duration : float, optional
         Run length T [s] (default as in :func:`compute_metrics`).
+    controller : params.ControllerParams, optional
+        The controller's parameters at the start of the run. With them each segment's
+        surface gains are those in force in it (the start's, with every change of
+        ``smc.k``, ``smc.lam``, ``dsmc.k``, ``dsmc.lam`` up to the segment applied, for
+        the segment's mode), which gives ``s1_true_tail_max`` and ``s2_true_tail_max``
+        per segment; without them (or when a change does not validate) they are None.
 
     Returns
     -------
@@ -266,6 +273,7 @@ def segments(signals: Mapping[str, Any], events, initial_mode: str, *,
     end = t0 + duration
     bounds = [t0] + sorted({float(e['t']) for e in events if float(e['t']) > t0})
     mode = initial_mode
+    ctrl = controller
     out = []
     v = np.asarray(signals['v'], dtype=float).reshape(-1) if 'v' in signals else None
     for i, start in enumerate(bounds):
@@ -283,8 +291,34 @@ def segments(signals: Mapping[str, Any], events, initial_mode: str, *,
             switch['dv'] = float(v[k] - v[k - 1]) if k else None
         seg = {k: np.asarray(a)[sel] for k, a in signals.items()
                if np.ndim(a) == 1 and np.size(a) == t.size}
-        m = compute_metrics(seg, mode, duration=stop - start) if np.any(sel) else None
+        ctrl = _segment_controller(ctrl, at)
+        gains = None if ctrl is None else surface_gains(dataclasses.replace(ctrl, mode=mode))
+        m = (compute_metrics(seg, mode, duration=stop - start, gains=gains)
+             if np.any(sel) else None)
         out.append({'index': i, 't_start': start, 't_end': stop, 'mode': mode,
                     'changes': [dict(e.get('changes', {})) for e in at],
                     'switch': switch, 'metrics': m})
     return out
+
+
+#: The controller parameters that set the surfaces (``surface_gains``).
+_SURFACE_PARAMS = ('smc.k', 'smc.lam', 'dsmc.k', 'dsmc.lam')
+
+
+def _segment_controller(ctrl, at):
+    """Return ``ctrl`` with the surface-gain changes of the events ``at`` applied.
+
+    None if ``ctrl`` is None or a change does not validate (the gains are then unknown).
+    """
+    if ctrl is None:
+        return None
+    from . import params
+    for e in at:
+        changes = {n: v for n, v in (e.get('changes') or {}).items() if n in _SURFACE_PARAMS}
+        if not changes:
+            continue
+        try:
+            ctrl = params.apply_changes(ctrl, changes, 'change log')
+        except params.ParameterError:
+            return None
+    return ctrl
