@@ -88,3 +88,10 @@ def test_after_stop_live_rclpy_alone_answers(live_node):
     assert not refused
     res = _set(node, h2=0.9)         # no live callback: rclpy accepts, nothing applied
     assert res.successful and not applied
+
+
+def test_a_plain_removal_of_the_callback_also_ends_the_precheck(live_node):
+    node, cb, _applied, refused = live_node
+    node.remove_on_set_parameters_callback(cb)
+    res = _set(node, h2=-0.5)
+    assert not res.successful and 'out of range' in res.reason and not refused

@@ -105,8 +105,9 @@ class ObserverNode(Node):
 
     def _refused(self, changes, source, reason):
         """Log a refused live change (any check: descriptor, type, core rules)."""
-        self._events.publish({'kind': 'refused', 't': self._pairing.prev_t,
-                              'changes': changes, 'source': source, 'reason': reason})
+        if getattr(self, '_events', None) is not None:
+            self._events.publish({'kind': 'refused', 't': self._pairing.prev_t,
+                                  'changes': changes, 'source': source, 'reason': reason})
 
     def _after_step(self):
         new = self.observer.events[self._events_seen:]

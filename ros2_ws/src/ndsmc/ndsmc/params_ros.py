@@ -337,7 +337,10 @@ def _install_precheck(node) -> None:
 
     def set_parameters_atomically(parameter_list):
         current = getattr(node, '_ndsmc_live', None)
-        if current is not None:
+        # only while its on-set callback is registered (also after a plain
+        # remove_on_set_parameters_callback instead of stop_live)
+        if current is not None and current in getattr(
+                node, '_on_set_parameters_callbacks', (current,)):
             refusal = current.precheck(list(parameter_list))
             if refusal is not None:
                 return refusal
