@@ -78,3 +78,7 @@ plant_sim:
     # Reliability of the data topics (best_effort for a driver that offers only that).
     # rule: one of reliable, best_effort
     qos_reliability: reliable
+    # Managed node: configure and activate at start (true), or stay unconfigured for
+    # an operator or a lifecycle manager (false; run_loop.sh --manual-lifecycle).
+    # rule: true or false
+    autostart: true

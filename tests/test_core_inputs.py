@@ -518,3 +518,24 @@ def test_junk_on_the_state_topic_never_changes_the_loop(junk_list):
 
 
 _CLEAN = {}
+
+
+def test_start_gate_waits_for_managed_nodes_to_be_active():
+    g = inputs.StartGate(['controller', 'neural_observer', 'recorder'], settle=0.0)
+    eps = frozenset({('/plant/state', 'sub', n)
+                     for n in ('controller', 'neural_observer', 'recorder')})
+    names = frozenset({'controller', 'neural_observer', 'recorder'})
+    ready, missing, _ = g.evaluate(names, eps, {}, 0.0,
+                                   {'controller': 'inactive', 'neural_observer': 'active'})
+    assert not ready and missing == ['controller (inactive)']
+    ready, missing, _ = g.evaluate(names, eps, {}, 1.0,
+                                   {'controller': 'unknown', 'neural_observer': 'unknown'})
+    assert not ready and missing == ['controller (unknown)', 'neural_observer (unknown)']
+    # an unconfigured node has no subscription: missing by the graph already
+    ready, missing, _ = g.evaluate(names, eps - {('/plant/state', 'sub', 'controller')}, {},
+                                   2.0, {'controller': 'unconfigured'})
+    assert not ready and missing == ['controller']
+    # the recorder is not managed (not in the states): the graph alone judges it
+    assert g.evaluate(names, eps, {}, 3.0, {'controller': 'active',
+                                            'neural_observer': 'active'})[0]
+    assert g.evaluate(names, eps, {}, 4.0)[0]

@@ -46,63 +46,33 @@ from ndsmc import input_adapter, messages, node_support, params_ros
 from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'controller'
 _MAX_PENDING = 100
 
 
-class ControllerNode(LifecycleNode):
+class ControllerNode(node_support.ManagedNode):
     """The controller node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()
         self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
-        autostart = bool(self._values['autostart'])
         params_ros.check_unknown(self, NODE_NAME)
-        self._active = False
-        self._configured = False
-        self._entities = []
-        self._config_error = None
-        self._live_cb = None
-        self._lifecycle_state = 'unconfigured'
-        if autostart:
-            node_support.autostart(self)
+        self._start_lifecycle(bool(self._values['autostart']))
 
     # -------------------------------------------------------------- lifecycle
-    def on_configure(self, state):
-        """Validate every parameter and build the controller, publishers, subscriptions, timers.
+    def _activating(self):
+        """After a deactivation the law restarts bumplessly from the last command published.
 
-        The publishers are inactive. A bad parameter fails the transition with the core's
-        message, and nothing is created.
-        """
-        try:
-            self._configure()
-        except params_ros.ConfigError as exc:
-            self._config_error = str(exc)
-            self.get_logger().error(f'configure failed: {exc}')
-            self._teardown()
-            return TransitionCallbackReturn.FAILURE
-        self._configured = True
-        self._lifecycle('configure', 'inactive')
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_activate(self, state):
-        """Activate the publishers and turn stepping on.
-
-        After a deactivation the law restarts bumplessly from the last command published
-        (the safe command).
+        That is the safe command.
         """
         if self.steps:
             self._reinit = True
-        self._active = True
-        self._lifecycle('activate', 'active')
-        return super().on_activate(state)
 
-    def on_deactivate(self, state):
-        """Publish the safe command once (stamped with the newest state) and stop."""
+    def _deactivating(self):
+        """Publish the safe command once (stamped with the newest state)."""
         t = self._in_state.stamps.reference if self._in_state.stamps is not None else None
         if t is None:
             t = self._last_step_t
@@ -111,51 +81,9 @@ class ControllerNode(LifecycleNode):
             self._pub_cmd.publish(messages.to_msg(topics.COMMAND, [t, v]))
             self._last_v = v
             self.safe_commands += 1
-        self._active = False
-        self._lifecycle('deactivate', 'inactive')
-        return super().on_deactivate(state)
 
-    def on_cleanup(self, state):
-        """Release publishers, subscriptions, timers and the controller."""
-        self._teardown()
-        self._lifecycle('cleanup', 'unconfigured')
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state):
-        self._active = False
-        self._teardown()
-        self._lifecycle_state = 'finalized'
-        return TransitionCallbackReturn.SUCCESS
-
-    def _lifecycle(self, transition, reached):
-        self._lifecycle_state = reached
-        if getattr(self, '_events', None) is not None:
-            self._events.publish({'kind': 'lifecycle', 't': self._last_step_t,
-                                  'transition': transition, 'state': reached})
-        if getattr(self, '_diag', None) is not None:
-            self._publish_diagnostics()
-
-    def _teardown(self):
-        self._active = False
-        self._configured = False
-        if self._live_cb is not None:
-            self.remove_on_set_parameters_callback(self._live_cb)
-            self._live_cb = None
-        for kind, ent in reversed(self._entities):
-            try:
-                if kind == 'lpub':
-                    self.destroy_lifecycle_publisher(ent)
-                elif kind == 'pub':
-                    self.destroy_publisher(ent)
-                elif kind == 'sub':
-                    self.destroy_subscription(ent)
-                elif kind == 'timer':
-                    self.destroy_timer(ent)
-            except Exception as exc:  # cleanup must release the rest
-                self.get_logger().warning(f'cleanup: {exc}')
-        self._entities = []
-        self._diag = None
-        self._events = None
+    def _lifecycle_t(self):
+        return getattr(self, '_last_step_t', None)
 
     def _configure(self):
         values, src = self._values, self._src
@@ -172,7 +100,7 @@ class ControllerNode(LifecycleNode):
                                            self.controller_params), values, src)
         self._cursor = self.schedule.cursor(NODE_NAME)
         self._events = node_support.EventLog(self)
-        self._entities.append(('pub', self._events._pub))
+        self._own('pub', self._events._pub)
         self._events_seen = 0
         self._echo = False
         self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
@@ -389,7 +317,7 @@ class ControllerNode(LifecycleNode):
     def _publish_diagnostics(self):
         self._pub_watch.poll()
         s = self._exec.summary()
-        s.update(lifecycle=self._lifecycle_state, mode=self.mode, steps=self.steps,
+        s.update(lifecycle=self.lifecycle_state, mode=self.mode, steps=self.steps,
                  states_dropped=self._in_state.dropped,
                  estimates_dropped=self._in_est.dropped, unmatched=self._pairing.unmatched,
                  step_errors=self.errors)

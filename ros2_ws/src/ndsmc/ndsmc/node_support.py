@@ -21,6 +21,7 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -365,6 +366,13 @@ class PeriodStats:
         self._last = now
         self.count += 1
 
+    def pause(self) -> None:
+        """Forget the last tick: the next period measured starts at the next tick.
+
+        A managed node that was inactive does not count the pause as an overrun.
+        """
+        self._last = None
+
     def busy(self, seconds: float) -> None:
         self.busy_times.append(seconds)
         if seconds > self.nominal:
@@ -462,15 +470,6 @@ class EventLog:
         return len(events)
 
 
-def declare_autostart(node) -> bool:
-    """Declare and return the ``autostart`` parameter of a managed node (read-only)."""
-    return bool(node.declare_parameter('autostart', True, ParameterDescriptor(
-        description='Managed node: configure and activate at start (true), or stay '
-                    'unconfigured for an operator or a lifecycle manager (false; '
-                    'run_loop.sh --manual-lifecycle). Read-only: it acts at start-up.',
-        read_only=True)).value)
-
-
 def autostart(node) -> None:
     """Configure, then activate.
 
@@ -481,3 +480,123 @@ def autostart(node) -> None:
     if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
         raise ConfigError(getattr(node, '_config_error', None) or 'configure failed')
     node.trigger_activate()
+
+
+class ManagedNode(LifecycleNode):
+    """The lifecycle plumbing of the loop nodes (docs/nodes.md, "Lifecycle").
+
+    A subclass declares its parameters in ``__init__`` and then calls
+    :meth:`_start_lifecycle`; it implements ``_configure()`` (validate every parameter,
+    raise ``ConfigError``, create everything through :meth:`_own`), and may override
+    ``_activating()`` / ``_deactivating()`` (what the node does at those transitions),
+    ``_released()`` (forget what teardown does not destroy) and ``_lifecycle_t()`` (the
+    stamp of a transition event). This class keeps the state label for /diagnostics
+    (``lifecycle_state``), writes every transition into the node's change log
+    (``self._events``, an :class:`EventLog` the subclass owns) and releases every owned
+    entity at cleanup, shutdown and a failed configure. ``self._active`` is True while
+    the node is active: the subclass's callbacks look at it.
+    """
+
+    def _start_lifecycle(self, autostart_: bool) -> None:
+        self._active = False
+        self._entities = []
+        self._config_error = None
+        self._live_cb = None
+        self._events = None
+        self._diag = None
+        self.lifecycle_state = 'unconfigured'
+        if autostart_:
+            autostart(self)
+
+    def _own(self, kind: str, entity):
+        """Register an entity (``lpub``, ``pub``, ``sub``, ``timer``, ``client``) for release."""
+        self._entities.append((kind, entity))
+        return entity
+
+    def _activating(self) -> None:
+        """Subclass hook: the node is active (its publishers are)."""
+
+    def _deactivating(self) -> None:
+        """Subclass hook: the node is about to be inactive (publishers still active)."""
+
+    def _released(self) -> None:
+        """Subclass hook: everything owned was destroyed."""
+
+    def _lifecycle_t(self):
+        """Subclass hook: the stamp of a transition event (None outside the steps)."""
+        return None
+
+    def _publish_diagnostics(self) -> None:
+        """Subclass hook: publish the node's /diagnostics status."""
+
+    def on_configure(self, state):
+        """Validate every parameter and create the (inactive) node.
+
+        A bad parameter fails the transition with the core's message and nothing is
+        created.
+        """
+        try:
+            self._configure()
+        except ConfigError as exc:
+            self._config_error = str(exc)
+            self.get_logger().error(f'configure failed: {exc}')
+            self._teardown()
+            return TransitionCallbackReturn.FAILURE
+        self._lifecycle('configure', 'inactive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Activate the publishers, then the node's work (``_activating`` may publish)."""
+        done = super().on_activate(state)
+        self._active = True
+        self._activating()
+        self._lifecycle('activate', 'active')
+        return done
+
+    def on_deactivate(self, state):
+        """Stop the node's work, then deactivate the publishers."""
+        self._deactivating()
+        self._active = False
+        self._lifecycle('deactivate', 'inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Release publishers, subscriptions, timers and the core objects."""
+        self._lifecycle('cleanup', 'unconfigured')
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        """Release everything (from any state); the node stays up, finalized."""
+        if self._active:
+            self._deactivating()
+        self._active = False
+        self._lifecycle('shutdown', 'finalized')
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _lifecycle(self, transition: str, reached: str) -> None:
+        self.lifecycle_state = reached
+        if self._events is not None:
+            self._events.publish({'kind': 'lifecycle', 't': self._lifecycle_t(),
+                                  'transition': transition, 'state': reached})
+        if self._diag is not None:
+            self._publish_diagnostics()
+
+    def _teardown(self) -> None:
+        self._active = False
+        if self._live_cb is not None:
+            self.remove_on_set_parameters_callback(self._live_cb)
+            self._live_cb = None
+        destroy = {'lpub': self.destroy_lifecycle_publisher, 'pub': self.destroy_publisher,
+                   'sub': self.destroy_subscription, 'timer': self.destroy_timer,
+                   'client': self.destroy_client}
+        for kind, ent in reversed(self._entities):
+            try:
+                destroy[kind](ent)
+            except Exception as exc:  # cleanup must release the rest
+                self.get_logger().warning(f'cleanup: {exc}')
+        self._entities = []
+        self._diag = None
+        self._events = None
+        self._released()

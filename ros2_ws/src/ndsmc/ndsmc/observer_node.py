@@ -30,20 +30,41 @@ from ndsmc import input_adapter, messages, node_support, params_ros
 from ndsmc_core import inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'neural_observer'
 _MAX_PENDING = 10000
 
 
-class ObserverNode(Node):
-    """The neural observer node (see the module docstring)."""
+class ObserverNode(node_support.ManagedNode):
+    """The neural observer node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        self._src = params_ros.source_text()
+        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
+        params_ros.check_unknown(self, NODE_NAME)
+        self._start_lifecycle(bool(self._values['autostart']))
+
+    # -------------------------------------------------------------- lifecycle
+    def _activating(self):
+        """After a deactivation, restart cleanly at the first state (time has passed).
+
+        The pending states and commands and the stamp reference belong to the time
+        before; the learnt weights are kept (as after a long gap, ``max_interval_s``).
+        """
+        if self.steps or self._pairing.pending:
+            self._pairing.clear()
+            if self._in_state.stamps is not None:
+                self._in_state.stamps.clear()
+            self._restart = True
+
+    def _lifecycle_t(self):
+        p = getattr(self, '_pairing', None)
+        return None if p is None else p.prev_t
+
+    def _configure(self):
+        values, src = self._values, self._src
         self.common = params_ros.build(params.common_params, values, src)
         self.observer_params = params_ros.build(params.observer_params, values, src)
         st = self.settings = params_ros.build(
@@ -54,21 +75,24 @@ class ObserverNode(Node):
             self.sync = 'lockstep' if sim else 'real_time'
         qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
                                                  st.qos_reliability)
-        params_ros.check_unknown(self, NODE_NAME)
         self.observer = observer.NeuralObserver(self.observer_params, self.common)
         self.schedule = params_ros.build(
             lambda v, s: schedule.Schedule(self.common.schedule, s, self.common,
                                            self.observer_params, None), values, src)
         self._cursor = self.schedule.cursor(NODE_NAME)
         self._events = node_support.EventLog(self)
+        self._own('pub', self._events._pub)
         self._events_seen = 0
         self._echo = False
-        params_ros.live_parameters(self, params.SPECS[NODE_NAME], self._live_change)
+        self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
+                                                   self._live_change)
 
-        self._pub_est = self.create_publisher(Float64MultiArray, topics.ESTIMATE.topic,
-                                              qos_pub)
-        self._pub_w = self.create_publisher(Float64MultiArray, topics.WEIGHTS.topic, qos_pub)
+        self._pub_est = self._own('lpub', self.create_lifecycle_publisher(
+            Float64MultiArray, topics.ESTIMATE.topic, qos_pub))
+        self._pub_w = self._own('lpub', self.create_lifecycle_publisher(
+            Float64MultiArray, topics.WEIGHTS.topic, qos_pub))
         self._diag = node_support.Diagnostics(self, hardware_id='neural_observer')
+        self._own('pub', self._diag._pub)
         log = self.get_logger()
         self._throttle = messages.WarnThrottle(log)
         self._in_state = input_adapter.StreamInput(
@@ -80,19 +104,23 @@ class ObserverNode(Node):
         self._interval = inputs.IntervalRule(st.max_interval_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.COMMAND.topic])
-        self.create_subscription(Float64MultiArray, topics.STATE.topic, self._on_state, qos)
-        self.create_subscription(Float64MultiArray, topics.COMMAND.topic, self._on_command, qos)
+        self._own('sub', self.create_subscription(
+            Float64MultiArray, topics.STATE.topic, self._on_state, qos))
+        self._own('sub', self.create_subscription(
+            Float64MultiArray, topics.COMMAND.topic, self._on_command, qos))
 
         self._est_limit = np.asarray(st.estimate_limit, dtype=float)
         self._failed = False          # the last step attempt raised (diverging)
+        self._restart = False         # re-activated: restart at the first state
         self.steps = 0
         self.errors = 0
         self.reinits = 0
         self.divergence_resets = 0
         self._overflow_seen = 0
         self._exec = node_support.PeriodStats(1.0)
-        self.create_timer(st.diagnostics_period_s, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._own('timer', self.create_timer(st.diagnostics_period_s,
+                                             self._publish_diagnostics,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME)))
         log.info(f'{self.observer_params.law} law, eta={self.observer_params.eta}, '
                  f'rho={self.observer_params.rho}, sync {self.sync}')
 
@@ -125,10 +153,18 @@ class ObserverNode(Node):
                 self._echo = False
 
     def _on_state(self, msg, info):
+        if not self._active:
+            return
         data, verdict = self._in_state.accept(msg, info)
         if data is None:
             return
-        if verdict == inputs.RESYNC:
+        if self._restart:
+            self._restart = False
+            self.observer.reinitialize(data[1:3], keep_weights=not self._failed)
+            self.reinits += 1
+            self._throttle.warn('activate', f'observer restarted at t={float(data[0])!r} '
+                                'after a re-activation')
+        elif verdict == inputs.RESYNC:
             # A new clock: what was pending belongs to the old one.
             self._pairing.clear()
             self.observer.reinitialize(data[1:3])
@@ -146,6 +182,8 @@ class ObserverNode(Node):
         self._process()
 
     def _on_command(self, msg):
+        if not self._active:
+            return
         data, _verdict = self._in_cmd.accept(msg)
         if data is None:
             return
@@ -215,7 +253,8 @@ class ObserverNode(Node):
         s = self._exec.summary()
         s.pop('overruns', None)
         p = self._pairing
-        s.update(steps=self.steps, states_dropped=self._in_state.dropped,
+        s.update(lifecycle=self.lifecycle_state, steps=self.steps,
+                 states_dropped=self._in_state.dropped,
                  commands_dropped=self._in_cmd.dropped,
                  late_commands=p.late_commands, out_of_order=p.out_of_order,
                  step_errors=self.errors, pending=len(p.pending))

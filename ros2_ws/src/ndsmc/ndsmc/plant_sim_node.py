@@ -43,11 +43,11 @@ from __future__ import annotations
 import time
 from typing import Dict
 
+from lifecycle_msgs.srv import GetState
 from ndsmc import input_adapter, messages, node_support, params_ros
 from ndsmc_core import inputs, params, plant, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -58,13 +58,27 @@ NODE_NAME = 'plant_sim'
 _IGNORED_TOPICS = ('/rosout', '/parameter_events')
 
 
-class PlantSim(Node):
-    """The plant simulator node (see the module docstring)."""
+class PlantSim(node_support.ManagedNode):
+    """The plant simulator node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        self._src = params_ros.source_text()
+        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
+        params_ros.check_unknown(self, NODE_NAME)
+        params_ros.refuse_runtime_changes(self)
+        # The run's end (run_node spins until it is done): one per process, a cleanup
+        # and configure starts a new run but the process still ends with the first.
+        self.finished = Future()
+        self.exit_code = 0
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._pub_state = self._pub_unc = self._pub_timing = self._pub_clock = None
+        self._start_lifecycle(bool(self._values['autostart']))
+
+    # -------------------------------------------------------------- lifecycle
+    def _configure(self):
+        src = self._src
+        values = params.ParamValues(self._values, origin=self._values.origin)
         self.common = params_ros.build(params.common_params, values, src)
         # duration 0 means "until stopped" on the graph; the core's rule (> 0) is for a
         # finite run, so 0 is validated as the default and the run is left open.
@@ -89,28 +103,30 @@ class PlantSim(Node):
         self.diag_period = st.diagnostics_period_s
         qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
                                                  st.qos_reliability)
-        params_ros.check_unknown(self, NODE_NAME)
-        params_ros.refuse_runtime_changes(self)
 
         self.dt = float(self.common.dt)
         self.n_steps = int(round(self.duration / self.dt)) if self.duration > 0 else None
         self.model = plant.DuffingHolmes(self.plant_params)
 
-        # Publishers only now: invalid parameters have exited before this point.
-        self._pub_state = self.create_publisher(Float64MultiArray, topics.STATE.topic,
-                                                qos_pub)
-        self._pub_unc = self.create_publisher(Float64MultiArray, topics.UNCERTAINTY.topic,
-                                              qos_pub)
-        self._pub_timing = self.create_publisher(
-            Float64MultiArray, topics.PLANT_TIMING.topic, qos_pub)
-        self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos_pub)
-                           if self.timing == 'lockstep' else None)
+        # Publishers only now: invalid parameters have failed the configure before.
+        self._events = node_support.EventLog(self)
+        self._own('pub', self._events._pub)
+        self._pub_state = self._own('lpub', self.create_lifecycle_publisher(
+            Float64MultiArray, topics.STATE.topic, qos_pub))
+        self._pub_unc = self._own('lpub', self.create_lifecycle_publisher(
+            Float64MultiArray, topics.UNCERTAINTY.topic, qos_pub))
+        self._pub_timing = self._own('lpub', self.create_lifecycle_publisher(
+            Float64MultiArray, topics.PLANT_TIMING.topic, qos_pub))
+        self._pub_clock = (self._own('lpub', self.create_lifecycle_publisher(
+            ClockMsg, '/clock', qos_pub)) if self.timing == 'lockstep' else None)
         self._diag = node_support.Diagnostics(self, hardware_id='plant_sim')
+        self._own('pub', self._diag._pub)
         self._throttle = messages.WarnThrottle(self.get_logger())
         self._gate = messages.InputGate(topics.COMMAND, self.get_logger(), self._throttle,
                                         [st.command_limit])
         self._pub_watch = input_adapter.SecondPublisherCheck(self, [topics.COMMAND.topic])
-        self.create_subscription(Float64MultiArray, topics.COMMAND.topic, self._on_command, qos)
+        self._own('sub', self.create_subscription(
+            Float64MultiArray, topics.COMMAND.topic, self._on_command, qos))
         self._sync_gates = {}
         if self.timing == 'lockstep':
             for tp in self.lockstep_sync:
@@ -120,16 +136,13 @@ class PlantSim(Node):
                            if lay.topic == tp]
                 self._sync_gates[tp] = messages.InputGate(layouts, self.get_logger(),
                                                           self._throttle)
-                self.create_subscription(Float64MultiArray, tp,
-                                         lambda m, tp=tp: self._on_sync(tp, m), qos)
+                self._own('sub', self.create_subscription(
+                    Float64MultiArray, tp, lambda m, tp=tp: self._on_sync(tp, m), qos))
         # The stepping decisions (ndsmc_core.inputs): lockstep, real time, start-up.
         self._lockstep = inputs.LockstepScheduler(self._sync_gates)
         self._rt = inputs.RealTimeCommands(self.command_timeout, self.stale_command)
         self._start_gate = inputs.StartGate(self.wait_for, self.wait_recorder, self.settle)
 
-        self.finished = Future()
-        self.exit_code = 0
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.stats = node_support.PeriodStats(self.dt)
         self.k = -1                      # index of the last published state
         self.x = self.model.x0
@@ -140,17 +153,62 @@ class PlantSim(Node):
         self._run_began = time.monotonic()
         self._wait_began = time.monotonic()
         self._step_timer = None
-        self._ready_cli = (self.create_client(Trigger, f'/{self.wait_recorder}/is_ready')
-                           if self.wait_recorder else None)
+        self._ready_timer = None
+        self._ready_cli = (self._own('client', self.create_client(
+            Trigger, f'/{self.wait_recorder}/is_ready')) if self.wait_recorder else None)
         self._ready_future = None
         self._ready_warned = False
         self._recorder_msg = ''
-        self._ready_timer = self.create_timer(0.05, self._check_ready, clock=self._wall)
-        self.create_timer(self.diag_period, self._publish_diagnostics, clock=self._wall)
+        self._managed = {}               # wait_for node -> [GetState client, future, label]
+        self._own('timer', self.create_timer(self.diag_period, self._publish_diagnostics,
+                                             clock=self._wall))
         self.get_logger().info(
             f'{self.timing}, dt={self.dt} s, '
             + (f'{self.n_steps} steps ({self.duration} s)' if self.n_steps else 'until stopped')
             + (f', waiting for {self.wait_for}' if self.wait_for else ''))
+
+    def _activating(self):
+        """Wait for the graph (the first time), or resume stepping where the run paused."""
+        if self.finished.done():
+            return
+        if not self._started:
+            self._wait_began = time.monotonic()
+            self._ready_timer = self._own('timer', self.create_timer(
+                0.05, self._check_ready, clock=self._wall))
+            return
+        self.get_logger().info(f'resuming the run at step {self.k + 1} '
+                               f't={self._t(self.k + 1):.2f}')
+        self._resume()
+
+    def _deactivating(self):
+        """Stop stepping: the plant holds its state and time until activated again.
+
+        Commands that arrive meanwhile are still taken (the newest is held; in lockstep
+        the one for the step the plant waits at), so the resumed step uses it.
+        """
+        for timer in (self._ready_timer, self._step_timer):
+            if timer is not None:
+                timer.cancel()
+        self.stats.pause()
+        if self._started and not self.finished.done():
+            self.get_logger().info(f'paused at step {self.k} t={self._t(self.k):.2f}')
+
+    def on_shutdown(self, state):
+        """Release everything and end the process (exit 0): the plant owns the run."""
+        done = super().on_shutdown(state)
+        if not self.finished.done():
+            self.get_logger().info('shut down: ending the run')
+            self.finished.set_result(self.exit_code)
+        return done
+
+    def _released(self):
+        self._pub_state = self._pub_unc = self._pub_timing = self._pub_clock = None
+        self._step_timer = self._ready_timer = None
+        self._started = False
+
+    def _lifecycle_t(self):
+        k = getattr(self, 'k', -1)
+        return self._t(k) if k >= 0 else None
 
     # ---------------------------------------------------------------- start-up
     def _graph(self):
@@ -165,19 +223,45 @@ class PlantSim(Node):
                 eps.add((topic, 'sub', info.node_name))
         return names, frozenset(eps)
 
+    def _lifecycle_states(self):
+        """Ask the managed nodes of ``wait_for`` (those with a ``~/get_state``) their state.
+
+        Returns node -> state label (``unknown`` until the first answer); a node without
+        that service (a recorder, a hardware driver) is not in it.
+        """
+        services = {n for n, _types in self.get_service_names_and_types()}
+        states = {}
+        for name in self.wait_for:
+            if f'/{name}/get_state' not in services:
+                continue
+            entry = self._managed.get(name)
+            if entry is None:
+                entry = self._managed[name] = [self._own('client', self.create_client(
+                    GetState, f'/{name}/get_state')), None, 'unknown']
+            cli, fut, _label = entry
+            if fut is None and cli.service_is_ready():
+                entry[1] = cli.call_async(GetState.Request())
+            elif fut is not None and fut.done():
+                res = fut.result()
+                entry[1], entry[2] = None, (res.current_state.label if res is not None
+                                            else 'unknown')
+            states[name] = entry[2]
+        return states
+
     def _check_ready(self):
-        if self._started:
+        if self._started or not self._active:
             return
         now = time.monotonic()
         names, eps = self._graph()
         # A node is there once it subscribes /plant/state: the observer, the controller
-        # and a recorder all do, and each creates its publishers before that.
-        # Every subscriber the graph shows on one of our topics must be matched with
-        # our writer.
+        # and a recorder all do, and each creates its publishers before that. A managed
+        # one must be active as well. Every subscriber the graph shows on one of our
+        # topics must be matched with our writer.
         own = {p.topic_name: p.get_subscription_count()
                for p in (self._pub_state, self._pub_unc, self._pub_timing, self._pub_clock)
                if p is not None}
-        ready, missing, unmatched = self._start_gate.evaluate(names, eps, own, now)
+        ready, missing, unmatched = self._start_gate.evaluate(
+            names, eps, own, now, self._lifecycle_states())
         self._graph_since = self._start_gate.since
         if ready:
             if self._recorder_ready(now):
@@ -226,13 +310,21 @@ class PlantSim(Node):
         self.get_logger().info('graph ready, starting the run'
                                + (f' ({self.wait_recorder}: {self._recorder_msg})'
                                   if self._recorder_msg else ''))
-        self._last_command_wall = self._run_began = time.monotonic()
+        self._run_began = time.monotonic()
+        self._resume()
+
+    def _resume(self):
+        """Step from where the run is (step 0 at the start): a timer, or lockstep."""
+        self._last_command_wall = time.monotonic()
         if self.timing == 'lockstep':
-            self._publish_step()
-            self._step_timer = self.create_timer(0.5, self._lockstep_watchdog,
-                                                 clock=self._wall)
+            if self.k < 0:
+                self._publish_step()
+            self._step_timer = self._own('timer', self.create_timer(
+                0.5, self._lockstep_watchdog, clock=self._wall))
+            self._lockstep_advance()   # its command may have come while inactive
         else:
-            self._step_timer = self.create_timer(self.dt, self._tick, clock=self._wall)
+            self._step_timer = self._own('timer', self.create_timer(
+                self.dt, self._tick, clock=self._wall))
             self._tick()
 
     # ---------------------------------------------------------------- stepping
@@ -317,7 +409,7 @@ class PlantSim(Node):
 
     def _lockstep_advance(self):
         """Advance step k once its command and every lockstep_sync topic are in."""
-        if self.finished.done():
+        if self.finished.done() or not self._active or not self._started:
             return
         ready = self._lockstep.ready(self._t(self.k))
         if ready is None:
@@ -335,7 +427,7 @@ class PlantSim(Node):
 
     def _tick(self):
         """Real time: close step k with the held command, publish step k+1."""
-        if self.finished.done():
+        if self.finished.done() or not self._active:
             return
         began = time.monotonic()
         if self.k >= 0:
@@ -363,7 +455,7 @@ class PlantSim(Node):
         self.stats.busy(time.monotonic() - began)
 
     def _lockstep_watchdog(self):
-        if self.finished.done():
+        if self.finished.done() or not self._active:
             return
         idle = time.monotonic() - self._last_command_wall
         if idle > self.lockstep_timeout:
@@ -402,13 +494,16 @@ class PlantSim(Node):
                 pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
     def _publish_diagnostics(self):
-        if self._started and not self.finished.done():
+        if self._diag is None:
+            return
+        if self._started and self._active and not self.finished.done():
             total = f'/{self.n_steps * self.dt:g}' if self.n_steps else ''
             self.get_logger().info(f'progress t={self._t(max(self.k, 0)):.2f}{total} s, '
                                    f'step {self.k + 1}')
         s = self.stats.summary()
         self._pub_watch.poll()
-        s.update(timing=self.timing, deadline_misses=self.deadline_misses,
+        s.update(lifecycle=self.lifecycle_state, timing=self.timing,
+                 deadline_misses=self.deadline_misses,
                  stale_command_steps=self._rt.stale_steps,
                  commands_dropped=self._gate.dropped,
                  commands_ignored=(self._lockstep.unexpected + self._rt.unexpected
@@ -416,7 +511,10 @@ class PlantSim(Node):
                  command_unknown_stamp=self._rt.unknown_stamp, step=self.k)
         s.update({f'command_{r}': n for r, n in self._gate.counts.items()})
         s.update(self._pub_watch.counters())
-        if not self._started:
+        if not self._active and not self.finished.done():
+            level, text = node_support.OK, ('inactive' if not self._started
+                                             else f'inactive (paused at step {self.k})')
+        elif not self._started:
             level, text = node_support.OK, 'waiting for the graph'
         elif self.timing == 'real_time' and (self.deadline_misses or self._rt.stale_steps
                                              or s.get('overruns')):

@@ -631,7 +631,9 @@ class StartGate:
         self.since = 0.0
 
     def evaluate(self, names: FrozenSet[str], endpoints: FrozenSet[Tuple[str, str, str]],
-                 own_matches: Dict[str, int], now: float) -> Tuple[bool, List[str], List[str]]:
+                 own_matches: Dict[str, int], now: float,
+                 lifecycle: Optional[Dict[str, str]] = None
+                 ) -> Tuple[bool, List[str], List[str]]:
         """Judge one snapshot of the graph.
 
         Parameters
@@ -643,6 +645,12 @@ class StartGate:
             Topic of each own publisher -> its matched subscription count.
         now : float
             Steady time [s].
+        lifecycle : dict, optional
+            Managed node of ``wait_for`` -> its lifecycle state (``active``,
+            ``inactive``, ``unconfigured``, ``unknown`` ...). Such a node is there only
+            once it is ``active`` (an operator may configure and activate the nodes in
+            any order, run_loop.sh --manual-lifecycle); a node not in it (not managed)
+            is judged by the graph alone.
 
         Returns
         -------
@@ -651,8 +659,11 @@ class StartGate:
             ``missing``: what is not there yet; ``unmatched``: own topics whose
             discovered subscribers are not all matched yet.
         """
-        missing = [n for n in self.wait_for
-                   if (self.state_topic, 'sub', n) not in endpoints]
+        states = lifecycle or {}
+        missing = [n if (self.state_topic, 'sub', n) not in endpoints else f'{n} ({states[n]})'
+                   for n in self.wait_for
+                   if (self.state_topic, 'sub', n) not in endpoints
+                   or states.get(n, 'active') != 'active']
         if self.recorder and not missing:
             published = {t for t, k, _n in endpoints if k == 'pub'}
             recorded = {t for t, k, n in endpoints if k == 'sub' and n == self.recorder}

@@ -902,13 +902,14 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
         _DIAG_SPEC,
     ) + _QOS_SPECS,
 }
-#: Managed-node setting of the controller (a lifecycle node; docs/nodes.md "Lifecycle").
+#: Managed-node setting of the loop nodes (lifecycle nodes; docs/nodes.md "Lifecycle").
 AUTOSTART = ParamSpec(
     'autostart', 'bool', True,
     'Managed node: configure and activate at start (true), or stay unconfigured for an '
     'operator or a lifecycle manager (false; run_loop.sh --manual-lifecycle).',
     'true or false', read_only=True, reason='it acts at start-up')
-GRAPH_SPECS['controller'] = GRAPH_SPECS['controller'] + (AUTOSTART,)
+for _node in ('plant_sim', 'neural_observer', 'controller'):
+    GRAPH_SPECS[_node] = GRAPH_SPECS[_node] + (AUTOSTART,)
 for _node, _extra in GRAPH_SPECS.items():
     SPECS[_node] = SPECS[_node] + _extra
 
