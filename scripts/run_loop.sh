@@ -23,10 +23,12 @@
 # stops every node with SIGINT, reports any node that died (exit status 1 if one did),
 # runs `ndsmc-analyze` on the bag and prints the run's metrics and where its outputs
 # are: the bag in BAGS/NAME/, the node logs in BAGS/NAME.logs/.
-# The controller is a managed (lifecycle) node: by default it configures and activates
-# itself at start (autostart); --manual-lifecycle starts it unconfigured for an operator
-# (`lifecycle controller configure|activate|deactivate|...`, or `ros2 lifecycle set`),
-# and the plant waits up to an hour for it.
+# The controller, the neural observer and the plant simulator are managed (lifecycle)
+# nodes: by default each configures and activates itself at start (autostart);
+# --manual-lifecycle starts them unconfigured for an operator
+# (`lifecycle NODE configure|activate|deactivate|...`, or `ros2 lifecycle set`), in any
+# order: the plant starts stepping once it is active and the other two are, and waits up
+# to an hour for that.
 # DDS stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on an explicit
 # ROS_DOMAIN_ID (--domain-id, else $ROS_DOMAIN_ID, else 0).
 #
@@ -201,17 +203,18 @@ if [ "$record" = 1 ]; then
     -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']" \
     -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
 fi
-# --- lifecycle (issue 7): managed controller, automatic unless --manual-lifecycle ---
-lc_ctrl=(); lc_plant=()
+# --- lifecycle (issue 7): managed nodes, automatic unless --manual-lifecycle ---
+lc_ctrl=(); lc_obs=(); lc_plant=()
 if [ "$manual_lc" = 1 ]; then
   lc_ctrl=(-p "controller:autostart:=false")
-  lc_plant=(-p "plant_sim:wait_timeout_s:=3600.0")
+  lc_obs=(-p "neural_observer:autostart:=false")
+  lc_plant=(-p "plant_sim:autostart:=false" -p "plant_sim:wait_timeout_s:=3600.0")
 fi
 # --- end lifecycle ---
 exe_of controller
 start controller "${EXE[@]}" "${args_controller[@]}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}"
 exe_of neural_observer
-start neural_observer "${EXE[@]}" "${args_neural_observer[@]}"
+start neural_observer "${EXE[@]}" "${args_neural_observer[@]}" "${lc_obs[@]+"${lc_obs[@]}"}"
 if [ "$sim" = 1 ]; then
   exe_of plant_sim
   start plant_sim "${EXE[@]}" "${args_plant_sim[@]}" "${lc_plant[@]+"${lc_plant[@]}"}"
@@ -222,7 +225,16 @@ if ! want recorder; then record=0; fi
 [ "$want_nodes" = " plant_sim neural_observer controller recorder " ] \
   || echo "run_loop: on this host:${want_nodes% }; discovery $ROS_AUTOMATIC_DISCOVERY_RANGE${ROS_STATIC_PEERS:+, static peers $ROS_STATIC_PEERS}"
 # --- end hosts ---
-[ "$manual_lc" = 1 ] && echo "run_loop: --manual-lifecycle: the controller is unconfigured; drive it with '$prefix/lifecycle controller configure' then '... activate' (ros2 lifecycle set /controller ...)"
+if [ "$manual_lc" = 1 ]; then
+  lc_nodes=''
+  for n in controller neural_observer plant_sim; do
+    want "$n" && { [ "$n" != plant_sim ] || [ "$sim" = 1 ]; } && lc_nodes+=" $n"
+  done
+  echo "run_loop: --manual-lifecycle: unconfigured:$lc_nodes. Drive each with"
+  echo "    $prefix/lifecycle NODE configure    then    ... NODE activate"
+  echo "  (ros2 lifecycle set /NODE configure where ros2cli exists; also deactivate, cleanup, shutdown, get)."
+  echo "  Any order: the plant starts its run once it and the others are active."
+fi
 echo "run_loop: $mode, $timing, ${duration_f%0000} s$([ "$sim" = 1 ] || echo ', hardware driver (--no-sim)'), ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $log_dir"
 
 signal_and_wait() {  # signal_and_wait SECONDS WHICH(others|recorder): SIGINT, then wait

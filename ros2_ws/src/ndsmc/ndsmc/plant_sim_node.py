@@ -512,8 +512,8 @@ class PlantSim(node_support.ManagedNode):
         s.update({f'command_{r}': n for r, n in self._gate.counts.items()})
         s.update(self._pub_watch.counters())
         if not self._active and not self.finished.done():
-            level, text = node_support.OK, ('inactive' if not self._started
-                                             else f'inactive (paused at step {self.k})')
+            text = f'inactive (paused at step {self.k})' if self._started else 'inactive'
+            level = node_support.OK
         elif not self._started:
             level, text = node_support.OK, 'waiting for the graph'
         elif self.timing == 'real_time' and (self.deadline_misses or self._rt.stale_steps
