@@ -23,6 +23,9 @@ run_loop.sh --manual-lifecycle: all three start unconfigured; driven with the
 transition is in the bag's change log.
 """
 
+import subprocess
+import time
+
 import pytest
 
 import graph_util
@@ -359,3 +362,56 @@ def test_plant_lifecycle_pauses_and_resumes_the_run(plant_listener, ros_domain, 
         assert mgr.state() == 'unconfigured'
         assert lst.spin_for(10, lambda: lst.node.count_publishers(topics.STATE.topic) == 0)
         assert sp.proc.poll() is None, sp.stderr
+
+
+# ------------------------------------------------------------- run_loop, by hand
+
+def _lifecycle_cli(node, transition, env):
+    return subprocess.run([str(graph_util.PREFIX / 'lifecycle'), node, transition,
+                           '--timeout', '60'], env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+@pytest.mark.slow
+def test_run_loop_manual_lifecycle_runs_once_the_operator_activated_every_node(
+        tmp_path, ros_domain):
+    from ndsmc_analysis.events import read_events
+    from test_graph_loop import THRESHOLDS
+    env = rosgraph.ros_env(ros_domain)
+    cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'lockstep',
+           '--duration', '10', '--manual-lifecycle', '--domain-id', str(ros_domain),
+           '--bags-dir', str(tmp_path), '--bag', 'manual']
+    nodes = ('controller', 'neural_observer', 'plant_sim')
+    plant_log = tmp_path / 'manual.logs' / 'plant_sim.log'
+    with graph_util.Spawned(cmd, env, tmp_path / 'test_logs', 'run_loop') as sp:
+        for node in nodes:
+            res = _lifecycle_cli(node, 'get', env)
+            assert res.returncode == 0, res.stderr + sp.stdout + sp.stderr
+            assert res.stdout.strip() == f'/{node}: unconfigured', res.stdout
+        # The operator, in an order that makes the plant wait: the plant first, the
+        # controller last.
+        for node, transition in (('plant_sim', 'configure'), ('plant_sim', 'activate'),
+                                 ('neural_observer', 'configure'),
+                                 ('controller', 'configure'),
+                                 ('neural_observer', 'activate')):
+            res = _lifecycle_cli(node, transition, env)
+            assert res.returncode == 0, res.stderr + plant_log.read_text()[-3000:]
+        time.sleep(3.0)      # longer than the plant's settle_s: it would have started
+        assert 'graph ready' not in plant_log.read_text()
+        res = _lifecycle_cli('controller', 'activate', env)
+        assert res.returncode == 0 and res.stdout.strip() == '/controller: active', res
+        rc = sp.wait(180)
+        out, err = sp.stdout, sp.stderr
+    assert rc == 0, out[-4000:] + err[-4000:]
+    assert 'unconfigured: controller neural_observer plant_sim' in out
+    assert 'lifecycle NODE configure' in out
+    bag = tmp_path / 'manual'
+    m = graph_util.metrics(bag)
+    assert m['samples'] == 1000
+    assert m['messages_recorded'] == m['messages_expected']
+    for key, bound in THRESHOLDS['dsmc'].items():
+        assert m[key] <= bound, (key, m[key], bound)
+    # every transition is in the bag's change log
+    got = {(e['node'], e['transition']) for e in read_events(bag)
+           if e['kind'] == 'lifecycle'}
+    assert got == {(n, t) for n in nodes for t in ('configure', 'activate')}, got
