@@ -1,7 +1,9 @@
 """``lifecycle NODE TRANSITION``: drive a managed node, like ``ros2 lifecycle set``.
 
-    lifecycle controller configure|activate|deactivate|cleanup|shutdown
-    lifecycle controller get
+    lifecycle NODE configure|activate|deactivate|cleanup|shutdown
+    lifecycle NODE get
+
+NODE is a managed node: ``controller``, ``neural_observer`` or ``plant_sim``.
 
 Calls the node's ``~/change_state`` (``~/get_state``) service of lifecycle_msgs and
 prints the state reached. Exit status 0 on success, 1 if the transition failed (the
@@ -20,7 +22,7 @@ TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='lifecycle', description=__doc__.split('\n')[0])
-    p.add_argument('node', help='node name, e.g. controller')
+    p.add_argument('node', help='node name: controller, neural_observer or plant_sim')
     p.add_argument('transition', choices=TRANSITIONS + ('get',))
     p.add_argument('--timeout', type=float, default=30.0)
     args = p.parse_args(argv)

@@ -1,6 +1,7 @@
 """Plumbing shared by the loop nodes: QoS, the main() runner, loop statistics, /diagnostics.
 
-No control math here.
+Also the change log (:class:`EventLog`) and the lifecycle of the managed nodes
+(:class:`ManagedNode`, :func:`autostart`). No control math here.
 """
 
 from __future__ import annotations

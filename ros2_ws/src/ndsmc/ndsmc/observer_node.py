@@ -2,7 +2,17 @@
 
 Subscribes ``/plant/state`` [t, x1, x2] (plant_sim or a hardware driver) and
 ``/controller/command`` [t, v]; publishes ``/observer/estimate`` and
-``/observer/weights`` stamped with the state's t.
+``/observer/weights`` stamped with the state's t, ``/neural_observer/events`` (the
+change log, ``ndsmc_core.events``) and ``/diagnostics``.
+
+A managed (lifecycle) node (docs/nodes.md, "Lifecycle"; ``node_support.ManagedNode``):
+parameters are validated in configure (a bad one fails the transition with the core's
+message and nothing is created), activate starts the estimates, deactivate stops them
+(inputs are ignored, nothing is published), activate again restarts the observer
+cleanly at the first state (the learnt weights kept, as after a long gap), and
+cleanup/shutdown release everything. With ``autostart`` (default) the node configures
+and activates itself at start. The lifecycle state is on /diagnostics and every
+transition in the change log.
 
 Synchronisation by stamp (design.md): the observer steps on the state stamped t_k once
 the command stamped t_{k-1} (the input applied over the interval) is in. With

@@ -2,8 +2,18 @@
 
 Publishes ``/plant/state`` [t, x1, x2], ``/plant/uncertainty`` [t, g1, g2] (the ground
 truth for analysis), ``/plant/timing`` (one message per completed step, see
-``topics.PLANT_TIMING``), ``/diagnostics`` and, in lockstep, ``/clock``. Subscribes
-``/controller/command`` [t, v].
+``topics.PLANT_TIMING``), ``/plant_sim/events`` (the change log, ``ndsmc_core.events``),
+``/diagnostics`` and, in lockstep, ``/clock``. Subscribes ``/controller/command`` [t, v].
+
+A managed (lifecycle) node (docs/nodes.md, "Lifecycle"; ``node_support.ManagedNode``):
+parameters are validated in configure (a bad one fails the transition with the core's
+message and nothing is created); activate starts the run (after the start gate below)
+or resumes it; deactivate pauses it: no step, no state, no ``/clock``, the state and
+time stay where they were (commands that arrive meanwhile are still taken, the newest
+held), and activate resumes at the next step. cleanup releases everything (a configure
+after it starts a new run); shutdown releases everything and ends the process (exit 0).
+With ``autostart`` (default) the node configures and activates itself at start. The
+lifecycle state is on /diagnostics and every transition in the change log.
 
 Timing modes (parameter ``timing``):
 
@@ -28,7 +38,7 @@ it is chaotic unforced) or applies v = 0 (``stale_command:=zero``); either way e
 stale step is counted, warned about (throttled) and reported on /diagnostics.
 
 Start: before step 0 the plant waits until the graph is ready (every node named in
-``wait_for`` subscribed to /plant/state, every discovered subscriber of the plant's
+``wait_for`` subscribed to /plant/state and, if it is a managed node, active, every discovered subscriber of the plant's
 topics matched, the ``wait_for_recorder`` node subscribed to every published topic, the graph
 unchanged for ``settle_s``, and then the recorder's ``~/is_ready`` service, if it has
 one, reporting every publisher DDS-matched), so no message of the run is lost.
