@@ -39,9 +39,10 @@ stale step is counted, warned about (throttled) and reported on /diagnostics.
 
 Start: before step 0 the plant waits until the graph is ready (every node named in
 ``wait_for`` subscribed to /plant/state and, if it is a managed node, active, every
-discovered subscriber of the plant's topics matched, the ``wait_for_recorder`` node subscribed to every published topic, the graph
-unchanged for ``settle_s``, and then the recorder's ``~/is_ready`` service, if it has
-one, reporting every publisher DDS-matched), so no message of the run is lost.
+discovered subscriber of the plant's topics matched, the ``wait_for_recorder`` node
+subscribed to every published topic, the graph unchanged for ``settle_s``, and then
+the recorder's ``~/is_ready`` service, if it has one, reporting every publisher
+DDS-matched), so no message of the run is lost.
 If that takes longer than ``wait_timeout_s`` the node exits with status 1.
 
 Stop: after N = round(duration / dt) steps (the command of step N-1 closes the run) the
