@@ -158,6 +158,14 @@ args_plant_sim=(--ros-args "${common[@]}" --params-file "$params_dir/plant_sim.y
   -p "plant_sim:wait_for_recorder:=$([ "$record" = 1 ] && echo recorder || echo "''")"
   "${ltro_sync[@]+"${ltro_sync[@]}"}" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
 
+# The recorder's arguments but its output folder (set at start, once the bag is named):
+# run_loop's own values and the user's --param overrides (only recorder:... ones apply).
+rec_pfiles="'$params_dir/common.yaml'"
+for n in plant_sim neural_observer controller; do rec_pfiles+=",'$params_dir/$n.yaml'"; done
+args_recorder=(--ros-args
+  -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']"
+  -p "params_files:=[$rec_pfiles]" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
+
 # --- pre-flight (issue 10) -------------------------------------------------------------
 # Every parameter of every node to be started is checked with the core's rules
 # (python -m ndsmc_core.preflight) before anything starts: a refused value exits 2 with
@@ -165,6 +173,7 @@ args_plant_sim=(--ros-args "${common[@]}" --params-file "$params_dir/plant_sim.y
 preflight() {
   local pf=(--node controller "${args_controller[@]}" --node neural_observer "${args_neural_observer[@]}")
   [ "$sim" = 1 ] && pf+=(--node plant_sim "${args_plant_sim[@]}")
+  [ "$record" = 1 ] && pf+=(--node recorder "${args_recorder[@]}")
   python -m ndsmc_core.preflight "${pf[@]}" || {
     echo "run_loop: pre-flight refused the parameters above; nothing was started" >&2
     exit 2
@@ -196,12 +205,8 @@ start() {  # start NAME CMD...
 alive() { kill -0 "$1" 2>/dev/null; }
 
 if [ "$record" = 1 ]; then
-  pfiles="'$params_dir/common.yaml'"
-  for n in plant_sim neural_observer controller; do pfiles+=",'$params_dir/$n.yaml'"; done
   exe_of recorder
-  start recorder "${EXE[@]}" --ros-args -p "output:=$bag_dir" \
-    -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']" \
-    -p "params_files:=[$pfiles]" "${sim_time[@]+"${sim_time[@]}"}"
+  start recorder "${EXE[@]}" "${args_recorder[@]}" -p "output:=$bag_dir"
 fi
 # --- lifecycle (issue 7): managed nodes, automatic unless --manual-lifecycle ---
 lc_ctrl=(); lc_obs=(); lc_plant=()

@@ -104,6 +104,29 @@ def test_a_preflight_refusal_starts_nothing_and_says_what_the_node_says(
         exe, override, ros_domain, tmp_path)
 
 
+def test_a_recorder_setting_is_preflighted_too(tmp_path, ros_domain):
+    """run_loop --param recorder:... reaches the recorder, and a bad value is refused
+    by the pre-flight with the recorder's own message, before anything starts."""
+    cmd = ['bash', str(graph_util.RUN_LOOP), '--duration', '2', '--domain-id',
+           str(ros_domain), '--bags-dir', str(tmp_path / 'bags'), '--bag', 'refused',
+           '--param', 'recorder:rotate_s:=-1.0']
+    res = subprocess.run(cmd, env=rosgraph.ros_env(ros_domain), capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert 'nothing was started' in res.stderr, res.stderr
+    assert not (tmp_path / 'bags').exists() or not any((tmp_path / 'bags').iterdir())
+    line = [ln for ln in res.stderr.splitlines() if 'invalid parameters' in ln]
+    assert len(line) == 1 and "'rotate_s'" in line[0], res.stderr
+    own = subprocess.run(graph_util.node_cmd('recorder', '-p', 'recorder:rotate_s:=-1.0',
+                                             '-p', f'output:={tmp_path / "own"}',
+                                             params=False),
+                         env=rosgraph.ros_env(ros_domain), capture_output=True, text=True,
+                         timeout=120)
+    assert own.returncode == 2, own.stderr
+    assert own.stderr.strip().splitlines()[-1] == 'recorder: ' + line[0].split(
+        'invalid parameters: ', 1)[1]
+
+
 def _loop_t(log):
     """The plant's last progress t (it logs 'progress t=...' once a second)."""
     import re
