@@ -174,14 +174,17 @@ class HardwareDriver(Node):
         self._safe = True
         self.device.write(self.safe_output)
 
-        # the graph's data QoS: keep last 10, volatile (docs/nodes.md, Parameters)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         durability=DurabilityPolicy.VOLATILE,
-                         reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
-                                      else ReliabilityPolicy.BEST_EFFORT))
-        self.pub = self.create_publisher(Float64MultiArray, '/plant/state', qos)
+        # the graph's data QoS (docs/nodes.md, Parameters): volatile, keep last 1000 for
+        # the writer (a descheduled recorder must not lose states) and 100 for the reader
+        def qos(depth):
+            return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                              durability=DurabilityPolicy.VOLATILE,
+                              reliability=(ReliabilityPolicy.RELIABLE
+                                           if reliability == 'reliable'
+                                           else ReliabilityPolicy.BEST_EFFORT))
+        self.pub = self.create_publisher(Float64MultiArray, '/plant/state', qos(1000))
         self.create_subscription(Float64MultiArray, '/controller/command', self._on_command,
-                                 qos)
+                                 qos(100))
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.t0: Optional[float] = None
         self._ready_at: Optional[float] = None

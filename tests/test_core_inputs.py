@@ -286,6 +286,33 @@ def test_command_pairing_keeps_early_commands_and_evicts_junk_first():
     assert p.pop_ready()[2] == 0.0
 
 
+def test_command_pairing_takes_the_command_the_plant_held():
+    """plant_sim's /plant/timing names the command it held over a step: the observer
+    integrates with it, not with the one stamped for that step (late at the plant)."""
+    for sync in ('lockstep', 'real_time'):
+        p = inputs.CommandPairing(sync)
+        p.add_state(0.0, [0, 0])
+        p.commit(*p.pop_ready()[::2])
+        assert p.add_applied(0.0, -1.0)              # nothing held yet: v = 0
+        p.add_command(0.0, 5.0)                       # late at the plant's tick
+        p.add_state(0.01, [0, 0])
+        r = p.pop_ready()
+        assert r[0] == 0.01 and r[2] == 0.0
+        p.commit(r[0], r[2])
+        p.add_command(0.01, 7.0)
+        assert p.add_applied(0.01, 0.0)              # the plant held command 0.0
+        p.add_state(0.02, [0, 0])
+        r = p.pop_ready()
+        assert r[0] == 0.02 and r[2] == 5.0
+        p.commit(r[0], r[2])
+        # an applied command the observer never got: the stamp rule decides
+        assert p.add_applied(0.02, 0.015)
+        p.add_command(0.02, 9.0)
+        p.add_state(0.03, [0, 0])
+        assert p.pop_ready()[2] == 9.0
+        assert not p.add_applied(0.0, 0.0)           # an interval already integrated
+
+
 # ------------------------------------------------------------------ plant schedulers
 
 def test_lockstep_scheduler_waits_for_command_and_sync_topics():
@@ -420,12 +447,14 @@ def test_command_pairing_never_sticks(seq):
     for kind, t, v in seq:
         if kind == 's':
             p.add_state(t, [0.0, 0.0])
+        elif v > 1e4:
+            p.add_applied(t, v - 1.5e4)   # the plant's word, some stamps unknown
         else:
             p.add_command(t, v)
         while (r := p.pop_ready()) is not None:
             assert r[2] is None or math.isfinite(r[2])
             p.commit(r[0], r[2])
-    assert len(p.pending) <= 51 and len(p.commands) <= 50
+    assert len(p.pending) <= 51 and len(p.commands) <= 50 and len(p.applied) <= 50
     # A fresh stream after the last stamp always gets through.
     t = (p.prev_t or 0.0) + 10.0
     p.clear()

@@ -112,6 +112,8 @@ class ObserverNode(node_support.ManagedNode):
             st.resync_after_s, st.max_stamp_skip)
         self._in_cmd = input_adapter.StreamInput(
             'command', topics.COMMAND, log, self._throttle, [st.command_limit])
+        self._in_applied = input_adapter.StreamInput('timing', topics.PLANT_TIMING, log,
+                                                     self._throttle)
         self._pairing = inputs.CommandPairing(self.sync, _MAX_PENDING)
         self._interval = inputs.IntervalRule(st.max_interval_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
@@ -120,6 +122,8 @@ class ObserverNode(node_support.ManagedNode):
             Float64MultiArray, topics.STATE.topic, self._on_state, qos))
         self._own('sub', self.create_subscription(
             Float64MultiArray, topics.COMMAND.topic, self._on_command, qos))
+        self._own('sub', self.create_subscription(
+            Float64MultiArray, topics.PLANT_TIMING.topic, self._on_applied, qos))
 
         self._est_limit = np.asarray(st.estimate_limit, dtype=float)
         self._failed = False          # the last step attempt raised (diverging)
@@ -193,6 +197,16 @@ class ObserverNode(node_support.ManagedNode):
             self._throttle.warn('pending', f'more than {_MAX_PENDING} states waiting for '
                                 'commands; dropping the oldest (is the controller running?)')
         self._process()
+
+    def _on_applied(self, msg):
+        """plant_sim's /plant/timing: which command the plant held over each step."""
+        if not self._active:
+            return
+        data, _verdict = self._in_applied.accept(msg)
+        if data is None:
+            return
+        if self._pairing.add_applied(float(data[0]), float(data[3])):
+            self._process()
 
     def _on_command(self, msg):
         if not self._active:
@@ -282,6 +296,7 @@ class ObserverNode(node_support.ManagedNode):
                  step_errors=self.errors, pending=len(p.pending))
         s.update(self._in_state.counters())
         s.update(self._in_cmd.counters())
+        s.update(self._in_applied.counters())
         s['commands_evicted'] = p.commands_evicted
         s.update(resyncs=self._in_state.resyncs, gap_resets=self._interval.resets,
                  late_joins=self._interval.joins,

@@ -448,8 +448,10 @@ class PlantSim(node_support.ManagedNode):
                 self.deadline_misses += 1
                 self._throttle.warn('miss', f'deadline miss: no command for t={t_prev:.2f} '
                                     f'by the next tick [{self.deadline_misses} so far]')
+            held = self._rt.held_stamp   # NaN while no command is held: never published
             self._publish_timing(self.k, -1.0 if arrival is None else arrival,
-                                 self._rt.held_stamp if arrival is None else t_prev)
+                                 (held if held == held else -1.0) if arrival is None
+                                 else t_prev)
             if self._last_step_done():
                 self._finish(0)
                 return

@@ -426,9 +426,21 @@ class CommandPairing:
     bag), so a command from the future is kept, not dropped: it is used once its state
     is in, and a stamp no state ever has is never used.
 
-    Use: ``add_state``/``add_command``, then ``pop_ready()`` until None; after a
-    successful core step ``commit(t, v_prev)``.
+    The plant's word beats the stamp rule: ``add_applied(t, stamp)`` (plant_sim's
+    /plant/timing) says which command the plant actually held from t (the one stamped
+    ``stamp``; a negative stamp: none, v = 0). In real time the plant holds an older
+    command when the one stamped t was late at its tick, and the observer must
+    integrate with what the plant did, not with what the controller asked for: a
+    2-step delay of the command lost every run offline when the observer took the
+    computed command and none when it took the applied one (docs/nodes.md). Commands
+    of the last ``keep_s`` seconds are kept for this. Without that word (a hardware
+    driver, or it comes after the state) the stamp rule above applies.
+
+    Use: ``add_state``/``add_command``/``add_applied``, then ``pop_ready()`` until
+    None; after a successful core step ``commit(t, v_prev)``.
     """
+
+    keep_s = 1.0
 
     def __init__(self, sync: str = 'lockstep', max_pending: int = 10000):
         if sync not in ('lockstep', 'real_time'):
@@ -445,6 +457,7 @@ class CommandPairing:
         """Forget pending states, commands and the previous stamp (a reset)."""
         self.pending: List[Tuple[float, np.ndarray]] = []
         self.commands: 'OrderedDict[float, float]' = OrderedDict()
+        self.applied: 'OrderedDict[float, float]' = OrderedDict()
         self.prev_t: Optional[float] = None
         self.last_v: Optional[float] = None
         self._newest: Optional[float] = None
@@ -465,9 +478,9 @@ class CommandPairing:
         return True
 
     def add_command(self, t: float, v: float) -> bool:
-        """Store the command stamped t; False if it is older than the last step."""
-        if self.prev_t is not None and t < self.prev_t:
-            return False   # the input of an interval already integrated
+        """Store the command stamped t; False if older than the last step by ``keep_s``."""
+        if self.prev_t is not None and t < self.prev_t - self.keep_s:
+            return False   # the input of an interval long integrated
         self.commands[t] = float(v)
         while len(self.commands) > self.max_pending:
             far = max(self.commands)
@@ -478,7 +491,26 @@ class CommandPairing:
             self.commands_evicted += 1
         return True
 
+    def add_applied(self, t: float, stamp: float) -> bool:
+        """Record that the plant held the command stamped ``stamp`` from t (< 0: none).
+
+        False (ignored) for an interval already integrated.
+        """
+        if self.prev_t is not None and t < self.prev_t:
+            return False
+        self.applied[float(t)] = float(stamp)
+        while len(self.applied) > self.max_pending:
+            self.applied.popitem(last=False)
+        return True
+
     def _input_for(self, prev_t: float, newer_state_waiting: bool) -> Optional[float]:
+        held = self.applied.get(prev_t)
+        if held is not None:
+            if held < 0.0:
+                return 0.0              # the plant held no command: v = 0
+            v = self.commands.get(held)
+            if v is not None:
+                return v
         v = self.commands.get(prev_t)
         if v is not None:
             return v
@@ -511,8 +543,10 @@ class CommandPairing:
         self.prev_t = t
         if v_prev is not None:
             self.last_v = v_prev
-        for s in [s for s in self.commands if s < t]:
+        for s in [s for s in self.commands if s < t - self.keep_s]:
             del self.commands[s]
+        for s in [s for s in self.applied if s < t]:
+            del self.applied[s]
 
 
 # ---------------------------------------------------------------------- plant_sim

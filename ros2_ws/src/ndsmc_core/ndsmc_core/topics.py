@@ -140,7 +140,8 @@ PLANT_TIMING = Layout(
     'Simulator wall-clock bookkeeping, one message per completed step: when the state '
     'stamped t was published and when its command arrived (seconds since the epoch; '
     'command_arrival_wall is -1 and command_stamp the stamp of the command held instead '
-    'when the command had not arrived by the next step).')
+    'when the command had not arrived by the next step, -1 when none was held and v = 0 '
+    'applied). The neural observer integrates with the command it names.')
 
 #: Every fixed layout by topic. /controller/internals has two layouts; see
 #: internals_layout() and layout_for_label().
