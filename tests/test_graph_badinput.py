@@ -188,7 +188,8 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                     '--duration', '0', '--timing', 'real_time', '--domain-id', str(did),
-                    '--bags-dir', str(tmp_path), '--bag', 'restart']
+                    '--bags-dir', str(tmp_path), '--bag', 'restart',
+                    *graph_util.MEASURED_START_OBSERVER]   # why: see graph_util
         standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                        '--duration', '14', '--jitter-ms', '3', '--subscribers', '3',
                        '--restart-clock-at', '5']

@@ -4,6 +4,7 @@ tests/hardware_standin.py is its own process with its own physics (wall-clock RK
 1 ms sub-steps, the input held from each command's arrival) and publishes /plant/state
 stamped with its own sampling times, jittered by +-3 ms. The observer and controller
 integrate over the actual intervals between stamps, so the output still converges.
+The observer is the measured-start design (graph_util.MEASURED_START_OBSERVER says why).
 """
 
 import signal
@@ -23,7 +24,7 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     bag = tmp_path / 'hw'
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', mode,
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
-                '--bags-dir', str(tmp_path), '--bag', 'hw']
+                '--bags-dir', str(tmp_path), '--bag', 'hw', *graph_util.MEASURED_START_OBSERVER]
     standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                    '--duration', '10', '--jitter-ms', '3', '--subscribers', '3']
     logs = tmp_path / 'test_logs'
@@ -61,9 +62,7 @@ def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path
     bag = tmp_path / 'stall'
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
-                '--bags-dir', str(tmp_path), '--bag', 'stall',
-                '--param', 'neural_observer:start:=measured',
-                '--param', 'neural_observer:eta:=15.0', '--param', 'neural_observer:rho:=10.0']
+                '--bags-dir', str(tmp_path), '--bag', 'stall', *graph_util.MEASURED_START_OBSERVER]
     standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                    '--duration', '10', '--jitter-ms', '3', '--subscribers', '3',
                    '--stall-at', '3.0', '--stall-for', '0.3']
