@@ -117,16 +117,6 @@ def run_loop(did: int, bags: pathlib.Path, bag: str, *args: str, timeout: float 
         return subprocess.CompletedProcess(cmd, rc, sp.stdout, sp.stderr)
 
 
-#: run_loop --param flags of the measured-start observer design
-#: (config/variants/measured_start_observer.yaml). The hardware stand-in tests use it:
-#: with the paper's observer (start fixed, eta 2, rho 3) the jittered stand-in, which
-#: applies each command when it arrives, loses the transient (t = 0.3-0.8 s) in about
-#: 1 run of 5 here before anything the tests are about happens.
-MEASURED_START_OBSERVER = ['--param', 'neural_observer:start:=measured',
-                           '--param', 'neural_observer:eta:=15.0',
-                           '--param', 'neural_observer:rho:=10.0']
-
-
 def node_cmd(exe: str, *ros_args: str, params=True) -> List[str]:
     """The command line of an installed node with the config files."""
     cmd = [str(PREFIX / exe), '--ros-args']

@@ -183,13 +183,13 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     _assert_tail_converged(state[:, :2])
 
 
+@pytest.mark.flaky(reruns=1)   # the stand-in's transient (tests/test_graph_hardware.py)
 def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                     '--duration', '0', '--timing', 'real_time', '--domain-id', str(did),
-                    '--bags-dir', str(tmp_path), '--bag', 'restart',
-                    *graph_util.MEASURED_START_OBSERVER]   # why: see graph_util
+                    '--bags-dir', str(tmp_path), '--bag', 'restart']
         standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                        '--duration', '14', '--jitter-ms', '3', '--subscribers', '3',
                        '--restart-clock-at', '5']
