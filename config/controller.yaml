@@ -47,11 +47,12 @@ controller:
     # Never integrate over an interval longer than this [s] (5 periods): a longer gap
     # between two steps (a stalled driver, states lost) restarts the integrators
     # cleanly at the measurement, keeping the learnt W, instead of one long Euler step
-    # (scripts/recovery_study.py: one step over 0.2 s in the first 2 s of a run lost
-    # the loop in 8 of 17 runs, the restart in none). The observer's first state
-    # counts from t = 0: a first stamp later than this joins a running loop (a
-    # respawn, a driver started earlier), and the estimate starts at the measured
-    # state, not at xhat0.
+    # (scripts/recovery_study.py, stalls in the first 2 s of a paper dsmc run: one
+    # step over 0.5 s lost the loop in 6 of 17 runs, the restart in none; without the
+    # ghat'' bound one over 0.2 s lost it in 8). The observer's first state counts
+    # from t = 0: a first stamp later than this joins a running loop (a respawn, a
+    # driver started earlier), and the estimate starts at the measured state, not at
+    # xhat0.
     # rule: finite and > 0
     max_interval_s: 0.05
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper

@@ -53,10 +53,13 @@ neural_observer:
     # off (the paper).
     # rule: finite and >= 0
     ghat_dot_max: 0.0
-    # Bound |ghat_i''| <= ghat_ddot_max (DSMC divides it by k3, Eq. 49); 0 = off (the
-    # paper).
+    # Bound |ghat_i''| <= ghat_ddot_max (DSMC divides it by k3, Eq. 49); 0 = off. The
+    # default is above every paper run (peak 14472, dsmc), so their results are
+    # unchanged bit for bit; it cuts the spikes that sample-time jitter makes of the
+    # one-step difference W'' (offline, +-3 ms jitter, 2-8 ms command latency: dsmc
+    # lost in 65 of 300 runs without it, none with it; docs/method.md).
     # rule: finite and >= 0
-    ghat_ddot_max: 0.0
+    ghat_ddot_max: 15000.0
     # lockstep: always wait for the previous step's command; real_time: or step with
     # the latest command when the next state arrives first; auto: lockstep when
     # use_sim_time is true (the lockstep plant is the sim-time source).
@@ -82,11 +85,12 @@ neural_observer:
     # Never integrate over an interval longer than this [s] (5 periods): a longer gap
     # between two steps (a stalled driver, states lost) restarts the integrators
     # cleanly at the measurement, keeping the learnt W, instead of one long Euler step
-    # (scripts/recovery_study.py: one step over 0.2 s in the first 2 s of a run lost
-    # the loop in 8 of 17 runs, the restart in none). The observer's first state
-    # counts from t = 0: a first stamp later than this joins a running loop (a
-    # respawn, a driver started earlier), and the estimate starts at the measured
-    # state, not at xhat0.
+    # (scripts/recovery_study.py, stalls in the first 2 s of a paper dsmc run: one
+    # step over 0.5 s lost the loop in 6 of 17 runs, the restart in none; without the
+    # ghat'' bound one over 0.2 s lost it in 8). The observer's first state counts
+    # from t = 0: a first stamp later than this joins a running loop (a respawn, a
+    # driver started earlier), and the estimate starts at the measured state, not at
+    # xhat0.
     # rule: finite and > 0
     max_interval_s: 0.05
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper

@@ -1,6 +1,6 @@
-"""The recovery rules of the nodes, offline (ndsmc_core.faults): a driver stall and a
-respawned observer. Each case is shown to lose the loop without the rule, so the test
-can fail."""
+"""The recovery rules of the nodes, offline (ndsmc_core.faults): a driver stall, a
+respawned observer, and jittered samples with late commands. Each case is shown to lose
+the loop without the rule (or the bound), so the test can fail."""
 
 import math
 
@@ -25,21 +25,35 @@ def test_no_fault_is_the_closed_loop():
     np.testing.assert_allclose(got['v'], ref['v'], rtol=0, atol=1e-12)
 
 
+NO_BOUND = params.ObserverParams(ghat_ddot_max=0.0)
+
+
 @pytest.mark.parametrize('t_stall', [0.3, 0.6, 1.0])
 def test_a_driver_stall_is_a_restart_and_the_loop_converges(t_stall):
-    """A 0.3 s stall in the transient: one Euler step over it loses the loop (seen at
-    these three times), the max_interval_s restart keeps it (|y| < 0.01 at the end)."""
-    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)], recover=False) == math.inf
-    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)]) < 0.01
+    """A 0.3 s stall in the transient without the ghat'' bound: one Euler step over it
+    loses the loop (seen at these three times), the max_interval_s restart keeps it
+    (|y| < 0.01 at the end)."""
+    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)], recover=False,
+                 observer=NO_BOUND) == math.inf
+    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)], observer=NO_BOUND) < 0.01
+
+
+@pytest.mark.parametrize('t_stall', [0.3, 0.9, 1.3])
+def test_a_long_stall_needs_the_restart_with_the_default_bound(t_stall):
+    """With the defaults (the ghat'' bound on) a 0.3 s stall is survived even without the
+    restart, a 0.5 s one is not (seen at these three times): the restart keeps it."""
+    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)], recover=False) == math.inf
+    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)]) < 0.01
 
 
 def test_a_respawned_observer_starts_at_the_measurement():
     """Controller dead from t = 4 s for 2 s, then the observer from t = 9 s for 2 s (the
-    controller's watchdog holds v = 0): back from xhat0 it loses the loop (one of the 4
-    such cases of 60 in scripts/recovery_study.py), from the measured state it
-    converges."""
+    controller's watchdog holds v = 0), without the ghat'' bound: back from xhat0 it
+    loses the loop (one of the 4 such cases of 60 in scripts/recovery_study.py), from
+    the measured state it converges; so it does with the defaults."""
     outage = [('controller', 4.0, 2.0), ('neural_observer', 9.0, 2.0)]
-    assert _tail(30.0, 4.0, outages=outage, recover=False) == math.inf
+    assert _tail(30.0, 4.0, outages=outage, recover=False, observer=NO_BOUND) == math.inf
+    assert _tail(30.0, 4.0, outages=outage, observer=NO_BOUND) < 0.01
     assert _tail(30.0, 4.0, outages=outage) < 0.01
 
 
@@ -55,3 +69,46 @@ def test_bad_fault_specs_are_refused_by_name():
         faults.run(1.0, outages=[('plant', 0.5, 0.1)])
     with pytest.raises(ValueError, match='stall of -1'):
         faults.run(1.0, stalls=[(0.5, -1)])
+
+
+def test_no_jitter_no_latency_is_the_closed_loop():
+    """Samples on the grid and commands applied at once: ClosedLoop again, up to the
+    plant's sub-steps (1 ms RK4 against one 10 ms RK4 step per period)."""
+    from ndsmc_core import loop
+    import numpy as np
+    ref = loop.build(controller=DSMC).run(10.0)
+    got = faults.jittered(10.0, 0, jitter_s=0.0, latency_s=(0.0, 0.0), late_p=0.0,
+                          controller=DSMC)
+    np.testing.assert_allclose(got['t'], ref['t'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got['x1'], ref['x1'], rtol=0, atol=1e-4)
+    assert faults.tail_max(got, 5.0, 10.0) < 0.01
+
+
+def _jittered_lost(observer, seeds):
+    return [s for s in seeds
+            if not faults.tail_max(faults.jittered(10.0, s, latency_s=(0.002, 0.008),
+                                                   observer=observer, controller=DSMC),
+                                   5.0, 10.0) < 0.05]
+
+
+def test_jittered_samples_keep_dsmc_with_the_default_ghat_ddot_bound():
+    """+-3 ms sampling jitter and 2-8 ms command latency (2 % of commands 5-25 ms later):
+    the one-step difference W'' turns the jitter into spikes of ghat'' that DSMC divides
+    by k3; without the bound the loop is lost in about one run of five (seen: 10 of the
+    first 30 seeds), with the default bound in none of 100."""
+    default = params.ObserverParams()
+    assert default.ghat_ddot_max > 0
+    off = _jittered_lost(NO_BOUND, range(30))
+    assert len(off) >= 5, off
+    assert _jittered_lost(default, range(100)) == []
+
+
+def test_bad_jitter_specs_are_refused_by_name():
+    with pytest.raises(ValueError, match='latency_s'):
+        faults.jittered(1.0, 0, latency_s=(0.005, 0.001))
+    with pytest.raises(ValueError, match='jitter_s'):
+        faults.jittered(1.0, 0, jitter_s=-0.001)
+    with pytest.raises(ValueError, match='dt / 2'):
+        faults.jittered(1.0, 0, jitter_s=0.005)
+    with pytest.raises(ValueError, match='late_p'):
+        faults.jittered(1.0, 0, late_p=1.5)

@@ -1,7 +1,7 @@
 """Bounded commands and clean resets of the core (issue 10).
 
-- ``v_max`` is on by default at a value no paper run reaches: every paper run is bit
-  for bit the same with and without it.
+- ``v_max`` and ``ghat_ddot_max`` are on by default at values no paper run reaches:
+  every paper run is bit for bit the same with and without them.
 - Anti-windup: with a v_max that saturates, the integrated u of dsmc / dsmc_ltro stays in
   the band where v is within +-v_max, and the loop still converges; without the
   anti-windup (its two methods switched off here) u winds up.
@@ -29,6 +29,28 @@ def test_paper_runs_are_identical_with_and_without_the_default_v_max(mode, model
     assert default > 0
     on, off = _run(mode, default, model), _run(mode, 0.0, model)
     assert np.abs(off['v']).max() < default / 5      # the paper peak: 126 at most
+    for c in off:
+        np.testing.assert_array_equal(on[c], off[c], err_msg=c)
+
+
+@pytest.mark.parametrize('model', params.MODELS)
+@pytest.mark.parametrize('mode', params.MODES)
+@pytest.mark.parametrize('design', [{}, {'law': 'paper'},
+                                    {'start': 'measured', 'eta': 15.0, 'rho': 10.0}])
+def test_paper_runs_are_identical_with_and_without_the_default_ghat_ddot_max(mode, model,
+                                                                             design):
+    """The bound on ghat'' is on by default above every peak the paper runs (and the two
+    other observer designs) reach: their results are the same bit for bit."""
+    default = params.ObserverParams().ghat_ddot_max
+    assert default > 0
+
+    def run(bound):
+        return loop.build(COMMON, params.PlantParams(model=model),
+                          params.ObserverParams(ghat_ddot_max=bound, **design),
+                          params.ControllerParams(mode=mode)).run(10.0)
+    on, off = run(default), run(0.0)
+    peak = max(np.abs(off['g1hat_ddot']).max(), np.abs(off['g2hat_ddot']).max())
+    assert peak < default                 # the paper peak: 14472 (dsmc, improved plant)
     for c in off:
         np.testing.assert_array_equal(on[c], off[c], err_msg=c)
 

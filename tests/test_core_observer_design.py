@@ -84,10 +84,15 @@ def test_dsmc_chattering_stays_within_the_paper_bound(grids):
 
 
 def test_the_paper_configuration_fails_on_the_square():
-    """What the design fixes (issue 9): the paper observer diverges from part of it."""
-    r = _grid('dsmc', 'improved', params.ObserverParams())
+    """What the design fixes (issue 9): without the ghat'' bound the paper observer
+    diverges from part of the square; with the default bound it diverges from none but
+    still misses y_tail <= 0.01 from part of it."""
+    r = _grid('dsmc', 'improved', params.ObserverParams(ghat_ddot_max=0.0))
     assert r.diverged.sum() >= 20
     assert r.diverged[X0.index((2.5, -2.5))]
+    r = _grid('dsmc', 'improved', params.ObserverParams())
+    assert not r.diverged.any()
+    assert np.sum(~(r.metrics['y_tail_max'] <= 0.01)) >= 10
 
 
 @pytest.fixture(scope='module')

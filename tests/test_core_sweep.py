@@ -22,7 +22,8 @@ def _summary(out):
 @pytest.fixture(scope='module')
 def x0_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('sweep')
-    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5',
+    # without the ghat'' bound, so that some runs diverge (the paper observer, issue 9)
+    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5', '--grid', 'ghat_ddot_max=0',
                      '--duration', '6', '--out', str(out)])
     assert rc == 0
     return out
@@ -42,7 +43,7 @@ def test_runs_csv_has_one_row_per_x0_and_every_metric(x0_sweep):
 def test_diverging_runs_are_recorded_not_fatal(x0_sweep):
     rows = _rows(x0_sweep)
     div = [r for r in rows if r['status'] == 'diverged']
-    # x0 = [2.5, -2.5] diverges under the neural DSMC (paper observer, issue 9)
+    # x0 = [2.5, -2.5] diverges under the neural DSMC (paper observer, no ghat'' bound)
     assert any(float(r['x0_1']) == 2.5 and float(r['x0_2']) == -2.5 for r in div)
     for r in div:
         assert r['y_tail_max'] == '' and float(r['diverged_t']) >= 0.0
@@ -73,7 +74,7 @@ def test_figures_are_written(x0_sweep):
 
 
 def test_scalar_engine_gives_the_same_rows(tmp_path, x0_sweep):
-    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5',
+    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5', '--grid', 'ghat_ddot_max=0',
                      '--duration', '6', '--engine', 'scalar', '--no-figures',
                      '--out', str(tmp_path)])
     assert rc == 0

@@ -21,11 +21,19 @@ restarted observer from xhat0), to measure what the rules buy.
 
 Used by ``scripts/recovery_study.py`` (the figures of docs/nodes.md) and
 tests/test_core_faults.py. Stamps are on the dt grid, as plant_sim's are.
+
+:func:`jittered` is the other case of hardware: a driver whose sampling instants jitter
+and whose commands arrive late. The plant runs in continuous time (RK4 sub-steps of at
+most 1 ms), the state is sampled every dt +- a uniform jitter and stamped with its
+sampling time, and each command reaches the plant a random latency after the sample it
+answers; the plant holds the input from each command's arrival, as a DAC does (the model
+of tests/hardware_standin.py). The observer and the controller step on the stamps.
 """
 
 from __future__ import annotations
 
 import math
+import random
 from typing import Dict, Sequence, Tuple
 
 import numpy as np
@@ -164,8 +172,102 @@ def tail_max(result: Dict[str, np.ndarray], t_from: float, duration: float) -> f
     ``duration`` is the run's length (a diverged run's arrays end early).
     """
     t, y = result['t'], result['x1']
-    if result['diverged'][0] or t.size == 0 or t[-1] < duration - 1.5 * (t[1] - t[0]
-                                                                         if t.size > 1 else 0):
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if result['diverged'][0] or t.size == 0 or t[-1] < duration - 1.5 * step:
         return math.inf
     m = t >= t_from - 1e-9
     return float(np.abs(y[m]).max()) if m.any() else math.inf
+
+
+def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
+             latency_s: Tuple[float, float] = (0.0005, 0.003), late_p: float = 0.02,
+             late_s: Tuple[float, float] = (0.005, 0.025),
+             common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
+             observer: ObserverParams = ObserverParams(),
+             controller: ControllerParams = ControllerParams()) -> Dict[str, np.ndarray]:
+    """Run the loop for ``duration`` s with jittered samples and late commands.
+
+    Parameters
+    ----------
+    duration : float
+        Seconds of plant time.
+    seed : int
+        Seed of the jitter and latency draws (one seed, one run).
+    jitter_s : float
+        Each sampling instant is k dt + U(-jitter_s, jitter_s), jitter_s < dt / 2.
+    latency_s : (float, float)
+        A command reaches the plant U(*latency_s) s after the sample it answers ...
+    late_p, late_s : float, (float, float)
+        ... and with probability ``late_p`` another U(*late_s) s later (a descheduled
+        process). Commands arrive in order (one reliable stream): a late one delays
+        those behind it.
+    common, plant, observer, controller
+        The parameters of the run (defaults: the paper's).
+
+    Returns
+    -------
+    dict of str -> ndarray
+        As :func:`run`: ``t`` (the sampling stamps), ``x1``, ``x2``, ``v`` (the command
+        computed at each sample) and ``diverged``. The observer integrates with the
+        command computed at the previous sample (a driver publishes no /plant/timing).
+
+    Raises
+    ------
+    ValueError
+        A jitter outside [0, dt / 2), a negative or inverted latency band, or a
+        probability outside [0, 1].
+    """
+    dt = common.dt
+    if not 0.0 <= jitter_s < dt / 2:
+        raise ValueError(f'jitter_s = {jitter_s!r}: expected 0 <= jitter_s < dt / 2 = '
+                         f'{dt / 2!r} (samples in order)')
+    for name, (lo, hi) in (('latency_s', latency_s), ('late_s', late_s)):
+        if not (0.0 <= lo <= hi and math.isfinite(hi)):
+            raise ValueError(f'{name} = ({lo!r}, {hi!r}): expected finite 0 <= low <= high')
+    if not 0.0 <= late_p <= 1.0:
+        raise ValueError(f'late_p = {late_p!r}: expected a probability in [0, 1]')
+    rng = random.Random(seed)
+    pl = DuffingHolmes(plant)
+    obs = NeuralObserver(observer, common)
+    ctrl = SwitchingController(controller, common)
+    t_pl = 0.0
+    x1, x2 = (float(v) for v in plant.x0)
+    held = 0.0                 # the input the plant holds
+    arriving = []              # (arrival time, command), in arrival order
+    v_prev = None
+    rows = []
+
+    def advance(t_end):
+        nonlocal t_pl, x1, x2
+        while t_pl < t_end - 1e-12:
+            h = min(1e-3, t_end - t_pl)
+            x1, x2 = pl.step_floats(t_pl, x1, x2, held, h)
+            t_pl += h
+
+    diverged = False
+    try:
+        for k in range(int(round(duration / dt))):
+            due = max(k * dt + rng.uniform(-jitter_s, jitter_s), t_pl)
+            while arriving and arriving[0][0] <= due:
+                t_arr, v_arr = arriving.pop(0)
+                advance(t_arr)
+                held = v_arr
+            advance(due)
+            t, x = t_pl, (x1, x2)
+            est = obs.step(t, x, v_prev)
+            v = ctrl.step(t, x, est).v
+            v_prev = v
+            lat = rng.uniform(*latency_s)
+            if rng.random() < late_p:
+                lat += rng.uniform(*late_s)
+            arriving.append((max(t + lat, arriving[-1][0] if arriving else 0.0), v))
+            rows.append((t, x1, x2, v))
+            if max(abs(x1), abs(x2)) > 1e6:
+                diverged = True
+                break
+    except NonFiniteError:
+        diverged = True
+    data = np.array(rows, dtype=float).reshape(-1, 4)
+    out = {c: data[:, i].copy() for i, c in enumerate(('t', 'x1', 'x2', 'v'))}
+    out['diverged'] = np.array([1.0 if diverged else 0.0])
+    return out

@@ -390,9 +390,13 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('ghat_dot_max', 'float', 0.0,
               "Bound |ghat_i'| <= ghat_dot_max on the derivatives given to the controller; "
               '0 = off (the paper).', 'finite and >= 0', nonnegative=True),
-    ParamSpec('ghat_ddot_max', 'float', 0.0,
-              "Bound |ghat_i''| <= ghat_ddot_max (DSMC divides it by k3, Eq. 49); 0 = off "
-              '(the paper).', 'finite and >= 0', nonnegative=True),
+    ParamSpec('ghat_ddot_max', 'float', 15000.0,
+              "Bound |ghat_i''| <= ghat_ddot_max (DSMC divides it by k3, Eq. 49); 0 = off. "
+              'The default is above every paper run (peak 14472, dsmc), so their results are '
+              'unchanged bit for bit; it cuts the spikes that sample-time jitter makes of '
+              "the one-step difference W'' (offline, +-3 ms jitter, 2-8 ms command latency: "
+              'dsmc lost in 65 of 300 runs without it, none with it; docs/method.md).',
+              'finite and >= 0', nonnegative=True),
 )
 
 _K_RULE = '{n} finite numbers > 0 ({poly} is Hurwitz)'
@@ -848,8 +852,9 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'Never integrate over an interval longer than this [s] (5 periods): a longer '
               'gap between two steps (a stalled driver, states lost) restarts the '
               'integrators cleanly at the measurement, keeping the learnt W, instead of '
-              'one long Euler step (scripts/recovery_study.py: one step over 0.2 s in the '
-              'first 2 s of a run lost the loop in 8 of 17 runs, the restart in none). The '
+              'one long Euler step (scripts/recovery_study.py, stalls in the first 2 s of '
+              'a paper dsmc run: one step over 0.5 s lost the loop in 6 of 17 runs, the '
+              "restart in none; without the ghat'' bound one over 0.2 s lost it in 8). The "
               "observer's first state counts from t = 0: a first stamp later than this "
               'joins a running loop (a respawn, a driver started earlier), and the '
               'estimate starts at the measured state, not at xhat0.',
