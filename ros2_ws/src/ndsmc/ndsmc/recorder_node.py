@@ -431,10 +431,12 @@ class Recorder(Node):
         if part.message_count or final or not self.finished:
             self.finished.append(part.close(self._entries(), self._custom_with_report()))
             self.part = None
+            # List the finished part before the next one exists: a SIGKILL at any point
+            # leaves at most one part (the open or the closing one) out of metadata.yaml.
+            self._write_metadata()
             if not final:
                 self.part_index += 1
                 self._open_part()
-            self._write_metadata()
         else:
             # Nothing arrived in this interval: keep the part open rather than make empty files.
             self.part_opened = time.monotonic()
