@@ -11,9 +11,9 @@ rules a gap is one long Euler step and a restarted observer starts from xhat0.
 2. the respawn test's outages: the controller dead at t = 4 s for 1-3 s, then the
    observer at t = 9 s for 1-3 s (30 s runs, |y| over the last 4 s), and the observer
    for 4-8 s (40 s runs);
-3. jittered samples and late commands (``faults.jittered``: +-3 ms jitter, 2 % of the
-   commands 5-25 ms later still), 100 seeds of 10 s DSMC runs per latency band: runs
-   whose |y| over the last 5 s stays below 0.05 (the rules play no part there).
+3. jittered samples and late commands (``faults.jittered``: +-3 ms jitter, three bands
+   of command latency), 100 seeds of 10 s DSMC runs per band: runs whose |y| over the
+   last 5 s stays below 0.05, and runs that diverged (the rules play no part there).
 
 Usage: python scripts/recovery_study.py   (about 1 minute; the figures of docs/nodes.md
 and docs/method.md)
@@ -54,12 +54,14 @@ def outages(recover, bound):
     return sum(ok), len(ok)
 
 
-def jitter(latency, bound, seeds=100):
+def jitter(latency, late, bound, seeds=100):
+    """(converged, diverged, runs) over ``seeds`` jittered runs."""
     obs = params.ObserverParams(ghat_ddot_max=bound)
-    ok = [faults.tail_max(faults.jittered(10.0, s, latency_s=latency, observer=obs,
-                                          controller=DSMC), 5.0, 10.0) < 0.05
-          for s in range(seeds)]
-    return sum(ok), len(ok)
+    tails = [faults.tail_max(faults.jittered(10.0, s, latency_s=latency, late_p=late[0],
+                                             late_s=late[1], observer=obs,
+                                             controller=DSMC), 5.0, 10.0)
+             for s in range(seeds)]
+    return (sum(t < 0.05 for t in tails), sum(t == float('inf') for t in tails), seeds)
 
 
 def _row(name, cells):
@@ -80,12 +82,17 @@ def main():
     print()
     _header('respawn outages')
     print(_row('controller 1-3 s, then observer 1-8 s', [outages(r, g) for r, g in COLUMNS]))
-    print('\nConverged (|y| < 0.05 over the last 5 s), jittered samples, paper DSMC:\n')
-    print(f'| command latency | ghat_ddot_max 0 | ghat_ddot_max {GDD:g} |')
-    print('| --- | --- | --- |')
-    for lat in ((0.0005, 0.003), (0.002, 0.008)):
-        cells = [jitter(lat, g) for g in (0.0, GDD)]
-        print(_row(f'{lat[0] * 1e3:g}-{lat[1] * 1e3:g} ms', cells))
+    print('\nConverged (|y| < 0.05 over the last 5 s) / diverged, jittered samples '
+          '(+-3 ms), paper DSMC:\n')
+    print(f'| command latency | later still | ghat_ddot_max 0 | ghat_ddot_max {GDD:g} |')
+    print('| --- | --- | --- | --- |')
+    for lat, late in (((0.0005, 0.003), (0.02, (0.005, 0.025))),
+                      ((0.002, 0.008), (0.02, (0.005, 0.025))),
+                      ((0.005, 0.02), (0.2, (0.02, 0.06)))):
+        cells = [jitter(lat, late, g) for g in (0.0, GDD)]
+        print(f'| {lat[0] * 1e3:g}-{lat[1] * 1e3:g} ms | {late[0]:.0%} of them '
+              f'{late[1][0] * 1e3:g}-{late[1][1] * 1e3:g} ms | '
+              + ' | '.join(f'{c} / {d} of {n}' for c, d, n in cells) + ' |')
 
 
 if __name__ == '__main__':

@@ -183,7 +183,7 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     _assert_tail_converged(state[:, :2])
 
 
-@pytest.mark.flaky(reruns=1)   # the stand-in's transient (tests/test_graph_hardware.py)
+@pytest.mark.flaky(reruns=1)   # real time on shared cores (tests/test_graph_hardware.py)
 def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)

@@ -103,9 +103,9 @@ def _closed_loop_run(run_dir, env, ros_domain):
     return eval(derr.split('hardware_driver: ', 1)[1].splitlines()[0], {})  # noqa: S307
 
 
-# Known weakness, not hidden: like the hardware stand-in's (tests/test_graph_hardware.py),
-# the rig's DSMC transient (t = 0.3-0.8 s) is lost now and then with the paper's
-# observer; one rerun (pytest-rerunfailures), which pytest's summary lists.
+# Real time on shared cores, as the hardware stand-in's (tests/test_graph_hardware.py):
+# one rerun (pytest-rerunfailures) for an overloaded machine, which pytest's summary
+# lists.
 @pytest.mark.flaky(reruns=1)
 def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     env = rosgraph.ros_env(ros_domain)

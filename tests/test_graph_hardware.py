@@ -17,10 +17,13 @@ import rosgraph
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-# Known weakness, not hidden: the jittered stand-in (commands applied when they arrive)
-# loses the DSMC transient (t = 0.3-0.8 s) now and then, with the paper's observer and
-# with the measured-start design alike (1 run in 5 to 10 here); one rerun (pytest-rerunfailures, a colcon-core
-# dependency), which the report lists as a rerun.
+# The DSMC transient (t = 0.3-0.8 s) used to be lost in about 1 run in 5 to 10 here:
+# jitter made spikes of ghat'' (the difference quotient W''), now bounded by the
+# observer's ghat_ddot_max (offline: tests/test_core_faults.py). What remains is the
+# machine: on these shared cores a run with most periods late (deadline misses > 50 %,
+# loop latency p99 > 50 ms, seen at 50 % CPU steal) regulates no better than the offline
+# loop with that much delay (docs/method.md). One rerun (pytest-rerunfailures, a
+# colcon-core dependency), which the report lists as a rerun.
 @pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize('mode', ['dsmc'])
 def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
@@ -49,7 +52,7 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     assert h.std() > 5e-4, 'the stand-in stamps were expected to jitter'
 
 
-@pytest.mark.flaky(reruns=1)   # the transient, as above
+@pytest.mark.flaky(reruns=1)   # an overloaded machine, as above
 def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path, ros_domain):
     """The stand-in publishes nothing for 0.3 s at t = 3 s, the physics going on under
     the held command: the observer and the controller each restart at the gap
