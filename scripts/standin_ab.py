@@ -9,8 +9,8 @@ the deadline misses and the loop latency p99 of ndsmc-analyze. ``--busy`` adds
 duty-cycled busy loops (fractions of each 10 ms, one process each) for a loaded
 machine. The figures of docs/method.md ("Estimated uncertainty and its derivatives"):
 
-    python scripts/standin_ab.py --runs 8 --param neural_observer:ghat_ddot_max:=0
-    python scripts/standin_ab.py --runs 6 --busy 0.9,0.5 --param neural_observer:ghat_ddot_max:=0
+    python scripts/standin_ab.py --runs 8 --param neural_observer:ghat_ddot_max:=0.0
+    python scripts/standin_ab.py --runs 6 --busy 0.9,0.5 --param neural_observer:ghat_ddot_max:=0.0
 
 Each --param is one setting (NODE:NAME:=VALUE, as run_loop.sh takes it); the defaults
 are always the other. Needs the built workspace (source scripts/env.sh). About 25 s a run.
@@ -57,7 +57,11 @@ def one_run(out: pathlib.Path, param, seed: int) -> dict:
                 graph_util.Spawned(standin, env, out / 'logs', 'standin') as sc:
             sc.wait(120)
             loop.proc.send_signal(signal.SIGINT)
-            loop.wait(120)
+            rc = loop.wait(120)
+            err = loop.stderr
+    if rc != 0:
+        raise SystemExit(f'standin_ab: run_loop.sh exited {rc} ({param or "defaults"}):\n'
+                         + err[-2000:])
     sig, m = graph_util.read_signals(out / 'hw'), graph_util.metrics(out / 'hw')
     t, y = np.asarray(sig['t']), np.abs(np.asarray(sig['x1']))
     tail = t >= t[0] + (t[-1] - t[0]) / 2
