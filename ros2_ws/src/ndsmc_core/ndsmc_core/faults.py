@@ -160,6 +160,11 @@ def run(duration: float, stalls: Sequence[Tuple[float, float]] = (),
                 break
     except NonFiniteError:
         diverged = True
+    return _result(rows, diverged)
+
+
+def _result(rows, diverged: bool) -> Dict[str, np.ndarray]:
+    """Return the rows (t, x1, x2, v) as arrays and ``diverged`` as a 1-element array."""
     data = np.array(rows, dtype=float).reshape(-1, 4)
     out = {c: data[:, i].copy() for i, c in enumerate(('t', 'x1', 'x2', 'v'))}
     out['diverged'] = np.array([1.0 if diverged else 0.0])
@@ -267,7 +272,4 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
                 break
     except NonFiniteError:
         diverged = True
-    data = np.array(rows, dtype=float).reshape(-1, 4)
-    out = {c: data[:, i].copy() for i, c in enumerate(('t', 'x1', 'x2', 'v'))}
-    out['diverged'] = np.array([1.0 if diverged else 0.0])
-    return out
+    return _result(rows, diverged)
