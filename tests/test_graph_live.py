@@ -103,6 +103,12 @@ def _segments_converged(bag):
     return None
 
 
+def _overloaded(bag):
+    """More than half of the run's periods missed their deadline (ndsmc-analyze)."""
+    m = graph_util.metrics(bag)
+    return (m.get('deadline_misses') or 0) > 0.5 * (m.get('samples') or 0)
+
+
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory):
     """The real-time run with its live changes; a second run if a segment missed.
@@ -111,14 +117,21 @@ def live_run(tmp_path_factory):
     now and then chatters above the convergence bound (median |y| 0.016-0.018 with
     5-10 % deadline misses, against 0.0025 offline and in lockstep), so the run gets a
     second attempt, reported with the first one's failure (``out['first_failure']``).
+    A run in which most periods missed their deadline (more than half: seen at 50 % CPU
+    steal, 2710 of 3799) did not run in real time at all; it does not count as an
+    attempt, and a third run is made after it (never more than three).
     """
     first = None
-    for attempt in range(2):
+    failed = 0
+    for attempt in range(3):
         out = _live_run_once(tmp_path_factory, attempt)
         why = _segments_converged(out['bag']) if out['rc'] == 0 else 'run failed'
         if why is None:
             break
         first = first or why
+        failed += not (out['rc'] == 0 and _overloaded(out['bag']))
+        if failed >= 2:
+            break
     out['first_failure'] = first
     if first:
         print(f'test_graph_live: first attempt missed: {first}')
