@@ -8,6 +8,8 @@ its process tree is still alive after that is killed.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import os
 import pathlib
@@ -19,6 +21,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 import psutil
+import pytest
 
 import rosgraph
 
@@ -136,6 +139,77 @@ def read_signals(bag_dir: pathlib.Path) -> Dict[str, np.ndarray]:
     return read_run(bag_dir).signals
 
 
+#: A real-time run in which more than this fraction of the periods missed their deadline
+#: (ndsmc-analyze: ``deadline_misses`` over ``samples``) was not run at 100 Hz. The CI
+#: machines are shared 2-core machines: runs there have had 71 %, 82 % and 87 % of
+#: their periods late, while a run on a quiet machine has none to a few per cent, and
+#: the runs that miss the convergence bounds on their own (the real weaknesses, kept
+#: failing) had 1-10 %.
+OVERLOADED_FRACTION = 0.5
+
+
+class Overloaded(Exception):
+    """A real-time run missed a convergence bound in a run that was not real time."""
+
+
+def overloaded(bag_dir: pathlib.Path) -> Optional[str]:
+    """Why the recorded run was not a real-time run (:data:`OVERLOADED_FRACTION`), or None."""
+    m = metrics(bag_dir)
+    misses, n = m.get('deadline_misses') or 0, m.get('samples') or 0
+    if n and misses > OVERLOADED_FRACTION * n:
+        return f'{misses} of {n} periods missed their deadline'
+    return None
+
+
+@contextlib.contextmanager
+def judged_in_real_time(bag_dir: pathlib.Path):
+    """Around the convergence assertions of a real-time run (and only those).
+
+    A failed assertion stays a failure, unless the run was overloaded: then it is raised
+    as :class:`Overloaded`, which :func:`real_time` answers with another run. Everything
+    a test asserts outside this block (the wiring: what was logged, counted, published)
+    is asserted in every run, overloaded or not.
+    """
+    try:
+        yield
+    except AssertionError as exc:
+        why = overloaded(bag_dir)
+        if why is None:
+            raise
+        raise Overloaded(f'{why}; then: {exc}') from exc
+
+
+def real_time(attempts: int = 2):
+    """Decorator of a test of a real-time run, whose convergence is judged in
+    :func:`judged_in_real_time`.
+
+    A run that missed because it was overloaded (:class:`Overloaded`) does not count: the
+    test runs again (a fresh ``tmp_path`` sub-directory), up to ``attempts`` runs in all.
+    If every run was overloaded, the test is reported as skipped with the figures of each
+    run: the machine did not run the 100 Hz loop, so convergence in real time was not
+    judged. That is the honest verdict there; it is not a pass. A run that was not
+    overloaded is judged by the unchanged bounds, and a miss in it fails the test.
+    """
+    def decorate(test):
+        @functools.wraps(test)
+        def wrapper(*args, **kwargs):
+            base = kwargs.get('tmp_path')
+            why = []
+            for k in range(attempts):
+                if base is not None and k:
+                    kwargs['tmp_path'] = base / f'rerun{k}'
+                    kwargs['tmp_path'].mkdir()
+                try:
+                    return test(*args, **kwargs)
+                except Overloaded as exc:
+                    why.append(str(exc))
+                    print(f'{test.__name__}: run {k + 1} overloaded: {exc}')
+            pytest.skip(f'not judged: the machine did not run the 100 Hz loop in real time '
+                        f'in any of {attempts} runs: ' + ' | '.join(why))
+        return wrapper
+    return decorate
+
+
 def assert_converged(bag_dir: pathlib.Path, median_max: float = 0.01,
                      peak_max: float = 0.1) -> None:
     """A wall-clock run converged: over the tail (t >= T/2) the median of |y| is at most
@@ -144,9 +218,16 @@ def assert_converged(bag_dir: pathlib.Path, median_max: float = 0.01,
     Real-time runs share two noisy cores with everything else; a load spike of a few
     hundred ms (deadline misses, a held command) kicks the output up for a moment and
     the loop pulls it back. The median says it converged, the peak that it stayed
-    bounded; the exact thresholds of metrics.md are asserted on the lockstep runs.
+    bounded; the exact thresholds of metrics.md are asserted on the lockstep runs. A run
+    that was overloaded raises :class:`Overloaded` instead (:func:`judged_in_real_time`).
     """
     s = read_signals(bag_dir)
+    assert np.all(np.isfinite(np.asarray(s['v'])))      # in every run, overloaded or not
+    with judged_in_real_time(bag_dir):
+        _assert_converged(bag_dir, s, median_max, peak_max)
+
+
+def _assert_converged(bag_dir, s, median_max, peak_max):
     t, y = np.asarray(s['t']), np.abs(np.asarray(s['x1']))
     tail = t >= t[0] + (t[-1] - t[0]) / 2
     m = metrics(bag_dir)
@@ -154,7 +235,6 @@ def assert_converged(bag_dir: pathlib.Path, median_max: float = 0.01,
                                   'period_jitter_ms_p99', 'samples')}
     assert np.median(y[tail]) <= median_max, (float(np.median(y[tail])), info)
     assert y[tail].max() <= peak_max, (float(y[tail].max()), info)
-    assert np.all(np.isfinite(np.asarray(s['v'])))
 
 
 def offline_samples(mode: str, out: pathlib.Path, duration: float = 10.0

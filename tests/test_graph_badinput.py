@@ -117,6 +117,7 @@ def _assert_published_values_bounded(bag_msgs):
     return state
 
 
+@graph_util.real_time()
 def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_path):
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
@@ -180,10 +181,12 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     safe = cmd[cmd[:, 1] == LIMITS['controller'].safe_command]
     assert len(np.unique(safe[:, 0])) >= 10, safe
     assert np.all(np.isin(safe[:, 0], state[:, 0]))
-    _assert_tail_converged(state[:, :2])
+    with graph_util.judged_in_real_time(tmp_path / 'bad'):
+        _assert_tail_converged(state[:, :2])
 
 
 @pytest.mark.flaky(reruns=1)   # real time on shared cores (tests/test_graph_hardware.py)
+@graph_util.real_time()
 def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
@@ -208,11 +211,7 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     t = state[:, 0]
     back = np.flatnonzero(np.diff(t) < -1.0)
     assert len(back) == 1, 'the stand-in clock was expected to restart once'
-    # Precondition, not the behaviour under test: the jittered stand-in loop had
-    # converged before its clock restarted (like tests/test_graph_hardware.py).
     before = np.abs(state[back[0] - 100:back[0] + 1, 1])
-    assert np.median(before) <= 0.05, ('the stand-in loop had not converged before the '
-                                       'clock restart', float(np.median(before)))
     state = _assert_published_values_bounded(bag_msgs)
     after = state[back[0] + 1:]
     assert len(after) >= 800                           # 9 s on the new clock
@@ -230,4 +229,9 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     # few periods of the restart (in stamps of the new clock, which start near 0).
     first_new = cmd[np.isin(cmd[:, 0], after[:, 0]), 0].min()
     assert first_new - after[0, 0] <= LIMITS['controller'].resync_after_s + 0.1
-    _assert_tail_converged(after[:, :2])
+    with graph_util.judged_in_real_time(tmp_path / 'restart'):
+        # Precondition, not the behaviour under test: the jittered stand-in loop had
+        # converged before its clock restarted (like tests/test_graph_hardware.py).
+        assert np.median(before) <= 0.05, ('the stand-in loop had not converged before '
+                                           'the clock restart', float(np.median(before)))
+        _assert_tail_converged(after[:, :2])

@@ -104,9 +104,10 @@ def _closed_loop_run(run_dir, env, ros_domain):
 
 
 # Real time on shared cores, as the hardware stand-in's (tests/test_graph_hardware.py):
-# one rerun (pytest-rerunfailures) for an overloaded machine, which pytest's summary
-# lists.
+# an overloaded run is not counted (graph_util.real_time), a miss gets one rerun
+# (pytest-rerunfailures), which pytest's summary lists.
 @pytest.mark.flaky(reruns=1)
+@graph_util.real_time()
 def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     env = rosgraph.ros_env(ros_domain)
     env['PYTHONPATH'] = os.pathsep.join([str(graph_util.ROOT / 'tests'),

@@ -22,10 +22,13 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 # observer's ghat_ddot_max (offline: tests/test_core_faults.py). What remains is the
 # machine: on these shared cores a run with most periods late (deadline misses > 50 %,
 # loop latency p99 > 50 ms, seen at 50 % CPU steal) regulates no better than the offline
-# loop with that much delay (docs/method.md). One rerun (pytest-rerunfailures, a
-# colcon-core dependency), which the report lists as a rerun.
+# loop with that much delay (docs/method.md). Such a run is not counted
+# (graph_util.real_time: another run; every run overloaded is reported as skipped, with
+# its figures). A miss in a run that was real time gets one rerun (pytest-rerunfailures,
+# a colcon-core dependency), which the report lists as a rerun.
 @pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize('mode', ['dsmc'])
+@graph_util.real_time()
 def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     env = rosgraph.ros_env(ros_domain)
     bag = tmp_path / 'hw'
@@ -52,7 +55,8 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     assert h.std() > 5e-4, 'the stand-in stamps were expected to jitter'
 
 
-@pytest.mark.flaky(reruns=1)   # an overloaded machine, as above
+@pytest.mark.flaky(reruns=1)   # as above
+@graph_util.real_time()
 def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path, ros_domain):
     """The stand-in publishes nothing for 0.3 s at t = 3 s, the physics going on under
     the held command: the observer and the controller each restart at the gap

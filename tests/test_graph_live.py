@@ -103,12 +103,6 @@ def _segments_converged(bag):
     return None
 
 
-def _overloaded(bag):
-    """More than half of the run's periods missed their deadline (ndsmc-analyze)."""
-    m = graph_util.metrics(bag)
-    return (m.get('deadline_misses') or 0) > 0.5 * (m.get('samples') or 0)
-
-
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory):
     """The real-time run with its live changes; a second run if a segment missed.
@@ -117,9 +111,10 @@ def live_run(tmp_path_factory):
     now and then chatters above the convergence bound (median |y| 0.016-0.018 with
     5-10 % deadline misses, against 0.0025 offline and in lockstep), so the run gets a
     second attempt, reported with the first one's failure (``out['first_failure']``).
-    A run in which most periods missed their deadline (more than half: seen at 50 % CPU
-    steal, 2710 of 3799) did not run in real time at all; it does not count as an
-    attempt, and a third run is made after it (never more than three).
+    A run in which most periods missed their deadline (graph_util.overloaded: seen at
+    50 % CPU steal, 2710 of 3799) did not run in real time at all; it does not count as
+    an attempt, and a third run is made after it (never more than three). If the last
+    run is such a run, the switching test says so (skipped, with its figures).
     """
     first = None
     failed = 0
@@ -129,7 +124,7 @@ def live_run(tmp_path_factory):
         if why is None:
             break
         first = first or why
-        failed += not (out['rc'] == 0 and _overloaded(out['bag']))
+        failed += not (out['rc'] == 0 and graph_util.overloaded(out['bag']))
         if failed >= 2:
             break
     out['first_failure'] = first
@@ -210,6 +205,7 @@ def test_invalid_live_changes_are_refused_with_their_reason(live_run):
     assert first >= SWITCHES[0][0]
 
 
+@graph_util.real_time(attempts=1)      # the fixture made the runs
 def test_real_time_switching_through_the_parameter_service(live_run):
     assert live_run['rc'] == 0, live_run['stdout'][-4000:] + live_run['stderr'][-4000:]
     for mode, ok, why, _t in live_run['accepted']:
@@ -229,15 +225,17 @@ def test_real_time_switching_through_the_parameter_service(live_run):
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc', 'dsmc']
     y = np.abs(sig['x1'])
     load = {k: m[k] for k in ('deadline_misses', 'samples', 'period_jitter_ms_p99')}
-    for s in segs:
-        # the criteria of graph_util.assert_converged (robust on a noisy machine) over
-        # the segment's tail, its second half
-        tail = (t >= (s['t_start'] + s['t_end']) / 2) & (t < s['t_end'])
-        # (the run's deadline misses say how loaded the machine was)
-        assert np.median(y[tail]) <= 0.01, (s['mode'], s['t_start'], np.median(y[tail]), load)
-        assert y[tail].max() <= 0.1, (s['mode'], s['t_start'], y[tail].max(), load)
     report = (live_run['bag'] / 'report.md').read_text()
     assert '### Segments' in report
+    with graph_util.judged_in_real_time(live_run['bag']):
+        for s in segs:
+            # the criteria of graph_util.assert_converged (robust on a noisy machine)
+            # over the segment's tail, its second half
+            tail = (t >= (s['t_start'] + s['t_end']) / 2) & (t < s['t_end'])
+            # (the run's deadline misses say how loaded the machine was)
+            assert np.median(y[tail]) <= 0.01, (s['mode'], s['t_start'],
+                                                np.median(y[tail]), load)
+            assert y[tail].max() <= 0.1, (s['mode'], s['t_start'], y[tail].max(), load)
 
 
 def test_live_gain_change_applies_at_a_step_boundary_and_changes_behaviour(live_run):

@@ -76,6 +76,7 @@ def test_lockstep_signals_equal_offline_simulation(lockstep_runs, mode, tmp_path
         np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)
 
 
+@graph_util.real_time()
 def test_real_time_run_converges(tmp_path):
     with rosgraph.domain_id() as did:
         res = graph_util.run_loop(did, tmp_path, 'dsmc_rt', '--mode', 'dsmc',

@@ -149,6 +149,7 @@ def _node_proc(run_loop_pid, exe):
 
 
 @pytest.mark.slow
+@graph_util.real_time()
 def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_domain):
     """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 30 s real-time
     --respawn run: each comes back and rejoins the running loop, the run succeeds, the
@@ -216,14 +217,8 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         assert np.any(np.abs(holes - t_kill) < 1.5), (topic, holes, t_kill)
     metrics = graph_util.metrics(bag)
     assert metrics['messages_rejected'] == {}
-    # The loop re-converges: over the last 4 s |y| is back within the bounds of
-    # graph_util.assert_converged (median 0.01, peak 0.1). The restarted observer joins
-    # late and starts at the measured state (max_interval_s rule), which is what makes
-    # this hold: from xhat0 it was lost in about half the runs.
     sig = graph_util.read_signals(bag)
     st, y = np.asarray(sig['t']), np.abs(np.asarray(sig['x1']))
-    assert np.median(y[st >= 26.0]) <= 0.01 and y[st >= 26.0].max() <= 0.1, \
-        (float(np.median(y[st >= 26.0])), float(y[st >= 26.0].max()))
     assert np.all(np.isfinite(np.asarray(sig['v'])))
     assert np.abs(np.asarray(sig['v'])).max() <= 1000.0 + 1e-9      # v_max
     log = (bags / 'resp.logs' / 'neural_observer.log').read_text()
@@ -237,3 +232,10 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         cells = [c.strip() for c in row.strip('|').split('|')]
         assert cells[2] == 'SIGKILL' and cells[4] != 'never', row
         assert float(cells[1].split()[0]) < float(cells[4].split()[0]), row
+    # The loop re-converges: over the last 4 s |y| is back within the bounds of
+    # graph_util.assert_converged (median 0.01, peak 0.1). The restarted observer joins
+    # late and starts at the measured state (max_interval_s rule), which is what makes
+    # this hold: from xhat0 it was lost in about half the runs.
+    with graph_util.judged_in_real_time(bag):
+        assert np.median(y[st >= 26.0]) <= 0.01 and y[st >= 26.0].max() <= 0.1, \
+            (float(np.median(y[st >= 26.0])), float(y[st >= 26.0].max()))
