@@ -26,8 +26,9 @@ plant_sim:
     # (Eq. 79: 1; for robustness studies).
     # rule: finite and >= 0
     matched_scale: 1.0
-    # Run length T [s] (Section 7: 10 s).
-    # rule: finite and > 0
+    # Run length T [s] (Section 7: 10 s). 0 on the graph: plant_sim runs until stopped
+    # (Ctrl-C, SIGTERM).
+    # rule: finite and > 0, or 0 on the graph
     duration: 10.0
     # Graph stepping of plant_sim: 'real_time' (wall-clock timer at 1/dt) or
     # 'lockstep' (next step once the command of this one is in).

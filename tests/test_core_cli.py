@@ -68,8 +68,10 @@ def test_bad_parameter_exits_2_and_writes_nothing(tmp_path, capsys, yaml_text, n
     assert not out.exists()
 
 
-def test_bad_duration_exits_2(tmp_path, capsys):
-    assert cli.main(['--duration', '-1', '--out', str(tmp_path / 'o')]) == 2
+@pytest.mark.parametrize('duration', ['-1', '0'])
+def test_bad_duration_exits_2(tmp_path, capsys, duration):
+    # 0 is "until stopped" for the graph's plant_sim only; an offline run needs a length
+    assert cli.main(['--duration', duration, '--out', str(tmp_path / 'o')]) == 2
     assert "'duration'" in capsys.readouterr().err
     assert not (tmp_path / 'o').exists()
 

@@ -271,3 +271,15 @@ def test_recorder_accepts_what_run_loop_passes(tmp_path):
         'output': str(tmp_path / 'bag'), 'params_files': [str(f)],
         'custom_data': ['mode=dsmc', 'timing=lockstep', 'note=a=b']})
     assert got.params_files == (str(f),) and got.custom_data[2] == 'note=a=b'
+
+
+def test_an_open_ended_duration_is_zero_on_the_graph_only():
+    spec = next(s for s in params.PLANT_SPECS if s.name == 'duration')
+    assert spec.open_ended and spec.ros_range()[0] == 0.0     # the node may declare 0
+    with pytest.raises(params.ParameterError, match='not positive'):
+        spec.validate(0.0, 'test')                           # an offline run may not
+    assert spec.validate(2.5, 'test') == 2.5
+    others = [s for specs in (params.COMMON_SPECS, params.PLANT_SPECS,
+                              params.OBSERVER_SPECS, params.CONTROLLER_SPECS)
+              for s in specs if s.positive and s is not spec]
+    assert others and all(s.ros_range()[0] > 0 for s in others if s.ros_range())

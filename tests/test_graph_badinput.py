@@ -10,18 +10,20 @@ controller processes, recorded into a bag that is read back here with rosbags):
   backwards, a stamp of 1e12; it is a second publisher too. No node dies, every value
   the nodes publish is finite and within its limit, the drop counters on /diagnostics
   equal what was sent (per reason, per node), both nodes report the second publisher
-  with both names, and the loop converges (tail of |y| as tests/test_graph_loop.py
-  judges wall-clock runs).
+  with both names.
 - The same run then stops the observer (SIGSTOP) for 1.2 s: the controller's watchdog
   publishes the safe command on its own timer, stamped with the newest states, and when
-  the observer resumes the loop converges again.
+  the observer resumes the loop converges again (|y| as tests/test_graph_loop.py judges
+  wall-clock runs, from 3 s after the stall). The run is open-ended (``--duration 0``)
+  and ends with Ctrl-C 9 s after the stall, so that the judged window does not depend
+  on how long the bad-input publisher took to start.
 - A driver restarting its clock (tests/hardware_standin.py --restart-clock-at): the
   observer and the controller each re-synchronise exactly once and the loop converges
   again on the new clock.
 
-The bags are read with rosbags directly (not through ndsmc-analyze): the analysis of
-bags holding malformed messages is another part of issue 10, so run_loop.sh's exit
-status (which includes the analysis) is not asserted; every node's exit is.
+The bags are read with rosbags directly (not through ndsmc-analyze, whose analysis of
+bags holding malformed messages is tested on its own). The first run's exit status is
+asserted (0: every node stopped cleanly and its bag, bad messages and all, was analysed).
 """
 
 import math
@@ -41,6 +43,13 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 REPEAT = 3
 STALL_S = 1.2
+#: The run goes on this long (wall s) after the observer's stall, and its convergence is
+#: judged from RECOVER_S after the stall on: the stall kicks |y| up to about 0.8, and the
+#: loop is back within the bounds about 2 s later. The stall comes when the bad-input
+#: publisher is done, which on a loaded machine was seen at t = 10 s of the plant: a run
+#: of fixed length judged over its second half then judged the recovery itself.
+AFTER_S = 9.0
+RECOVER_S = 3.0
 LIMITS = {'controller': params.node_settings('controller'),
           'neural_observer': params.node_settings('neural_observer')}
 
@@ -122,7 +131,7 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing',
-                    'real_time', '--duration', '18', '--domain-id', str(did),
+                    'real_time', '--duration', '0', '--domain-id', str(did),
                     '--bags-dir', str(tmp_path), '--bag', 'bad']
         bad_cmd = ['python', str(graph_util.ROOT / 'tests' / 'bad_input_publisher.py'),
                    '--repeat', str(REPEAT), '--after', '1.0', '--hold', '1.0']
@@ -135,18 +144,21 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
             observer_proc.suspend()
             time.sleep(STALL_S)
             observer_proc.resume()
-            loop.wait(200)
+            time.sleep(AFTER_S)
+            loop.proc.send_signal(signal.SIGINT)     # the open-ended run ends with Ctrl-C
+            rc = loop.wait(200)
             loop_err = loop.stderr
             sent = bad.stdout
     for name in bip.CLASSES:
         for lay in bip.LAYOUTS:
             assert f'sent {name} {lay.topic} {REPEAT}' in sent, sent
     _assert_no_node_died(loop_err)
-    assert 'run complete' in (tmp_path / 'bad.logs' / 'plant_sim.log').read_text()
+    assert rc == 0, loop_err[-4000:]                  # every node stopped cleanly
 
     bag_msgs = _read_bag(tmp_path / 'bad')
     state = _assert_published_values_bounded(bag_msgs)
-    assert len(state) >= 1750                         # 18 s at 100 Hz, the plant ran on
+    # the plant ran on, through the bad input and the observer's stall, to the end
+    assert len(state) >= 0.9 * state[-1, 0] / params.DT, len(state)
 
     # What was sent, per reason: the counters of each node must say exactly that.
     want = {}
@@ -181,8 +193,14 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
     safe = cmd[cmd[:, 1] == LIMITS['controller'].safe_command]
     assert len(np.unique(safe[:, 0])) >= 10, safe
     assert np.all(np.isin(safe[:, 0], state[:, 0]))
+    after = state[state[:, 0] >= safe[:, 0].max() + RECOVER_S]
     with graph_util.judged_in_real_time(tmp_path / 'bad'):
-        _assert_tail_converged(state[:, :2])
+        # (a plant that ran AFTER_S in real time leaves 6 s; less is a late plant)
+        assert len(after) and after[-1, 0] - after[0, 0] >= 3.0, (safe[:, 0].max(),
+                                                                 state[-1, 0])
+        y = np.abs(after[:, 1])
+        assert np.median(y) <= 0.01, float(np.median(y))
+        assert y.max() <= 0.1, float(y.max())
 
 
 @pytest.mark.flaky(reruns=1)   # real time on shared cores (tests/test_graph_hardware.py)

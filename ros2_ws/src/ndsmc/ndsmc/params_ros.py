@@ -180,7 +180,8 @@ def declare_specs(node, specs: Iterable, source: Optional[str] = None):
     for spec in specs:
         origin = where.get(spec.name, source or 'defaults')
         over = _override_value(node, spec.name)
-        if over is not None and spec.type in ('float', 'int') and spec.ros_range():
+        if over is not None and spec.type in ('float', 'int') and spec.ros_range() and \
+                not (spec.open_ended and over == 0):
             # The core's message, not rclpy's range refusal (the same as the pre-flight's).
             try:
                 spec.validate(over, origin)

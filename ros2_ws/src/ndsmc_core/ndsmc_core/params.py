@@ -112,6 +112,11 @@ class ParamSpec:
         rules of their own (the schedule's entries, the recorder's regular
         expressions); raises ParameterError, or a ValueError saying what is wrong
         (it becomes the usual message: source, parameter, value, rule).
+    open_ended : bool
+        A ``positive`` number for which a node takes 0 as "no end" (plant_sim's
+        ``duration``: run until stopped). :meth:`validate` still refuses 0, which is
+        right for an offline run; the node's declaration accepts it (its ROS range
+        starts at 0) and the node validates the default in its place.
     """
 
     name: str
@@ -128,6 +133,7 @@ class ParamSpec:
     minimum: Optional[float] = None
     maximum: Optional[float] = None
     check: Optional[Callable[[Any, str], Any]] = None
+    open_ended: bool = False
 
     def __post_init__(self):
         if self.read_only and not self.reason:
@@ -149,9 +155,9 @@ class ParamSpec:
             return None
         big = sys.float_info.max if self.type == 'float' else 2 ** 62
         lo = -big
-        if self.positive:
+        if self.positive and not self.open_ended:
             lo = sys.float_info.min if self.type == 'float' else 1
-        elif self.nonnegative:
+        elif self.nonnegative or self.open_ended:
             lo = 0
         if self.minimum is not None:
             lo = max(lo, self.minimum)
@@ -346,8 +352,9 @@ PLANT_SPECS: Tuple[ParamSpec, ...] = (
               '(Eq. 79: 1; for robustness studies).', 'finite and >= 0', nonnegative=True,
               read_only=True, reason=_WHY_PLANT),
     ParamSpec('duration', 'float', 10.0,
-              'Run length T [s] (Section 7: 10 s).', 'finite and > 0', positive=True,
-              read_only=True, reason=_WHY_DURATION),
+              'Run length T [s] (Section 7: 10 s). 0 on the graph: plant_sim runs until '
+              'stopped (Ctrl-C, SIGTERM).', 'finite and > 0, or 0 on the graph',
+              positive=True, open_ended=True, read_only=True, reason=_WHY_DURATION),
     ParamSpec('timing', 'str', 'real_time',
               "Graph stepping of plant_sim: 'real_time' (wall-clock timer at 1/dt) or "
               "'lockstep' (next step once the command of this one is in).",
