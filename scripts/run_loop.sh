@@ -162,6 +162,17 @@ args_plant_sim=(--ros-args "${common[@]}" --params-file "$params_dir/plant_sim.y
 # run_loop's own values and the user's --param overrides (only recorder:... ones apply).
 rec_pfiles="'$params_dir/common.yaml'"
 for n in plant_sim neural_observer controller; do rec_pfiles+=",'$params_dir/$n.yaml'"; done
+# The user's --param overrides as one more parameters file, which the recorder stores in
+# the bag with the others: the bag, its report and its analysis (the controller's gains)
+# then hold what the nodes ran with. Written to a temporary file for the pre-flight and
+# moved to BAGS/NAME.logs/overrides.yaml once the run starts.
+overrides_tmp=''
+if [ ${#extra[@]} -gt 0 ]; then
+  overrides_tmp="$(mktemp "${TMPDIR:-/tmp}/ndsmc_overrides.XXXXXX.yaml")"
+  python -m ndsmc_core.preflight --write-overrides "$overrides_tmp" "${extra[@]}" \
+    || { rm -f "$overrides_tmp"; exit 2; }
+  rec_pfiles+=",'$overrides_tmp'"
+fi
 args_recorder=(--ros-args
   -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']"
   -p "params_files:=[$rec_pfiles]" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
@@ -176,6 +187,7 @@ preflight() {
   [ "$record" = 1 ] && pf+=(--node recorder "${args_recorder[@]}")
   python -m ndsmc_core.preflight "${pf[@]}" || {
     echo "run_loop: pre-flight refused the parameters above; nothing was started" >&2
+    [ -z "$overrides_tmp" ] || rm -f "$overrides_tmp"
     exit 2
   }
 }
@@ -187,8 +199,13 @@ mkdir -p "$bags_dir"
 bags_dir="$(cd "$bags_dir" && pwd)"
 bag_dir="$bags_dir/$bag"
 log_dir="$bags_dir/$bag.logs"
-[ ! -e "$bag_dir" ] || die "$bag_dir exists already; choose another --bag"
+[ ! -e "$bag_dir" ] || { [ -z "$overrides_tmp" ] || rm -f "$overrides_tmp"
+                         die "$bag_dir exists already; choose another --bag"; }
 mkdir -p "$log_dir"
+if [ -n "$overrides_tmp" ]; then
+  mv "$overrides_tmp" "$log_dir/overrides.yaml"
+  args_recorder=("${args_recorder[@]//"$overrides_tmp"/"$log_dir/overrides.yaml"}")
+fi
 
 # Job control: every node in its own process group, so that a Ctrl-C on the terminal
 # reaches this script only and the nodes are stopped in order below. Signals go to the

@@ -110,10 +110,13 @@ def test_a_recorder_setting_is_preflighted_too(tmp_path, ros_domain):
     cmd = ['bash', str(graph_util.RUN_LOOP), '--duration', '2', '--domain-id',
            str(ros_domain), '--bags-dir', str(tmp_path / 'bags'), '--bag', 'refused',
            '--param', 'recorder:rotate_s:=-1.0']
-    res = subprocess.run(cmd, env=rosgraph.ros_env(ros_domain), capture_output=True,
-                         text=True, timeout=120)
+    env = rosgraph.ros_env(ros_domain)
+    env['TMPDIR'] = str(tmp_path / 'tmp')     # where the overrides file is written first
+    (tmp_path / 'tmp').mkdir()
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2, res.stdout + res.stderr
     assert 'nothing was started' in res.stderr, res.stderr
+    assert not any((tmp_path / 'tmp').iterdir())     # and removed after the refusal
     assert not (tmp_path / 'bags').exists() or not any((tmp_path / 'bags').iterdir())
     line = [ln for ln in res.stderr.splitlines() if 'invalid parameters' in ln]
     assert len(line) == 1 and "'rotate_s'" in line[0], res.stderr
@@ -239,3 +242,32 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     with graph_util.judged_in_real_time(bag):
         assert np.median(y[st >= 26.0]) <= 0.01 and y[st >= 26.0].max() <= 0.1, \
             (float(np.median(y[st >= 26.0])), float(y[st >= 26.0].max()))
+
+
+def test_param_overrides_are_stored_in_the_bag_and_used_by_its_analysis(tmp_path,
+                                                                         ros_domain):
+    """run_loop --param values reach the bag: an overrides parameters file next to the
+    node logs, stored by the recorder with config/'s files, shown in the report, and the
+    analysis takes the controller's gains from it (not the config/ values)."""
+    import json
+    import yaml
+    from ndsmc_analysis import analyze, signals
+    from ndsmc_bag import bagmeta
+    from ndsmc_core import params
+    bags = tmp_path / 'bags'
+    res = graph_util.run_loop(ros_domain, bags, 'ov', '--mode', 'dsmc', '--timing',
+                              'lockstep', '--duration', '1',
+                              '--param', 'controller:dsmc.lam:=[9.0, 2.0]',
+                              '--param', 'neural_observer:eta:=1.5')
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    ov = bags / 'ov.logs' / 'overrides.yaml'
+    assert yaml.safe_load(ov.read_text()) == {
+        'controller': {'ros__parameters': {'dsmc.lam': [9.0, 2.0]}},
+        'neural_observer': {'ros__parameters': {'eta': 1.5}}}
+    custom = bagmeta.read_metadata(bags / 'ov')['custom_data']
+    assert custom[f'params:{ov}'] == ov.read_text()
+    assert json.loads(custom['params_files'])[-1] == str(ov)
+    run = signals.read_run(bags / 'ov')
+    assert analyze.run_controller(run).dsmc_lam == (9.0, 2.0)
+    assert params.ControllerParams().dsmc_lam != (9.0, 2.0)      # not the default's
+    assert 'overrides.yaml' in (bags / 'ov' / 'report.md').read_text()

@@ -6,8 +6,9 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
-from ndsmc_core import preflight
+from ndsmc_core import params, preflight
 
 import graph_util
 
@@ -137,3 +138,23 @@ def test_qos_overrides_are_refused_by_name_as_the_nodes_refuse_them():
     assert "parameter 'qos_overrides./plant/state.subscription.depth' is refused: " \
         'qos_overrides (QosOverridingOptions) are not supported' in msg
     assert 'qos_depth' in msg
+
+
+def test_overrides_document_is_a_parameters_file_of_the_overrides(tmp_path):
+    text = preflight.overrides_document(['controller:h1:=3', 'controller:h1:=3.5',
+                                         'h2:=0.4', '/neural_observer:eta:=1.5',
+                                         "controller:schedule:=['2.0: mode=smc']"])
+    assert yaml.safe_load(text) == {
+        'controller': {'ros__parameters': {'h1': 3.5, 'schedule': ['2.0: mode=smc']}},
+        '/**': {'ros__parameters': {'h2': 0.4}},
+        'neural_observer': {'ros__parameters': {'eta': 1.5}}}
+    # what the nodes read from it is what the overrides set (the core's file loader)
+    f = tmp_path / 'overrides.yaml'
+    f.write_text(text)
+    assert params.load([str(f)], 'controller')['h1'] == 3.5
+    with pytest.raises(preflight.PreflightError, match="'controller:h1' is not"):
+        preflight.overrides_document(['controller:h1'])
+    out = tmp_path / 'cli.yaml'
+    assert preflight.main(['--write-overrides', str(out), 'controller:h1:=3.0']) == 0
+    assert yaml.safe_load(out.read_text())['controller']['ros__parameters'] == {'h1': 3.0}
+    assert preflight.main(['--write-overrides', str(out), 'nonsense']) == 2

@@ -27,6 +27,11 @@ What a node checks, in its order (see ``ndsmc.params_ros``):
 
 Values given with ``-p`` are typed as rcl types them (``3`` integer, ``3.0`` double,
 ``true`` bool, ``[1.0, 2.0]`` double array, anything else a string).
+
+``python -m ndsmc_core.preflight --write-overrides FILE NODE:NAME:=VALUE ...`` writes
+run_loop.sh's ``--param`` overrides as a ROS parameters file (:func:`overrides_document`),
+which the recorder stores in the bag with the other parameter files: the analysis then
+sees the values the nodes ran with, not only those of config/.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from ndsmc_core import params
 import yaml
 
 __all__ = ['NodeArgs', 'parse_value', 'ros_type_of', 'parse_node_args', 'check_node',
-           'node_specs', 'main']
+           'node_specs', 'overrides_document', 'main']
 
 #: ROS parameters every node has; never refused.
 ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
@@ -270,12 +275,58 @@ def _split(argv: Sequence[str]) -> List[NodeArgs]:
     return groups
 
 
+def overrides_document(items: Sequence[str]) -> str:
+    """Return a ROS parameters file (YAML) setting the ``[NODE:]NAME:=VALUE`` overrides.
+
+    One section per node (``/**`` for an unqualified one), in the order given, the values
+    typed as rcl types a ``-p`` value (:func:`parse_value`); a later override of the same
+    name wins, as on the command line.
+
+    >>> print(overrides_document(['controller:h1:=3.0', 'controller:dsmc.k:=[1.0, 2.0]']))
+    controller:
+      ros__parameters:
+        h1: 3.0
+        dsmc.k:
+        - 1.0
+        - 2.0
+    <BLANKLINE>
+
+    Raises
+    ------
+    PreflightError
+        An item that is not ``[NODE:]NAME:=VALUE``.
+    """
+    doc: Dict[str, Dict[str, Dict[str, Any]]] = {}
+    for item in items:
+        lhs, sep, value = item.partition(':=')
+        target, _, name = lhs.rpartition(':')
+        if not sep or not name.strip():
+            raise PreflightError(f"override '{item}' is not NODE:NAME:=VALUE")
+        section = target.strip('/') or '**'
+        section = '/**' if section == '**' else section
+        doc.setdefault(section, {'ros__parameters': {}})['ros__parameters'][name.strip()] = \
+            parse_value(value)
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``python -m ndsmc_core.preflight --node NODE --ros-args ... [--node NODE ...]``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ('-h', '--help'):
         print(__doc__)
         return 0 if argv else EXIT_BAD_PARAMETERS
+    if argv[0] == '--write-overrides':
+        if len(argv) < 2:
+            print('preflight: --write-overrides FILE NODE:NAME:=VALUE ...', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        try:
+            text = overrides_document(argv[2:])
+        except PreflightError as exc:
+            print(f'preflight: {exc}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        with open(argv[1], 'w', encoding='utf8') as f:
+            f.write(text)
+        return 0
     groups = _split(argv)
     if not groups:
         print('preflight: expected --node NODE --ros-args ...', file=sys.stderr)
