@@ -16,11 +16,12 @@ import time
 from typing import Callable, Dict, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ndsmc.executor import make_executor
 from ndsmc.params_ros import ConfigError, stop_live
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -188,7 +189,7 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
         code = EXIT_BAD_PARAMETERS
     if node is not None:
         stop.install()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         poll = node.create_timer(STOP_POLL_S, lambda: None,
                                  clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -34,13 +34,15 @@ import time
 from typing import Dict, Optional
 
 from ndsmc import params_ros
+from ndsmc.executor import make_executor
 from ndsmc_bag import bagmeta
 from ndsmc_core import __version__ as NDSMC_VERSION
 from ndsmc_core import params
 from ndsmc_core import topics as topic_contract
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -485,13 +487,16 @@ def main(args=None):
         print(f'recorder: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     node._next_discovery = time.monotonic() + node.discovery_s
+    # Waits bounded by a steady timer, not by a timed spin_once: a timed wait makes a
+    # timer of its own each time (and a new wait set with it, ndsmc.executor).
+    node.create_timer(0.1, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
     code = 0
     try:
         while stop['signal'] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once()
             node.tick()
         # Drain what is already queued, so messages published just before the stop are kept.
         deadline = time.monotonic() + 0.5
