@@ -208,6 +208,25 @@ def test_resync_disabled_with_zero():
     assert g.resyncs == 0
 
 
+def test_a_stamp_within_the_answered_streams_newest_is_no_jump_however_late_its_reference():
+    """An observer stopped for 2.5 s delivered its last estimate (5.37) on waking and the
+    next (8.01) 1.1 s later: by elapsed time a jump, but the controller has the state."""
+    g = inputs.StampGate(0.05, 0.5, 1.0)
+    g.offer(5.36, 100.0)
+    assert g.offer(5.37, 102.5) == inputs.ACCEPT           # delivered late
+    assert g.offer(8.01, 103.6) == inputs.JUMP              # elapsed alone: 1.1 s
+    g = inputs.StampGate(0.05, 0.5, 1.0)
+    g.offer(5.36, 100.0)
+    g.offer(5.37, 102.5)
+    assert g.offer(8.01, 103.6, ceiling=8.9) == inputs.ACCEPT and g.reference == 8.01
+    assert g.offer(8.94, 103.61, ceiling=8.9) == inputs.ACCEPT     # within max_gap
+    # beyond the answered stream's newest by more than max_gap: still a jump, and 1e12
+    assert g.offer(9.2, 103.62, ceiling=9.0) == inputs.JUMP
+    assert g.offer(1e12, 103.63, ceiling=9.0) == inputs.JUMP
+    assert g.offer(8.5, 103.64, ceiling=9.0) == inputs.OLD         # never backwards
+    assert g.counts == {inputs.OLD: 1, inputs.JUMP: 2, inputs.SKIP: 0} and g.resyncs == 0
+
+
 def test_interval_rule():
     r = inputs.IntervalRule(0.1)
     assert not r.needs_reset(None, 5.0)
@@ -369,6 +388,65 @@ def test_watchdog_trips_once_per_outage_and_only_when_armed():
     off = inputs.Watchdog(0.0)
     off.kick(0.0)
     assert not off.poll(1e9)
+
+
+def _outage_return(hold):
+    """Phase-locked return of an outage: the timer 2 ms, the estimate 4 ms after a state.
+
+    The observer is back at k = 100. Returns (stamp of the first step or None, the
+    stamps the safe command answered, the watchdog).
+    """
+    dt = 0.01
+    pairing, w = inputs.StatePairing(), inputs.Watchdog(0.5, hold=hold)
+    w.kick(0.0)
+    pairing.consume(0.0)
+    answered = []
+    for k in range(60, 300):
+        t, now = round(k * dt, 2), k * dt
+        pairing.add_state(t, [0.0, 0.0])
+        if w.poll(now + 0.002):
+            pairing.consume(t)
+            w.answered(t)
+            answered.append(t)
+        if k < 100:
+            continue
+        pair = pairing.add_estimate(t, [t])
+        if pair is not None:
+            w.kick(now + 0.004)
+            return pair[0], answered, w
+        w.late(t, now + 0.004)
+    return None, answered, w
+
+
+def test_a_late_estimate_of_an_answered_stamp_holds_the_safe_command_until_a_pair():
+    # without the hold the timer answers every state before its estimate comes
+    stepped, answered, w = _outage_return(0.0)
+    assert stepped is None and answered[-1] == 2.99 and w.tripped and w.holds == 0
+    # with it, the state after the first late estimate waits for its own
+    stepped, answered, w = _outage_return(0.05)
+    assert w.trips == 1 and answered[0] == 0.6 and answered[-1] == 1.0
+    assert stepped == 1.01 and not w.tripped and w.holds == 1
+
+
+def test_watchdog_holds_only_for_recent_answered_stamps_and_only_while_tripped():
+    w = inputs.Watchdog(0.5, hold=0.05)
+    w.kick(0.0)
+    assert not w.late(0.1, 0.1)                  # not tripped: nothing to hold
+    assert w.poll(1.0)
+    w.answered(1.0)
+    assert not w.late(0.4, 1.0)                  # older than timeout before 1.0: backlog
+    assert not w.late(1.2, 1.0)                  # not answered yet: it will pair
+    assert w.late(0.6, 1.0) and w.holds == 1
+    assert not w.poll(1.04) and w.tripped        # held: still an outage, no command
+    assert w.poll(1.05)                          # the hold ran out: the safe command again
+    assert w.trips == 1
+    none = inputs.Watchdog(0.5)                  # hold 0: never holds
+    none.kick(0.0)
+    assert none.poll(1.0)
+    none.answered(1.0)
+    assert not none.late(1.0, 1.0) and none.poll(1.01)
+    w.kick(2.0)                                  # a step ends the trip and the hold
+    assert not w.late(1.0, 2.0) and not w.poll(2.4) and w.poll(2.6) and w.trips == 2
 
 
 def test_publisher_watch_names_both_and_warns_once_per_change():

@@ -125,7 +125,9 @@ class ControllerNode(node_support.ManagedNode):
         self._interval = inputs.IntervalRule(st.max_interval_s)
         sim = bool(self.get_parameter('use_sim_time').value)
         # Lockstep (sim time) waits by design; the plant's lockstep timeout guards it.
-        self._watchdog = inputs.Watchdog(0.0 if sim else st.input_timeout_s)
+        self._watchdog = inputs.Watchdog(
+            0.0 if sim else st.input_timeout_s,
+            hold=inputs.WATCHDOG_HOLD_PERIODS * float(self.common.dt))
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.ESTIMATE.topic])
         self._entities.append(('sub', self.create_subscription(
@@ -236,7 +238,8 @@ class ControllerNode(node_support.ManagedNode):
     def _on_estimate(self, msg, info):
         if not self._active:
             return
-        data, verdict = self._in_est.accept(msg, info)
+        # an estimate of a state already here is never a jump (StampGate.offer)
+        data, verdict = self._in_est.accept(msg, info, ceiling=self._in_state.stamps.reference)
         if data is None:
             return
         if verdict == inputs.RESYNC:
@@ -251,6 +254,9 @@ class ControllerNode(node_support.ManagedNode):
         self._report_unmatched(t)
         if pair is not None:
             self._step(*pair)
+        elif self._watchdog.tripped:
+            # After its state got the safe command: the next state waits for its own.
+            self._watchdog.late(t, time.monotonic())
 
     def _report_unmatched(self, t):
         if self._pairing.last_older:
@@ -312,6 +318,7 @@ class ControllerNode(node_support.ManagedNode):
         v = float(self.settings.safe_command)
         self._last_v = v
         self._pub_cmd.publish(messages.to_msg(topics.COMMAND, [t, v]))
+        self._watchdog.answered(t)
         self.safe_commands += 1
 
     def _publish_diagnostics(self):
@@ -326,7 +333,7 @@ class ControllerNode(node_support.ManagedNode):
         s.update(resyncs=self._in_state.resyncs + self._in_est.resyncs,
                  gap_resets=self._interval.resets, reinitialisations=self.reinits,
                  watchdog_trips=self._watchdog.trips, watchdog_active=self._watchdog.tripped,
-                 safe_commands=self.safe_commands)
+                 safe_commands=self.safe_commands, watchdog_holds=self._watchdog.holds)
         s.update(self._pub_watch.counters())
         bad = (self._in_state.dropped or self._in_est.dropped or self.errors)
         if self._watchdog.tripped:

@@ -47,8 +47,11 @@ class StreamInput:
         self._throttle = throttle
         self.topic = self.gate.topic
 
-    def accept(self, msg, info=None) -> Tuple[Optional[np.ndarray], str]:
+    def accept(self, msg, info=None,
+               ceiling: Optional[float] = None) -> Tuple[Optional[np.ndarray], str]:
         """Check one message; return ``(data, verdict)``.
+
+        ``ceiling``: the newest stamp of the stream this one answers (``StampGate.offer``).
 
         data is None if dropped; verdict is that of the stamp gate (``inputs.FIRST``,
         ``ACCEPT``, ``RESYNC``) or ``'drop'``.
@@ -63,8 +66,9 @@ class StreamInput:
             return None, 'drop'
         if self.stamps is None:
             return data, inputs.ACCEPT
-        ref = self.stamps.reference
-        verdict = self.stamps.offer(float(data[0]), _arrival(info))
+        ref, ref_at = self.stamps.reference, self.stamps.reference_time
+        now = _arrival(info)
+        verdict = self.stamps.offer(float(data[0]), now, ceiling)
         if verdict in (inputs.OLD, inputs.JUMP):
             why = ('does not advance' if verdict == inputs.OLD
                    else f'jumps forward by more than max_stamp_gap {self.stamps.max_gap} s '
@@ -72,7 +76,8 @@ class StreamInput:
             n = self.stamps.counts[verdict]
             self._throttle.warn(f'stamp {self.topic} {verdict}',
                                 f'dropped a message on {self.topic}: stamp {float(data[0])!r} '
-                                f'{why} (reference {ref!r}) [{n} so far]')
+                                f'{why} (reference {ref!r}, received '
+                                f'{now - ref_at:.3f} s before) [{n} so far]')
             return None, 'drop'
         if verdict == inputs.RESYNC:
             self._logger.warning(

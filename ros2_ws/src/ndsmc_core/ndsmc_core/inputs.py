@@ -177,7 +177,9 @@ class StampGate:
         the last accepted message [s]; beyond that it is a ``jump`` (a driver's garbage
         stamp of 1e12). The elapsed-time allowance lets a stream that really paused (a
         stalled driver) continue; the controller and observer then reset by their
-        :class:`IntervalRule`.
+        :class:`IntervalRule`. A stream that answers another (the estimates, the
+        states) may also reach the other's newest stamp plus ``max_gap``
+        (:meth:`offer`'s ``ceiling``).
     resync_after : float
         Re-synchronise when, for this long [s] of steady time, nothing was accepted and
         every rejected stamp continued one consistent stream (each advancing by a
@@ -227,11 +229,23 @@ class StampGate:
         self._chain_first = 0.0
         self._chain_jumps = 0
 
+    @property
+    def reference_time(self) -> Optional[float]:
+        """When the reference stamp was received (the ``now`` it was offered at)."""
+        return self._ref_now
+
     def _plausible(self, prev: float, prev_now: float, t: float, now: float) -> bool:
         return prev < t <= prev + self.max_gap + max(0.0, now - prev_now)
 
-    def offer(self, t: float, now: float) -> str:
+    def offer(self, t: float, now: float, ceiling: Optional[float] = None) -> str:
         """Judge the stamp ``t`` arriving at steady time ``now``.
+
+        ``ceiling``: the newest stamp of the stream this one answers (the controller's
+        state reference for the estimates). A stamp not beyond it plus ``max_gap`` is
+        plausible whatever the time elapsed: the reference may have been received late
+        (an observer stopped for 2.5 s delivered its last estimate on waking and its
+        next one 1.1 s later, 2.6 s of stamps on), and an estimate of a state the node
+        has is no jump.
 
         Returns
         -------
@@ -248,7 +262,8 @@ class StampGate:
         if self.reference is None:
             self._take(t, now)
             return FIRST
-        if self._plausible(self.reference, self._ref_now, t, now):
+        if (self._plausible(self.reference, self._ref_now, t, now)
+                or (ceiling is not None and self.reference < t <= ceiling + self.max_gap)):
             self._take(t, now)
             return ACCEPT
         verdict = OLD if t <= self.reference else JUMP
@@ -732,6 +747,10 @@ class StartGate:
 
 # ------------------------------------------------------------------------ watchdog
 
+#: How long a late estimate holds the watchdog's safe command [periods] (Watchdog.late).
+WATCHDOG_HOLD_PERIODS = 5
+
+
 class Watchdog:
     """The controller's input watchdog.
 
@@ -741,18 +760,33 @@ class Watchdog:
     trip. The node reads ``tripped`` before its next step and re-initialises the
     controller bumplessly if set. Disarmed (never trips) until the first kick and for
     ``timeout`` 0.
+
+    The return of an outage: the safe command answers the newest state, and its stamp
+    is then used. When the estimate of that stamp comes after it (the observer is back),
+    the timer would answer every next state too before its estimate came, at the same
+    phase every period for as long as the two 100 Hz clocks stay locked (seen for 2 s).
+    So the node tells ``late(t, now)`` of an input for a stamp the safe command already
+    answered (``answered(t)``, at most ``timeout`` older than it): ``poll`` then says
+    False for ``hold`` seconds, each such input holding again, and the next state
+    meets its estimate. Counted in ``holds``. The plant keeps the last command, the
+    safe one, meanwhile.
     """
 
-    def __init__(self, timeout: float):
+    def __init__(self, timeout: float, hold: float = 0.0):
         self.timeout = float(timeout)
+        self.hold = float(hold)
         self.trips = 0
+        self.holds = 0
         self.tripped = False
         self._last: Optional[float] = None
+        self._answered: Optional[float] = None
+        self._hold_until: Optional[float] = None
 
     def kick(self, now: float) -> None:
         """Record a core step at steady time ``now``; ends a trip."""
         self._last = now
         self.tripped = False
+        self._answered = self._hold_until = None
 
     def poll(self, now: float) -> bool:
         """Tell whether the inputs are stale (then publish the safe command)."""
@@ -762,8 +796,25 @@ class Watchdog:
             if not self.tripped:
                 self.trips += 1
                 self.tripped = True
-            return True
+            return self._hold_until is None or now >= self._hold_until
         return False
+
+    def answered(self, t: float) -> None:
+        """Record that the safe command was published for the state stamped ``t``."""
+        self._answered = t if self._answered is None else max(self._answered, t)
+
+    def late(self, t: float, now: float) -> bool:
+        """Judge an input stamped ``t`` that came after the safe command for its stamp.
+
+        Returns True (and holds the safe command) when that tells the input is back:
+        tripped, and ``t`` not older than ``timeout`` before the last stamp answered.
+        """
+        if (not self.tripped or self.hold <= 0 or self._answered is None
+                or not self._answered - self.timeout <= t <= self._answered):
+            return False
+        self._hold_until = now + self.hold
+        self.holds += 1
+        return True
 
 
 class PublisherWatch:
