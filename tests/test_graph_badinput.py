@@ -50,7 +50,8 @@ LIMITS = {'controller': params.node_settings('controller'),
 #: long [s]. The trip comes input_timeout_s after the controller's last step, which can
 #: come long after the stall began: a controller behind its input queue (a loaded
 #: machine) works off the estimates that came before it. A stall of a fixed 1.2 s left
-#: 0.7 s of safe commands on a quiet machine but 4 commands in a CI run.
+#: 0.7 s of safe commands on a quiet machine but 4 commands in a CI run (a publisher
+#: blocked by the frozen observer, BLOCKED_S, gave the same 4 here).
 SAFE_FOR_S = 0.6
 #: The watchdog's safe commands that prove it ran on its own timer (100 Hz, SAFE_FOR_S
 #: gives 60) while the observer was stopped.
