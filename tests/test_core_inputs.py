@@ -625,8 +625,11 @@ def test_junk_on_the_state_topic_never_changes_the_loop(junk_list):
         assert np.all(np.isfinite(got[key]))
     # A junk message with a plausible stamp and small values is indistinguishable from
     # a real state; it may pass. Then the loop differs but stays bounded and converges.
+    # Plausible: injected before the state of step k, so after the reference (k - 1) DT
+    # and within max_stamp_gap plus the DT elapsed (hypothesis found 0.0078 at k = 1).
+    gap = params.node_settings('controller').max_stamp_gap
     plausible = any(len(d) == 3 and all(map(math.isfinite, d)) and max(map(abs, d[1:])) <= 1e3
-                    and 0 < d[0] - k * DT <= 0.05 for k, (d, _l) in junk_list)
+                    and 0 < d[0] - (k - 1) * DT <= gap + DT for k, (d, _l) in junk_list)
     if not plausible:
         np.testing.assert_array_equal(got['cmd'], clean['cmd'])
         np.testing.assert_array_equal(got['x'], clean['x'])
