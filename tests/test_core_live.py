@@ -219,6 +219,18 @@ def test_a_failing_step_keeps_the_change_queued_and_the_law_as_it_was():
 
 # ------------------------------------------------------------------ bumpless switch
 
+def _within_bound(ev, bound):
+    """|v_new - v_old| <= bound, up to the rounding of the computation itself.
+
+    In exact arithmetic v_new - v_old is the switching terms, at most ``bound``; in floats
+    v_new and v_old each carry a few units of rounding of their own terms (a switch into
+    smc with bound 5.5 measured 5.500000000000001). 16 eps of |v_old| + |v_new| + bound
+    covers the dozen operations of each law, and nothing a real excess could hide in.
+    """
+    slack = 16 * np.finfo(float).eps * (abs(ev['v_old']) + abs(ev['v_new']) + bound)
+    return abs(ev['v_new'] - ev['v_old']) <= bound + slack
+
+
 @pytest.mark.parametrize('old, new', list(itertools.permutations(params.MODES, 2)))
 def test_switch_keeps_v_within_the_stated_bound(old, new):
     p_new = params.ControllerParams(mode=new)
@@ -231,7 +243,7 @@ def test_switch_keeps_v_within_the_stated_bound(old, new):
         assert ev['t'] == pytest.approx(t_switch, abs=1e-9)
         k = ev['step']
         assert sig['v'][k] == ev['v_new']
-        assert abs(ev['v_new'] - ev['v_old']) <= bound + 1e-9
+        assert _within_bound(ev, bound)
         jumps.append(abs(ev['jump']))
         assert np.all(np.isfinite(sig['v']))
     if new == 'smc':
@@ -252,7 +264,9 @@ def test_switch_sequence_converges_in_every_segment():
         assert np.max(np.abs(sig['x1'][tail])) < 0.01, s['mode']
         assert m['s1_tail_max'] < 0.2 and m['s2_tail_max'] < 0.2, s['mode']
     assert segs[1]['switch']['jump'] == 0.0
-    assert abs(segs[2]['switch']['jump']) <= segs[2]['switch']['jump_bound']
+    (into_smc,) = [e for e in cl.events if e.get('to_mode') == 'smc']
+    assert segs[2]['switch']['jump'] == into_smc['jump']
+    assert _within_bound(into_smc, segs[2]['switch']['jump_bound'])
     # LTRO columns only in the dsmc_ltro segment
     ltro = (sig['t'] >= 6.0) & (sig['t'] < 12.0)
     assert np.all(np.isfinite(sig['X1hat0'][ltro])) and np.all(np.isnan(sig['X1hat0'][~ltro]))

@@ -19,7 +19,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import topics
+from . import linalg, topics
 from .errors import atomic_step, check_finite, NonFiniteError
 from .params import CommonParams, ControllerParams
 
@@ -64,25 +64,33 @@ LTRO_MATRICES = {
 
 
 def ltro_gains(phi: float, mu: float) -> Dict[str, np.ndarray]:
-    """LTRO gains of Eq. 66-67 from python-control's Riccati solver.
+    """LTRO gains of Eq. 66-67, the same bits on every machine.
 
     Solves the filter Riccati equation (docs/method.md resolves the printed Eq. 66)
-    (E + I) P + P (E + I)^T - P G^T G P / mu + phi H H^T = 0 as
-    ``care((E + I)^T, G^T, phi H H^T, mu)`` and returns L = P G^T / mu.
+    (E + I) P + P (E + I)^T - P G^T G P / mu + phi H H^T = 0, that is python-control's
+    ``care((E + I)^T, G^T, phi H H^T, mu)``, in plain float arithmetic
+    (:func:`ndsmc_core.linalg.care`: LAPACK's answer changes in the 14th digit with the
+    BLAS kernel, and the laws' sign functions turn that into another trajectory), and
+    returns L = P G^T / mu.
 
     Returns
     -------
     dict
         ``P1`` (3x3), ``L1`` (3,), ``P2`` (2x2), ``L2`` (2,).
+
+    Raises
+    ------
+    ValueError
+        If the Riccati equation has no stabilising solution for these weights.
     """
-    import control
     out = {}
     for i, (E, H, G) in LTRO_MATRICES.items():
         n = E.shape[0]
-        P, _, _ = control.care((E + np.eye(n)).T, G.T, phi * (H @ H.T), np.array([[mu]]))
-        P = np.asarray(P)
-        out[f'P{i}'] = P
-        out[f'L{i}'] = (P @ G.T / mu).reshape(-1)
+        a = [[float(E[c, r]) + (1.0 if r == c else 0.0) for c in range(n)] for r in range(n)]
+        q = [[phi * float(H[r, 0]) * float(H[c, 0]) for c in range(n)] for r in range(n)]
+        P = linalg.care(a, [[float(g)] for g in G[0]], q, mu)
+        out[f'P{i}'] = np.array(P)
+        out[f'L{i}'] = np.array([linalg.sum_row(row, G[0]) / mu for row in P])
     return out
 
 
@@ -439,7 +447,7 @@ class DSMCLTRO(Controller):
     def _set_params(self, p: ControllerParams) -> None:
         old = getattr(self, 'params', None)
         if old is None or (old.ltro_phi, old.ltro_mu) != (p.ltro_phi, p.ltro_mu):
-            # Riccati first: if python-control fails, nothing has changed yet.
+            # Riccati first: if it has no solution, nothing has changed yet.
             gains = ltro_gains(p.ltro_phi, p.ltro_mu)
             self.P1, self.L1 = gains['P1'], gains['L1']
             self.P2, self.L2 = gains['P2'], gains['L2']
@@ -585,7 +593,7 @@ class SwitchingController:
     Changes are queued with :meth:`change` (validated like at start-up, cross-field
     rules included; a refused change raises ``ParameterError`` and queues nothing) and
     applied atomically at the start of the next :meth:`step`, never inside one. Heavy
-    work (a new law's LTRO gains by python-control) is done when the change is queued.
+    work (a new law's LTRO Riccati gains) is done when the change is queued.
 
     A change of ``mode`` switches the law at that step t_k: the old law steps to t_k,
     the new one starts from :func:`bumpless_state` of the old one's output and the

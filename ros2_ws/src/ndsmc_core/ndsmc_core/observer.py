@@ -51,7 +51,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import topics
+from . import linalg, topics
 from .errors import atomic_step, check_finite, NonFiniteError
 from .params import CommonParams, ObserverParams
 
@@ -64,12 +64,17 @@ def sigma(xbar: Sequence[float]) -> np.ndarray:
     return np.tanh(np.asarray(xbar, dtype=float))
 
 
-def lyapunov_P(common: CommonParams, Q_diag: Sequence[float]) -> np.ndarray:
-    """P of Eq. 7: A^T P + P A = -Q, from python-control's Lyapunov solver."""
-    import control
-    A = np.array(common.A)
-    P = np.asarray(control.lyap(A.T, np.diag(np.asarray(Q_diag, dtype=float))))
-    return 0.5 * (P + P.T)
+def lyapunov_P(common: CommonParams, Q_diag: Sequence[float],
+               injection: float = 0.0) -> np.ndarray:
+    """P of Eq. 7: A_L^T P + P A_L = -Q with A_L = A - l I (l = ``injection``, 0: A).
+
+    Solved in plain float arithmetic (:func:`ndsmc_core.linalg.lyap`), so P has the
+    same bits on every machine whatever BLAS it has.
+    """
+    A = [[float(v) for v in row] for row in common.A]
+    AL = [[A[r][c] - (injection if r == c else 0.0) for c in range(2)] for r in range(2)]
+    Q = [[float(Q_diag[r]) if r == c else 0.0 for c in range(2)] for r in range(2)]
+    return np.array(linalg.lyap(linalg.transpose(AL), Q))
 
 
 def law_gain(observer_params: ObserverParams, common: CommonParams) -> np.ndarray:
@@ -77,19 +82,13 @@ def law_gain(observer_params: ObserverParams, common: CommonParams) -> np.ndarra
 
     ``lyapunov``: K = eta P with P from A_L^T P + P A_L = -Q, A_L = A - l I the error
     dynamics under the output injection l (``injection``; l = 0 is the paper's A).
-    ``paper``: K = -eta A^-T (Eq. 17).
+    ``paper``: K = -eta A^-T (Eq. 17). Both in plain float arithmetic (``linalg``).
     """
-    A = np.array(common.A)
     eta = observer_params.eta
     if observer_params.law == 'lyapunov':
         inj = float(getattr(observer_params, 'injection', 0.0))
-        if inj > 0.0:
-            import control
-            AL = A - inj * np.eye(2)
-            P = np.asarray(control.lyap(AL.T, np.diag(np.asarray(observer_params.Q, float))))
-            return eta * 0.5 * (P + P.T)
-        return eta * lyapunov_P(common, observer_params.Q)
-    return -eta * np.linalg.inv(A).T
+        return eta * lyapunov_P(common, observer_params.Q, inj if inj > 0.0 else 0.0)
+    return -eta * np.array(linalg.transpose(linalg.inv(common.A)))
 
 
 @dataclass
@@ -155,7 +154,7 @@ class NeuralObserver:
         self.reset()
 
     def _set_params(self, p: ObserverParams) -> None:
-        # Everything is computed before anything is assigned (python-control may fail).
+        # Everything is computed before anything is assigned (a solve may fail).
         P = lyapunov_P(self.common, p.Q)
         K = law_gain(p, self.common)
         # m = K xtil is the column factor of the law's gradient term m sigma^T.

@@ -671,19 +671,24 @@ def _build(node_name: str, values: Mapping[str, Any], source: str, strict: bool)
 
 def _check_ltro(p, common, source: str) -> None:
     """phi, mu (controller) and dt (common): the Euler-stepped LTRO must be stable."""
-    import numpy as np
+    from . import linalg
     from .controllers import LTRO_MATRICES, ltro_gains
     try:
         gains = ltro_gains(p.ltro_phi, p.ltro_mu)
-    except Exception as exc:  # python-control: no stabilising Riccati solution
+    except ValueError as exc:  # no stabilising Riccati solution
         raise ParameterError(
             f"{source}: parameters 'ltro.phi' = {p.ltro_phi!r}, 'ltro.mu' = {p.ltro_mu!r} "
             f'are refused: the LTRO Riccati equation (Eq. 66) has no solution ({exc})'
         ) from None
     for i, (E, _H, G) in LTRO_MATRICES.items():
-        L = gains[f'L{i}'].reshape(-1, 1)
-        rad = float(max(abs(np.linalg.eigvals(np.eye(E.shape[0]) + common.dt * (E - L @ G)))))
-        if not rad < 1.0:
+        n = E.shape[0]
+        L = gains[f'L{i}']
+        # I + dt (E - L G), decided in plain floats (the same verdict on every machine)
+        M = [[(1.0 if r == c else 0.0) + common.dt * (float(E[r, c]) - float(L[r]) * float(G[0, c]))
+              for c in range(n)] for r in range(n)]
+        if not linalg.is_schur(M):
+            import numpy as np   # the radius only for the message
+            rad = float(max(abs(np.linalg.eigvals(np.array(M)))))
             raise ParameterError(
                 f"{source}: parameters 'ltro.phi' = {p.ltro_phi!r}, 'ltro.mu' = "
                 f"{p.ltro_mu!r} with 'dt' = {common.dt!r} are refused: the LTRO of X{i} "
