@@ -143,3 +143,43 @@ def test_info_cli_prints_topics_and_custom_data(tmp_path, capsys):
     assert 'Topic: /plant/state | Type: std_msgs/msg/Float64MultiArray | Count: 4 |' in out
     assert 'mode: dsmc' in out
     assert bag_cli.main(['info', str(tmp_path / 'nope')]) == 2
+
+
+def test_stored_file_names_hold_no_absolute_path(tmp_path, monkeypatch):
+    """Parameter files are stored relative to the working directory, or by file name."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'cfg').mkdir()
+    inside = tmp_path / 'cfg' / 'common.yaml'
+    other = tmp_path.parent / 'elsewhere' / 'common.yaml'
+    names = bagmeta.stored_file_names([str(inside), 'cfg/plant.yaml', str(other),
+                                       '/x/y/common.yaml'])
+    assert names == ['cfg/common.yaml', 'cfg/plant.yaml', 'common.yaml', 'common.yaml (2)']
+
+
+def _reference_bags():
+    import pathlib
+    root = pathlib.Path(__file__).resolve().parents[1] / 'bags' / 'reference'
+    return sorted(p for p in root.iterdir() if (p / 'metadata.yaml').exists())
+
+
+def test_every_file_of_a_committed_bag_folder_is_listed_in_its_metadata():
+    """A stale part in a bag folder is counted by any reader that opens the folder."""
+    bags = _reference_bags()
+    assert [b.name for b in bags] == ['dsmc', 'dsmc_ltro', 'smc']
+    for bag in bags:
+        meta = bagmeta.read_metadata(bag)
+        listed = set(meta['relative_file_paths'])
+        parts = {p.name for p in bag.glob('*.mcap')}
+        assert parts == listed, (bag.name, sorted(parts - listed), sorted(listed - parts))
+        others = {p.name for p in bag.iterdir()} - parts
+        assert others <= {'metadata.yaml', bagmeta.REPORT_FILE}, (bag.name, others)
+
+
+def test_no_committed_bag_stores_an_absolute_path():
+    import json
+    for bag in _reference_bags():
+        custom = bagmeta.read_metadata(bag)['custom_data']
+        names = [k[len('params:'):] for k in custom if k.startswith('params:')]
+        assert names and json.loads(custom['params_files']) == names, bag.name
+        for name in names:
+            assert not name.startswith('/') and ':' not in name.split('/')[0], (bag.name, name)

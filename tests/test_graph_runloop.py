@@ -265,8 +265,10 @@ def test_param_overrides_are_stored_in_the_bag_and_used_by_its_analysis(tmp_path
         'controller': {'ros__parameters': {'dsmc.lam': [9.0, 2.0]}},
         'neural_observer': {'ros__parameters': {'eta': 1.5}}}
     custom = bagmeta.read_metadata(bags / 'ov')['custom_data']
-    assert custom[f'params:{ov}'] == ov.read_text()
-    assert json.loads(custom['params_files'])[-1] == str(ov)
+    # stored under its file name: the bag holds no absolute path of the machine
+    assert custom['params:overrides.yaml'] == ov.read_text()
+    assert json.loads(custom['params_files'])[-1] == 'overrides.yaml'
+    assert not any(k.startswith('params:/') for k in custom)
     run = signals.read_run(bags / 'ov')
     assert analyze.run_controller(run).dsmc_lam == (9.0, 2.0)
     assert params.ControllerParams().dsmc_lam != (9.0, 2.0)      # not the default's

@@ -175,9 +175,10 @@ class Recorder(Node):
         for item in pairs:     # validated by the spec: key=value with a key
             key, _sep, value = item.partition('=')
             data[key.strip()] = value.strip()
-        for pf in params_files:     # validated by the spec: readable files
-            data[f'params:{pf}'] = Path(pf).read_text(encoding='utf8')
-        data['params_files'] = json.dumps(params_files)
+        names = bagmeta.stored_file_names(params_files)   # never absolute paths
+        for pf, name in zip(params_files, names):   # validated by the spec: readable files
+            data[f'params:{name}'] = Path(pf).read_text(encoding='utf8')
+        data['params_files'] = json.dumps(names)
         data['ndsmc_version'] = NDSMC_VERSION
         sha = git_sha([*params_files, os.getcwd(), Path(__file__).resolve().parent])
         if sha:

@@ -29,7 +29,7 @@ __all__ = [
     'METADATA_VERSION', 'FLOAT64_MULTIARRAY', 'CLOCK', 'part_name', 'part_index',
     'stamp_of', 'GapTracker', 'TopicEntry', 'FileEntry', 'PartWriter', 'metadata_dict',
     'write_metadata', 'read_metadata', 'scan_part', 'reindex', 'IncompletePart',
-    'qos_yaml', 'REPORT_KEY', 'REPORT_FILE',
+    'qos_yaml', 'REPORT_KEY', 'REPORT_FILE', 'stored_file_names',
 ]
 
 METADATA_VERSION = 9
@@ -39,6 +39,30 @@ CLOCK = 'rosgraph_msgs/msg/Clock'
 REPORT_KEY = 'ndsmc.recording_report'
 REPORT_FILE = 'recording_report.json'
 _PART_RE = re.compile(r'^(?P<stem>.+)_(?P<index>\d+)\.mcap$')
+
+
+def stored_file_names(paths: Sequence[str], base: Optional[Path] = None) -> List[str]:
+    """Names under which a bag stores the texts of these files (``params:<name>``).
+
+    A bag must not carry the recording machine's absolute paths: a file below ``base``
+    (default the working directory, the repository for ``run_loop.sh``) is named by its
+    path relative to it, any other by its file name; a name taken already gets `` (2)``,
+    `` (3)``... Order and count follow ``paths``.
+    """
+    base = Path.cwd() if base is None else Path(base)
+    base = base.resolve()
+    out: List[str] = []
+    for p in paths:
+        full = Path(p).resolve()
+        try:
+            name = full.relative_to(base).as_posix()
+        except ValueError:
+            name = full.name
+        stem, k = name, 2
+        while name in out:
+            name, k = f'{stem} ({k})', k + 1
+        out.append(name)
+    return out
 
 
 def part_name(bag_name: str, index: int) -> str:
