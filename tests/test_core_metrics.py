@@ -119,13 +119,18 @@ def _paper_run(mode):
                                         gains=metrics.surface_gains(ctrl))
 
 
-@pytest.mark.parametrize('mode,s1,s2', [('smc', 0.0098, 0.086), ('dsmc', 0.061, 0.89),
-                                        ('dsmc_ltro', 0.016, 0.66)])
-def test_true_surfaces_reproduce_the_measured_values(mode, s1, s2):
-    """Issue 9's measured tail maxima of the true surfaces (paper observer configuration)."""
+@pytest.mark.parametrize('mode,s1,s2', [('smc', '0.0099', '0.086'), ('dsmc', '0.061', '0.89'),
+                                        ('dsmc_ltro', '0.015', '0.66')])
+def test_true_surfaces_reproduce_the_documented_values(mode, s1, s2):
+    """The tail maxima of the true surfaces in docs/metrics.md and the README, as printed.
+
+    The loop's arithmetic is machine-independent (test_core_reproducible.py), so the run
+    gives the same bits everywhere and the check is exact at the printed two digits; no
+    tolerance would help otherwise: the sign functions make a last-bit difference a
+    different chattering record, which moved these maxima by 5 %.
+    """
     _, m = _paper_run(mode)
-    assert m['s1_true_tail_max'] == pytest.approx(s1, rel=0.05)
-    assert m['s2_true_tail_max'] == pytest.approx(s2, rel=0.05)
+    assert (f"{m['s1_true_tail_max']:.2g}", f"{m['s2_true_tail_max']:.2g}") == (s1, s2)
 
 
 def test_true_surfaces_fail_where_the_controller_surfaces_cannot():
