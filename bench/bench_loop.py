@@ -9,9 +9,11 @@ Measured in the same run, each on its own ROS domain, localhost only:
   hops (plant -> /plant/state -> observer -> /observer/estimate -> controller ->
   /controller/command -> plant) with no math and no validation, the same QoS (reliable,
   keep last 10), the same 100 Hz steady-clock timer and the same bookkeeping, spun by
-  rclpy's own executor.
-- ndsmc again in real time with rclpy's SingleThreadedExecutor (``NDSMC_EXECUTOR=rclpy``)
-  instead of the nodes' ndsmc.executor.LeanExecutor: a second table, lean against rclpy.
+  the same executor as the nodes, the same way (``ndsmc.executor``: ``NDSMC_EXECUTOR``,
+  one ``spin_step`` at a time).
+- both again in real time on rclpy's SingleThreadedExecutor (``NDSMC_EXECUTOR=rclpy``):
+  each executor's ratio against its own relay, and a second table of the nodes on the
+  EventsExecutor (their default) against the nodes on rclpy's executor.
 
 Figures: loop latency (state published to command received) p50/p99, period jitter p99
 (|actual state period - 10 ms|) and deadline misses (command not in by the next tick) in
@@ -21,7 +23,12 @@ psutil times sampled every 0.2 s, over the stepping from 1 s after its first sta
 the mean of the three and the busiest. The table prints ndsmc, the
 baseline and their ratio; JSON goes to bench/results/bench_loop_<UTC time>.json.
 
-    python bench/bench_loop.py [--duration 10] [--mode dsmc]
+- ndsmc composed (``--composed``): plant_sim, the observer and the controller as nodes of
+  one process and one executor, against the separate processes of the same run.
+
+``--dt 0.001`` runs everything (nodes, relay, figures) at 1 kHz.
+
+    python bench/bench_loop.py [--duration 10] [--mode dsmc] [--dt 0.01]
 """
 
 from __future__ import annotations
@@ -54,9 +61,14 @@ def relay(role: str, timing: str, duration: float, out: str) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
+    from ndsmc.executor import make_executor, spin_step
     rclpy.init()
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     node = Node(f'relay_{role}')
+    ex = make_executor()           # NDSMC_EXECUTOR, as the nodes
+    ex.add_node(node)
+    # as the nodes: a steady poll timer bounds the untimed waits of rclpy's executor
+    node.create_timer(0.1, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def msg_of(values):
         m = Float64MultiArray()
@@ -107,26 +119,27 @@ def relay(role: str, timing: str, duration: float, out: str) -> int:
         while (pub.get_subscription_count() < 1
                or node.count_publishers('/controller/command') < 1
                or time.monotonic() - t0 < 1.0):
-            rclpy.spin_once(node, timeout_sec=0.05)
+            ex.spin_once(timeout_sec=0.05)
         settle = time.monotonic() + 1.0
         while time.monotonic() < settle:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            ex.spin_once(timeout_sec=0.05)
         if timing == 'lockstep':
             publish_next()
         else:
             node.create_timer(DT, tick, clock=wall)
             publish_next()
         while not st['done']:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            spin_step(ex)
         end = time.monotonic() + 0.2
         while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.02)
+            ex.spin_once(timeout_sec=0.02)
         pathlib.Path(out).write_text(json.dumps({'pub': st['pub'], 'arr': st['arr']}))
         node.destroy_node()
         rclpy.try_shutdown()
         return 0
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            spin_step(ex)
     except BaseException:
         pass
     return 0
@@ -165,15 +178,16 @@ class CpuSampler:
         return [100.0 * (b - a) / (w1 - w0) for a, b in zip(c0, c1)]
 
 
-def run_baseline(timing: str, duration: float, tmp: pathlib.Path):
+def run_baseline(timing: str, duration: float, tmp: pathlib.Path, executor: str = 'events'):
     import graph_util
     import rosgraph
-    out = tmp / f'relay_{timing}.json'
+    out = tmp / f'relay_{timing}_{executor}.json'
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
-        log = open(tmp / f'relay_{timing}.log', 'w')
+        env['NDSMC_EXECUTOR'] = executor
+        log = open(tmp / f'relay_{timing}_{executor}.log', 'w')
         me = [sys.executable, __file__, '--timing', timing, '--duration', str(duration),
-              '--out', str(out), '--role']
+              '--dt', repr(DT), '--out', str(out), '--role']
         procs = [_spawn(me + ['controller'], env, log), _spawn(me + ['observer'], env, log)]
         plant = _spawn(me + ['plant'], env, log)
         cpu = CpuSampler(procs + [plant])
@@ -191,7 +205,7 @@ def run_baseline(timing: str, duration: float, tmp: pathlib.Path):
 
 
 def run_ndsmc(timing: str, duration: float, mode: str, tmp: pathlib.Path,
-              executor: str = 'lean'):
+              executor: str = 'events', composed: bool = False):
     import graph_util
     import rosgraph
     from ndsmc_core import topics
@@ -199,17 +213,27 @@ def run_ndsmc(timing: str, duration: float, mode: str, tmp: pathlib.Path,
         env = rosgraph.ros_env(did)
         env['NDSMC_EXECUTOR'] = executor       # ndsmc.executor.make_executor
         lst = graph_util.Listener(did, name='bench_listener', topics=[topics.PLANT_TIMING.topic])
-        log = open(tmp / f'ndsmc_{timing}_{executor}.log', 'w')
+        log = open(tmp / f'ndsmc_{timing}_{executor}_{composed}.log', 'w')
         sim = ['-p', 'use_sim_time:=true'] if timing == 'lockstep' else []
         extra = ([] if mode != 'dsmc_ltro' or timing != 'lockstep' else
                  ['-p', "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']"])
-        procs = [
-            _spawn(graph_util.node_cmd('controller', '-p', f'controller:mode:={mode}', *sim),
-                   env, log),
-            _spawn(graph_util.node_cmd('neural_observer', *sim), env, log)]
-        plant = _spawn(graph_util.node_cmd(
-            'plant_sim', '-p', f'plant_sim:timing:={timing}',
-            '-p', f'plant_sim:duration:={float(duration)}', *sim, *extra), env, log)
+        dts = {n: ['-p', f'{n}:dt:={DT!r}'] for n in ('plant_sim', 'neural_observer',
+                                                        'controller')}
+        ctrl = ['-p', f'controller:mode:={mode}', *sim, *dts['controller']]
+        obs = [*sim, *dts['neural_observer']]
+        plant_args = ['-p', f'plant_sim:timing:={timing}',
+                      '-p', f'plant_sim:duration:={float(duration)}', *sim, *extra,
+                      *dts['plant_sim']]
+        if composed:
+            files = [a for n in ('common', 'plant_sim', 'neural_observer', 'controller')
+                     for a in ('--params-file', str(graph_util.CONFIG / f'{n}.yaml'))]
+            procs = []
+            plant = _spawn([graph_util.PREFIX / 'composed', '--ros-args', *files, *ctrl, *obs,
+                            *plant_args], env, log)
+        else:
+            procs = [_spawn(graph_util.node_cmd('controller', *ctrl), env, log),
+                     _spawn(graph_util.node_cmd('neural_observer', *obs), env, log)]
+            plant = _spawn(graph_util.node_cmd('plant_sim', *plant_args), env, log)
         rows = lst.got[topics.PLANT_TIMING.topic]
         cpu = CpuSampler(procs + [plant])
         try:
@@ -246,7 +270,8 @@ def figures(pub: np.ndarray, arr: np.ndarray, cpu: CpuSampler, timing: str) -> d
                    deadline_misses=int(late.sum()))
         busy = cpu.percent(float(pub[0]) + 1.0, float(pub[-1]))
         if busy is not None:
-            out.update(cpu_percent_mean=float(np.mean(busy)), cpu_percent_max=max(busy))
+            out.update(cpu_percent_mean=float(np.mean(busy)), cpu_percent_max=max(busy),
+                       cpu_percent_sum=float(np.sum(busy)), cpu_percent_each=busy)
     else:
         wall = float(arr[ok].max() - pub[0])
         out.update(lockstep_sim_s_per_wall_s=pub.size * DT / wall, wall_s=wall,
@@ -260,49 +285,74 @@ def main(argv=None) -> int:
     ap.add_argument('--mode', default='dsmc')
     ap.add_argument('--role', choices=('plant', 'observer', 'controller'))
     ap.add_argument('--timing', default='real_time')
+    ap.add_argument('--dt', type=float, default=0.01, help='sampling period [s]')
     ap.add_argument('--out')
     args = ap.parse_args(argv)
+    global DT
+    DT = args.dt
     if args.role:
         return relay(args.role, args.timing, args.duration, args.out)
 
     results = {}
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmpd:
         tmp = pathlib.Path(tmpd)
-        for timing in ('real_time', 'lockstep'):
-            results[timing] = {
-                'ndsmc': figures(*run_ndsmc(timing, args.duration, args.mode, tmp), timing),
-                'baseline': figures(*run_baseline(timing, args.duration, tmp), timing)}
-        # The nodes' executor against rclpy's own (NDSMC_EXECUTOR=rclpy), same run.
-        rclpy_ex = figures(*run_ndsmc('real_time', args.duration, args.mode, tmp,
-                                      executor='rclpy'), 'real_time')
+        # each executor against a relay on the same executor, in the same run
+        for ex, timing in (('events', 'real_time'), ('events', 'lockstep'),
+                           ('rclpy', 'real_time')):
+            results[f'{ex}/{timing}'] = {
+                'ndsmc': figures(*run_ndsmc(timing, args.duration, args.mode, tmp, ex),
+                                 timing),
+                'baseline': figures(*run_baseline(timing, args.duration, tmp, ex), timing)}
+        composed = figures(*run_ndsmc('real_time', args.duration, args.mode, tmp, 'events',
+                                      composed=True), 'real_time')
     rows = [('real_time', 'latency_ms_p50'), ('real_time', 'latency_ms_p99'),
             ('real_time', 'period_jitter_ms_p99'), ('real_time', 'deadline_misses'),
             ('real_time', 'cpu_percent_mean'), ('real_time', 'cpu_percent_max'),
             ('lockstep', 'lockstep_sim_s_per_wall_s'), ('lockstep', 'latency_ms_p50')]
-    print(f'ndsmc loop ({args.mode}, {args.duration:g} s runs) vs bare rclpy relay, '
-          f'{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}')
-    print(f'{"timing":<10} {"figure":<28} {"ndsmc":>10} {"relay":>10} {"ratio":>8}')
+    print(f'ndsmc loop ({args.mode}, {args.duration:g} s runs, dt {DT:g} s) vs bare rclpy '
+          'relay on the '
+          f'same executor, {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}')
+    print(f'{"executor":<9} {"timing":<10} {"figure":<28} {"ndsmc":>10} {"relay":>10} '
+          f'{"ratio":>8}')
     table = []
-    for timing, key in rows:
-        a, b = results[timing]['ndsmc'].get(key), results[timing]['baseline'].get(key)
-        if a is None or b is None:          # too short a run to sample the CPU
-            continue
-        ratio = (a / b) if b else None
-        table.append({'timing': timing, 'figure': key, 'ndsmc': a, 'baseline': b,
-                      'ratio': ratio})
-        rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
-        print(f'{timing:<10} {key:<28} {a:10.3f} {b:10.3f} {rs}')
-    print(f'\nndsmc with ndsmc.executor.LeanExecutor vs with rclpy\'s SingleThreadedExecutor '
-          f'(real time)')
-    print(f'{"figure":<28} {"lean":>10} {"rclpy":>10} {"ratio":>8}')
+    for ex in ('events', 'rclpy'):
+        for timing, key in rows:
+            res = results.get(f'{ex}/{timing}')
+            if res is None:
+                continue
+            a, b = res['ndsmc'].get(key), res['baseline'].get(key)
+            if a is None or b is None:          # too short a run to sample the CPU
+                continue
+            ratio = (a / b) if b else None
+            table.append({'executor': ex, 'timing': timing, 'figure': key, 'ndsmc': a,
+                          'baseline': b, 'ratio': ratio})
+            rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
+            print(f'{ex:<9} {timing:<10} {key:<28} {a:10.3f} {b:10.3f} {rs}')
+    print("\nndsmc on rclpy's EventsExecutor (the default) vs on its SingleThreadedExecutor "
+          "(real time)")
+    print(f'{"figure":<28} {"events":>10} {"rclpy":>10} {"ratio":>8}')
     executor_table = []
     for key in ('cpu_percent_mean', 'cpu_percent_max', 'latency_ms_p50', 'latency_ms_p99',
                 'deadline_misses'):
-        a, b = results['real_time']['ndsmc'].get(key), rclpy_ex.get(key)
+        a = results['events/real_time']['ndsmc'].get(key)
+        b = results['rclpy/real_time']['ndsmc'].get(key)
         if a is None or b is None:
             continue
         ratio = (a / b) if b else None
-        executor_table.append({'figure': key, 'lean': a, 'rclpy': b, 'ratio': ratio})
+        executor_table.append({'figure': key, 'events': a, 'rclpy': b, 'ratio': ratio})
+        rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
+        print(f'{key:<28} {a:10.3f} {b:10.3f} {rs}')
+    print('\nndsmc composed (one process, one EventsExecutor) vs separate processes '
+          '(real time; CPU: all the loop processes together)')
+    print(f'{"figure":<28} {"composed":>10} {"separate":>10} {"ratio":>8}')
+    composed_table = []
+    for key in ('cpu_percent_sum', 'latency_ms_p50', 'latency_ms_p99',
+                'period_jitter_ms_p99', 'deadline_misses'):
+        a, b = composed.get(key), results['events/real_time']['ndsmc'].get(key)
+        if a is None or b is None:
+            continue
+        ratio = (a / b) if b else None
+        composed_table.append({'figure': key, 'composed': a, 'separate': b, 'ratio': ratio})
         rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
         print(f'{key:<28} {a:10.3f} {b:10.3f} {rs}')
     outdir = ROOT / 'bench' / 'results'
@@ -311,7 +361,8 @@ def main(argv=None) -> int:
     path = outdir / f'bench_loop_{stamp}.json'
     path.write_text(json.dumps({'mode': args.mode, 'duration_s': args.duration,
                                 'cpus': os.cpu_count(), 'results': results,
-                                'rclpy_executor': rclpy_ex, 'table': table,
+                                'dt': DT, 'table': table, 'composed': composed,
+                                'composed_table': composed_table,
                                 'executor_table': executor_table}, indent=2))
     print(f'JSON: {path}')
     return 0

@@ -1,25 +1,32 @@
-"""ndsmc.executor.LeanExecutor, in-process over real DDS (rclpy, one process): it runs
-what rclpy's SingleThreadedExecutor runs, in the same order, builds a wait set only when
-the entities change, and lets go of destroyed entities."""
+"""ndsmc.executor: the nodes' executor (rclpy's EventsExecutor), in-process over real DDS.
+
+Each feature the nodes rely on is exercised on the executor they spin in, driven as
+they drive it (``spin_step`` from a loop): steady timers, subscriptions in order, raw
+subscriptions with extra takes from the callback (the recorder), the parameter and
+lifecycle services, a bounded wait when nothing comes, and the choice of executor.
+"""
 
 import time
 
 import pytest
 
+from ndsmc import executor
+
 
 @pytest.fixture
-def ros(ros_domain):
+def ros(ros_domain, monkeypatch):
     import rclpy
+    from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
+    monkeypatch.delenv('NDSMC_EXECUTOR', raising=False)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=ros_domain,
                signal_handler_options=SignalHandlerOptions.NO)
-    from ndsmc.executor import LeanExecutor
-    ex = LeanExecutor(context=ctx)
+    ex = executor.make_executor(context=ctx)
     nodes = []
 
-    def node(name, **kw):
-        n = rclpy.create_node(name, context=ctx, **kw)
+    def node(name, cls=None, **kw):
+        n = (cls or Node)(name, context=ctx, **kw)
         ex.add_node(n)
         nodes.append(n)
         return n
@@ -33,7 +40,7 @@ def ros(ros_domain):
 def _spin_until(ex, cond, timeout=20.0):
     end = time.monotonic() + timeout
     while not cond() and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+        executor.spin_step(ex)
     return cond()
 
 
@@ -42,85 +49,117 @@ def _qos():
     return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def test_make_executor_is_lean_on_the_pinned_rclpy_and_rclpys_own_on_request(monkeypatch):
-    from ndsmc import executor
-    assert executor.follows_this_rclpy()       # else the nodes run rclpy's own, untested
-    monkeypatch.setattr(executor, 'LeanExecutor', lambda: 'lean')
-    monkeypatch.setattr(executor, 'SingleThreadedExecutor', lambda: 'rclpy')
-    monkeypatch.delenv('NDSMC_EXECUTOR', raising=False)
-    assert executor.make_executor() == 'lean'
-    monkeypatch.setenv('NDSMC_EXECUTOR', 'rclpy')
-    assert executor.make_executor() == 'rclpy'
-    monkeypatch.delenv('NDSMC_EXECUTOR')
-    monkeypatch.setattr(executor, 'follows_this_rclpy', lambda: False)
-    assert executor.make_executor() == 'rclpy'
+def test_the_choice_is_events_by_default_and_rclpys_own_on_request():
+    assert executor.executor_choice({}) == 'events'
+    assert executor.executor_choice({'NDSMC_EXECUTOR': 'rclpy'}) == 'rclpy'
+    with pytest.raises(ValueError, match="NDSMC_EXECUTOR='lean': expected one of events, rclpy"):
+        executor.executor_choice({'NDSMC_EXECUTOR': 'lean'})
 
 
-def test_messages_timers_and_services_run_and_the_wait_set_is_kept(ros):
-    from rcl_interfaces.srv import GetParameters
+def test_the_nodes_spin_in_the_events_executor(ros):
+    from rclpy.executors import SingleThreadedExecutor
+    _ctx, ex, _node = ros
+    assert not isinstance(ex, SingleThreadedExecutor)
+    assert type(ex).__name__ == 'EventsExecutor'
+
+
+def test_messages_in_order_steady_timers_and_parameter_services(ros):
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
     from std_msgs.msg import Float64MultiArray
     _ctx, ex, node = ros
-    a = node('lean_a')
-    b = node('lean_b')
+    a = node('ev_a')
+    b = node('ev_b')
+    b.declare_parameter('gain', 1.0)
     got, ticks = [], []
-    pub = a.create_publisher(Float64MultiArray, '/lean/x', _qos())
-    b.create_subscription(Float64MultiArray, '/lean/x', lambda m: got.append(m.data[0]),
+    pub = a.create_publisher(Float64MultiArray, '/ev/x', _qos())
+    b.create_subscription(Float64MultiArray, '/ev/x', lambda m: got.append(m.data[0]),
                           _qos())
-    b.create_timer(0.01, lambda: ticks.append(1))
+    steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+    b.create_timer(0.01, lambda: ticks.append(1), clock=steady)
     assert _spin_until(ex, lambda: pub.get_subscription_count() == 1)
-    ex.spin_once()          # untimed, as the nodes spin (the 10 ms timer bounds each wait)
-    builds, reuses = ex.builds, ex.reuses
     end = time.monotonic() + 60
     for i in range(200):
         pub.publish(Float64MultiArray(data=[float(i)]))
         while len(got) <= i and time.monotonic() < end:
-            ex.spin_once()
+            executor.spin_step(ex)
     assert got == [float(i) for i in range(200)]      # every message, in order
     n = len(ticks)
     end = time.monotonic() + 0.5
     while time.monotonic() < end:
-        ex.spin_once()
-    assert len(ticks) >= n + 3                        # the timer runs too
-    assert ex.builds == builds and ex.reuses >= reuses + 200     # one wait set, kept
-    # the parameter services of lean_a answer a client of lean_b
-    cli = b.create_client(GetParameters, '/lean_a/get_parameters')
+        executor.spin_step(ex)
+    assert len(ticks) >= n + 3                        # the steady timer runs too
+    cli = a.create_client(SetParameters, '/ev_b/set_parameters')
     assert _spin_until(ex, cli.service_is_ready)
-    fut = cli.call_async(GetParameters.Request(names=['use_sim_time']))
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=3.0)
+    fut = cli.call_async(SetParameters.Request(parameters=[Parameter(name='gain',
+                                                                     value=value)]))
     assert _spin_until(ex, fut.done)
-    assert fut.result().values[0].bool_value is False
+    assert fut.result().results[0].successful and b.get_parameter('gain').value == 3.0
 
 
-def test_a_destroyed_subscription_is_let_go_and_its_successor_served(ros):
+def test_raw_subscriptions_with_takes_from_the_callback_lose_nothing(ros):
+    """The recorder's pattern: the callback takes what else is queued on its handle."""
     from std_msgs.msg import Float64MultiArray
     _ctx, ex, node = ros
-    a = node('lean_c')
-    first, second = [], []
-    pub = a.create_publisher(Float64MultiArray, '/lean/y', _qos())
-    sub = a.create_subscription(Float64MultiArray, '/lean/y',
-                                lambda m: first.append(m.data[0]), _qos())
-    a.create_timer(0.01, lambda: None)
+    a = node('ev_raw')
+    seen = []
+    holder = {}
+
+    def on_message(data):
+        seen.append(data)
+        sub = holder['sub']
+        for _ in range(100):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                break
+            seen.append(taken[0])
+
+    holder['sub'] = a.create_subscription(Float64MultiArray, '/ev/raw', on_message,
+                                          _qos(), raw=True)
+    pub = a.create_publisher(Float64MultiArray, '/ev/raw', _qos())
     assert _spin_until(ex, lambda: pub.get_subscription_count() == 1)
-    pub.publish(Float64MultiArray(data=[1.0]))
-    assert _spin_until(ex, lambda: first == [1.0])
-    for _ in range(5):
-        ex.spin_once()
-    builds = ex.builds
-    a.destroy_subscription(sub)
-    assert sub.handle.pointer != 0        # the kept wait set holds it: not destroyed yet
-    a.create_subscription(Float64MultiArray, '/lean/y', lambda m: second.append(m.data[0]),
-                          _qos())
-    ex.spin_once()
-    assert ex.builds == builds + 1        # new entities, new wait set
-    assert sub.handle.pointer == 0        # and the old one let go: destroyed now
-    assert _spin_until(ex, lambda: pub.get_subscription_count() == 1)
-    pub.publish(Float64MultiArray(data=[2.0]))
-    assert _spin_until(ex, lambda: second == [2.0])
-    assert first == [1.0]
+    for i in range(500):
+        pub.publish(Float64MultiArray(data=[float(i)]))
+        if i % 50 == 49:
+            executor.spin_step(ex)
+    assert _spin_until(ex, lambda: len(seen) >= 500, timeout=10.0)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        executor.spin_step(ex)
+    from rclpy.serialization import deserialize_message
+    values = [deserialize_message(d, Float64MultiArray).data[0] for d in seen]
+    assert values == [float(i) for i in range(500)]   # once each, in order
 
 
-def test_a_timed_wait_returns_when_nothing_comes(ros):
+def test_lifecycle_transitions_through_the_service(ros):
+    from lifecycle_msgs.srv import ChangeState
+    from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+
+    class Managed(LifecycleNode):
+        configured = False
+
+        def on_configure(self, state):
+            self.configured = True
+            return TransitionCallbackReturn.SUCCESS
+
     _ctx, ex, node = ros
-    node('lean_d')
+    managed = node('ev_lc', cls=Managed)
+    operator = node('ev_operator')
+    cli = operator.create_client(ChangeState, '/ev_lc/change_state')
+    assert _spin_until(ex, cli.service_is_ready)
+    req = ChangeState.Request()
+    req.transition.id = 1      # configure
+    fut = cli.call_async(req)
+    assert _spin_until(ex, fut.done)
+    assert fut.result().success and managed.configured
+
+
+def test_a_step_returns_within_its_timeout_when_nothing_comes(ros):
+    _ctx, ex, node = ros
+    node('ev_idle')
     t0 = time.monotonic()
-    ex.spin_once(timeout_sec=0.2)
-    assert 0.15 <= time.monotonic() - t0 < 5.0
+    executor.spin_step(ex)
+    assert 0.5 * executor.STEP_TIMEOUT_S <= time.monotonic() - t0 < 5.0

@@ -43,6 +43,7 @@ from __future__ import annotations
 import time
 
 from ndsmc import input_adapter, messages, node_support, params_ros
+from ndsmc.executor import subscription_callback
 from ndsmc_core import controllers, inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -131,10 +132,12 @@ class ControllerNode(node_support.ManagedNode):
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.ESTIMATE.topic])
         self._entities.append(('sub', self.create_subscription(
-            Float64MultiArray, topics.STATE.topic, self._on_state, qos)))
+            Float64MultiArray, topics.STATE.topic, subscription_callback(self._on_state),
+            qos)))
         # The neural observer runs in every mode, so that a switch finds it ready.
         self._entities.append(('sub', self.create_subscription(
-            Float64MultiArray, topics.ESTIMATE.topic, self._on_estimate, qos)))
+            Float64MultiArray, topics.ESTIMATE.topic,
+            subscription_callback(self._on_estimate), qos)))
 
         self._last_step_t = None      # stamp of the last core step
         self._last_v = None           # last command published (bumpless re-init)

@@ -34,7 +34,7 @@ import time
 from typing import Dict, Optional
 
 from ndsmc import params_ros
-from ndsmc.executor import make_executor
+from ndsmc.executor import make_executor, spin_step
 from ndsmc_bag import bagmeta
 from ndsmc_core import __version__ as NDSMC_VERSION
 from ndsmc_core import params
@@ -491,13 +491,13 @@ def main(args=None):
     executor = make_executor()
     executor.add_node(node)
     node._next_discovery = time.monotonic() + node.discovery_s
-    # Waits bounded by a steady timer, not by a timed spin_once: a timed wait makes a
-    # timer of its own each time (and a new wait set with it, ndsmc.executor).
+    # Every wait bounded (ndsmc.executor.spin_step); rclpy's own executor by this steady
+    # timer, since its timed wait makes a timer and a wait set of its own each time.
     node.create_timer(0.1, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
     code = 0
     try:
         while stop['signal'] is None and rclpy.ok():
-            executor.spin_once()
+            spin_step(executor)
             node.tick()
         # Drain what is already queued, so messages published just before the stop are kept.
         deadline = time.monotonic() + 0.5
