@@ -66,10 +66,10 @@ neural_observer:
     # rule: one of auto, real_time, lockstep
     sync: auto
     # Stamp gate: a stamp may advance by at most this plus the steady time elapsed
-    # since the last accepted message [s] (5 periods); a bigger forward jump (e.g. a
-    # stamp of 1e12) is dropped and never becomes the reference.
+    # since the last accepted message [s] (default 5 periods of dt); a bigger forward
+    # jump (e.g. a stamp of 1e12) is dropped and never becomes the reference.
     # rule: finite and > 0
-    max_stamp_gap: 0.05
+    # max_stamp_gap: 0.05  # unset: 5 periods of dt
     # Lost messages look like a forward jump: a jump of at most this [s] is taken once
     # 3 consistent messages continue it and nothing else was accepted meanwhile (the 2
     # dropped before count as skip, not jump). A stray stream beside a live one never
@@ -82,17 +82,17 @@ neural_observer:
     # is followed within this plus one period. 0: never.
     # rule: finite and >= 0
     resync_after_s: 0.5
-    # Never integrate over an interval longer than this [s] (5 periods): a longer gap
-    # between two steps (a stalled driver, states lost) restarts the integrators
-    # cleanly at the measurement, keeping the learnt W, instead of one long Euler step
-    # (scripts/recovery_study.py, stalls in the first 2 s of a paper dsmc run: one
-    # step over 0.5 s lost the loop in 6 of 17 runs, the restart in none; without the
-    # ghat'' bound one over 0.2 s lost it in 8). The observer's first state counts
-    # from t = 0: a first stamp later than this joins a running loop (a respawn, a
-    # driver started earlier), and the estimate starts at the measured state, not at
-    # xhat0.
+    # Never integrate over an interval longer than this [s] (default 5 periods of dt):
+    # a longer gap between two steps (a stalled driver, states lost) restarts the
+    # integrators cleanly at the measurement, keeping the learnt W, instead of one
+    # long Euler step (scripts/recovery_study.py, stalls in the first 2 s of a paper
+    # dsmc run: one step over 0.5 s lost the loop in 6 of 17 runs, the restart in
+    # none; without the ghat'' bound one over 0.2 s lost it in 8). The observer's
+    # first state counts from t = 0: a first stamp later than this joins a running
+    # loop (a respawn, a driver started earlier), and the estimate starts at the
+    # measured state, not at xhat0.
     # rule: finite and > 0
-    max_interval_s: 0.05
+    # max_interval_s: 0.05  # unset: 5 periods of dt
     # Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped (paper
     # runs: |x1| <= 1.13, |x2| <= 7.7).
     # rule: two finite numbers > 0 (|field| above its limit drops the message)

@@ -48,9 +48,10 @@ plant_sim:
     # The graph must stay unchanged this long before step 0 [s].
     # rule: finite and >= 0
     settle_s: 1.5
-    # Real time: a held command older than this is stale [s] (5 periods).
+    # Real time: a held command older than this is stale [s] (default 5 periods of
+    # dt).
     # rule: finite and > 0
-    command_timeout_s: 0.05
+    # command_timeout_s: 0.05  # unset: 5 periods of dt
     # Real time, stale command: hold the last one or apply zero.
     # rule: one of hold, zero
     stale_command: hold

@@ -63,8 +63,9 @@ def test_config_equals_defaults(section):
     path = CONFIG / FILES[section]
     values = params.load([path], section)
     # An empty-list default is written as a commented example (rcl cannot type []).
+    # A setting counted in periods is left unset, so that it follows dt.
     specs = [s for s in OWN_SPECS[section] + params.GRAPH_SPECS.get(section, ())
-             if s.default != []]
+             if s.default != [] and s.periods is None]
     assert set(values) == {s.name for s in specs}
     assert VALIDATORS[section](values, str(path)) == CLASSES[section]()
     if section in params.GRAPH_SPECS:
@@ -283,3 +284,36 @@ def test_an_open_ended_duration_is_zero_on_the_graph_only():
                               params.OBSERVER_SPECS, params.CONTROLLER_SPECS)
               for s in specs if s.positive and s is not spec]
     assert others and all(s.ros_range()[0] > 0 for s in others if s.ros_range())
+
+
+# ------------------------------------------------------------ settings counted in periods
+
+PERIOD_SETTINGS = {('neural_observer', 'max_stamp_gap'): 5, ('neural_observer',
+                   'max_interval_s'): 5, ('controller', 'max_stamp_gap'): 5,
+                   ('controller', 'max_interval_s'): 5, ('plant_sim', 'command_timeout_s'): 5,
+                   ('recorder', 'period_s'): 1}
+
+
+def test_the_settings_counted_in_periods_are_exactly_these():
+    got = {(node, s.name): s.periods for node, specs in params.GRAPH_SPECS.items()
+           for s in specs if s.periods is not None}
+    assert got == PERIOD_SETTINGS
+
+
+@pytest.mark.parametrize('dt', [0.01, 0.001, 0.002, 0.05])
+def test_settings_counted_in_periods_follow_dt_unless_set(dt):
+    for (node, name), n in PERIOD_SETTINGS.items():
+        values = {} if node == params.RECORDER else {'dt': dt}
+        want = n * dt if node != params.RECORDER else n * params.DT
+        assert params.node_settings(node, values)[name] == want, (node, name)
+        assert params.node_settings(node, dict(values, **{name: 0.3}))[name] == 0.3
+    # at the paper's dt the derived default is the documented one, to the bit
+    for specs in params.GRAPH_SPECS.values():
+        for s in specs:
+            if s.periods is not None:
+                assert s.default_for(params.DT) == s.default
+
+
+def test_a_spec_whose_default_disagrees_with_its_periods_is_refused():
+    with pytest.raises(AssertionError, match='is not 5 periods of dt'):
+        params.ParamSpec('x', 'float', 0.04, 'x', 'x', periods=5)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import time
 
 from ndsmc import input_adapter, messages, node_support, params_ros
+from ndsmc.executor import subscription_callback
 from ndsmc_core import inputs, loop, observer, params, schedule, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -119,7 +120,7 @@ class ObserverNode(node_support.ManagedNode):
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.COMMAND.topic])
         self._own('sub', self.create_subscription(
-            Float64MultiArray, topics.STATE.topic, self._on_state, qos))
+            Float64MultiArray, topics.STATE.topic, subscription_callback(self._on_state), qos))
         self._own('sub', self.create_subscription(
             Float64MultiArray, topics.COMMAND.topic, self._on_command, qos))
         self._own('sub', self.create_subscription(
@@ -134,7 +135,7 @@ class ObserverNode(node_support.ManagedNode):
         self.reinits = 0
         self.divergence_resets = 0
         self._overflow_seen = 0
-        self._exec = node_support.PeriodStats(1.0)
+        self._exec = node_support.PeriodStats(float(self.common.dt))
         self._own('timer', self.create_timer(st.diagnostics_period_s,
                                              self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME)))

@@ -94,9 +94,9 @@ _TYPE_NAMES = {
 }
 
 
-def _ros_default(spec):
-    """Return the spec's default as a value of the spec's ROS type."""
-    default = spec.default
+def _ros_default(spec, dt=None):
+    """Return the spec's default (at ``dt``, for one counted in periods) in its ROS type."""
+    default = spec.default_for(dt)
     if spec.type == 'float':
         return float(default)
     if spec.type == 'float_array':
@@ -187,8 +187,9 @@ def declare_specs(node, specs: Iterable, source: Optional[str] = None):
                 spec.validate(over, origin)
             except params.ParameterError as exc:
                 raise ConfigError(str(exc)) from None
-        values[spec.name] = _declare(node, spec.name, _ros_default(spec), _descriptor(spec),
-                                     origin)
+        # 'dt' (a common parameter) is declared before the settings counted in periods
+        values[spec.name] = _declare(node, spec.name, _ros_default(spec, values.get('dt')),
+                                     _descriptor(spec), origin)
         if spec.name in where:
             values.origin[spec.name] = where[spec.name]
     return values

@@ -100,6 +100,11 @@ def render(section: str) -> str:
             # rcl's YAML parser refuses an empty list (it cannot type it): show an example.
             lines.append(f'{indent}# {key}: {EXAMPLES.get(s.name, "[]")}')
             return
+        if s.periods is not None:
+            # unset, so that it follows dt; the value shown is the one at the paper's dt
+            lines.append(f'{indent}# {key}: {_yaml_value(s.default)}'
+                         f'  # unset: {s.periods:g} periods of dt')
+            return
         lines.append(f'{indent}{key}: {_yaml_value(s.default)}')
 
     for s in flat:
@@ -150,7 +155,9 @@ def params_table() -> str:
                 ('(0' if rng[0] == sys.float_info.min else f'[{rng[0]:g}') + ', '
                 + ('inf)' if rng[1] >= min(sys.float_info.max, 2 ** 62) else f'{rng[1]:g}]'))
             live = 'live' if s.live else f'read-only: {s.reason}'
-            lines.append(f'| `{node}` | `{s.name}` | {s.type} | `{_yaml_value(s.default)}` | '
+            default = f'`{_yaml_value(s.default)}`' + (
+                '' if s.periods is None else f' ({s.periods:g} dt)')
+            lines.append(f'| `{node}` | `{s.name}` | {s.type} | {default} | '
                          f'{_cell(live)} | {rng_text} | {_cell(s.rule)} |')
     return '\n'.join(lines) + '\n'
 

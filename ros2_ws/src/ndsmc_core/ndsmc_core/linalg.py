@@ -130,7 +130,7 @@ def inv(a) -> Matrix:
 
 
 def lyap(a, q) -> Matrix:
-    """Solve a X + X a^T + q = 0 (python-control's ``lyap(A, Q)`` convention).
+    """Return X with a X + X a^T + q = 0 (the convention of python-control's lyap).
 
     The n^2 equations (I (x) a + a (x) I) vec(X) = -vec(q) are solved by :func:`solve`
     and X is symmetrised when q is symmetric.
@@ -183,7 +183,7 @@ def charpoly(a) -> List[float]:
 
 
 def is_hurwitz(a) -> bool:
-    """True when every eigenvalue of a has a negative real part (Routh's array)."""
+    """Return True when every eigenvalue of a has a negative real part (Routh's array)."""
     c = charpoly(a)
     n = len(c) - 1
     width = n // 2 + 1
@@ -200,7 +200,7 @@ def is_hurwitz(a) -> bool:
 
 
 def is_schur(a) -> bool:
-    """True when every eigenvalue of a lies inside the unit circle (Schur-Cohn test)."""
+    """Return True when every eigenvalue of a lies inside the unit circle (Schur-Cohn)."""
     p = charpoly(a)[::-1]            # p[k] multiplies s^k; p[-1] = 1
     while len(p) > 1:
         n = len(p) - 1

@@ -117,6 +117,10 @@ class ParamSpec:
         ``duration``: run until stopped). :meth:`validate` still refuses 0, which is
         right for an offline run; the node's declaration accepts it (its ROS range
         starts at 0) and the node validates the default in its place.
+    periods : float, optional
+        The default is this many sampling periods: ``periods * dt`` of the run
+        (:meth:`default_for`), so that it follows a run at another dt; ``default`` is
+        its value at the paper's dt (:data:`DT`), checked to agree.
     """
 
     name: str
@@ -134,10 +138,20 @@ class ParamSpec:
     maximum: Optional[float] = None
     check: Optional[Callable[[Any, str], Any]] = None
     open_ended: bool = False
+    periods: Optional[float] = None
 
     def __post_init__(self):
         if self.read_only and not self.reason:
             raise AssertionError(f'spec {self.name}: a read-only parameter needs a reason')
+        if self.periods is not None and self.periods * DT != self.default:
+            raise AssertionError(f'spec {self.name}: default {self.default!r} is not '
+                                 f'{self.periods!r} periods of dt = {DT!r}')
+
+    def default_for(self, dt: Optional[float]) -> Any:
+        """Return the default of a run at ``dt`` (``periods * dt``; else ``default``)."""
+        if self.periods is None or dt is None:
+            return self.default
+        return self.periods * float(dt)
 
     @property
     def live(self) -> bool:
@@ -684,7 +698,8 @@ def _check_ltro(p, common, source: str) -> None:
         n = E.shape[0]
         L = gains[f'L{i}']
         # I + dt (E - L G), decided in plain floats (the same verdict on every machine)
-        M = [[(1.0 if r == c else 0.0) + common.dt * (float(E[r, c]) - float(L[r]) * float(G[0, c]))
+        lg = [[float(L[r]) * float(G[0, c]) for c in range(n)] for r in range(n)]
+        M = [[(1.0 if r == c else 0.0) + common.dt * (float(E[r, c]) - lg[r][c])
               for c in range(n)] for r in range(n)]
         if not linalg.is_schur(M):
             import numpy as np   # the radius only for the message
@@ -845,9 +860,10 @@ _WHY_GRAPH = ('a graph-level setting of the node (input gates, watchdog, start-u
 _GATE_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('max_stamp_gap', 'float', 0.05,
               'Stamp gate: a stamp may advance by at most this plus the steady time elapsed '
-              'since the last accepted message [s] (5 periods); a bigger forward jump '
-              '(e.g. a stamp of 1e12) is dropped and never becomes the reference.',
-              'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
+              'since the last accepted message [s] (default 5 periods of dt); a bigger '
+              'forward jump (e.g. a stamp of 1e12) is dropped and never becomes the '
+              'reference.',
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH, periods=5),
     ParamSpec('max_stamp_skip', 'float', 1.0,
               'Lost messages look like a forward jump: a jump of at most this [s] is taken '
               'once 3 consistent messages continue it and nothing else was accepted '
@@ -861,7 +877,8 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               'persistent change is followed within this plus one period. 0: never.',
               'finite and >= 0', nonnegative=True, read_only=True, reason=_WHY_GRAPH),
     ParamSpec('max_interval_s', 'float', 0.05,
-              'Never integrate over an interval longer than this [s] (5 periods): a longer '
+              'Never integrate over an interval longer than this [s] (default 5 periods of '
+              'dt): a longer '
               'gap between two steps (a stalled driver, states lost) restarts the '
               'integrators cleanly at the measurement, keeping the learnt W, instead of '
               'one long Euler step (scripts/recovery_study.py, stalls in the first 2 s of '
@@ -870,7 +887,7 @@ _GATE_SPECS: Tuple[ParamSpec, ...] = (
               "observer's first state counts from t = 0: a first stamp later than this "
               'joins a running loop (a respawn, a driver started earlier), and the '
               'estimate starts at the measured state, not at xhat0.',
-              'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH, periods=5),
     ParamSpec('state_limit', 'float_array', [1000.0, 1000.0],
               'Magnitude gate of /plant/state [x1, x2]: a state beyond it is dropped '
               '(paper runs: |x1| <= 1.13, |x2| <= 7.7).',
@@ -929,8 +946,10 @@ GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
                   'The graph must stay unchanged this long before step 0 [s].',
                   'finite and >= 0', nonnegative=True, read_only=True, reason=_WHY_GRAPH),
         ParamSpec('command_timeout_s', 'float', 0.05,
-                  'Real time: a held command older than this is stale [s] (5 periods).',
-                  'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH),
+                  'Real time: a held command older than this is stale [s] (default 5 '
+                  'periods of dt).',
+                  'finite and > 0', positive=True, read_only=True, reason=_WHY_GRAPH,
+                  periods=5),
         ParamSpec('stale_command', 'str', 'hold',
                   'Real time, stale command: hold the last one or apply zero.',
                   'one of hold, zero', choices=('hold', 'zero'),
@@ -1016,8 +1035,9 @@ def node_settings(node_name: str, values: Optional[Mapping[str, Any]] = None,
                   source: str = '<parameters>') -> NodeSettings:
     """Validate the graph-level settings (:data:`GRAPH_SPECS`) of a node.
 
-    Missing values take the defaults; other keys are ignored (the math parameters are
-    validated by :func:`plant_params` and friends).
+    Missing values take the defaults, those counted in periods at the ``dt`` of
+    ``values`` (:meth:`ParamSpec.default_for`); other keys are ignored (the math
+    parameters are validated by :func:`plant_params` and friends).
 
     Raises
     ------
@@ -1027,8 +1047,9 @@ def node_settings(node_name: str, values: Optional[Mapping[str, Any]] = None,
     values = {} if values is None else values
     origin = getattr(values, 'origin', {})
     out = {}
+    dt = values.get('dt')
     for spec in GRAPH_SPECS[node_name]:
-        raw = values[spec.name] if spec.name in values else spec.default
+        raw = values[spec.name] if spec.name in values else spec.default_for(dt)
         out[spec.name] = spec.validate(raw, origin.get(spec.name, source))
     return NodeSettings(node_name, out)
 
@@ -1104,8 +1125,10 @@ RECORDER_SPECS: Tuple[ParamSpec, ...] = (
               'Period of topic discovery [s, wall clock].', 'finite and > 0', positive=True,
               read_only=True, reason=_WHY_RECORDER),
     ParamSpec('period_s', 'float', 0.01,
-              'Nominal period of the periodic topics for the gap report [s].',
-              'finite and > 0', positive=True, read_only=True, reason=_WHY_RECORDER),
+              "Nominal period of the periodic topics for the gap report [s] (the run's dt: "
+              'run_loop.sh passes it; the recorder has no dt of its own).',
+              'finite and > 0', positive=True, read_only=True, reason=_WHY_RECORDER,
+              periods=1),
     ParamSpec('depth', 'int', 1000,
               'Subscription history depth (keep last N).', 'an integer > 0', positive=True,
               read_only=True, reason=_WHY_RECORDER),
