@@ -2,12 +2,12 @@
 # Run the ndsmc closed loop as a ROS 2 node graph, record it, analyse it.
 #
 #   scripts/run_loop.sh [--mode smc|dsmc|dsmc_ltro] [--duration S] [--timing real_time|lockstep]
-#                       [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
+#                       [--dt S] [--params-dir DIR] [--no-sim] [--domain-id N] [--no-record]
 #                       [--bag NAME] [--bags-dir DIR] [--param NODE:NAME:=VALUE ...]
 #                       [--respawn [--respawn-delay S] [--respawn-max N]]
 #                       [--discovery-range LOCALHOST|SUBNET|SYSTEM_DEFAULT]
 #                       [--static-peers ADDR[,ADDR...]] [--nodes NODE[,NODE...]]
-#                       [--manual-lifecycle]
+#                       [--manual-lifecycle] [--composed]
 #
 # Starts the recorder (unless --no-record), the controller, the neural observer and the
 # plant simulator (unless --no-sim: then a hardware driver publishes /plant/state and
@@ -17,6 +17,13 @@
 # prefix (ros2_ws/install/ndsmc/lib/ndsmc/<exe>, which is what `ros2 run` executes).
 # Overrides are node-qualified (-p plant_sim:duration:=10.0): in ROS 2 a plain -p is a
 # '/**' value, which loses against the node's own section of a params file.
+# --dt S sets the sampling period of every node (the '/**' dt of common.yaml; e.g. 0.001
+# for 1 kHz); every setting counted in periods follows it (the input gates, the
+# plant's stale-command timeout, the recorder's gap report), and the bag records it.
+# --composed runs plant_sim, the neural observer and the controller as nodes of one
+# process with one executor (ros2_ws/install/ndsmc/lib/ndsmc/composed), each with its own
+# parameters as when alone; its log is LOGS/composed.log. Not with --no-sim, --respawn
+# or --nodes.
 #
 # It waits for the plant to finish (with --no-sim: for the duration; --duration 0: until
 # Ctrl-C or SIGTERM, which then end the run normally),
@@ -51,10 +58,11 @@ respawn=0; respawn_delay=1.0; respawn_max=3
 # --- hosts (deploy): defaults of --discovery-range, --static-peers, --nodes ---
 discovery=LOCALHOST; static_peers=''; only_nodes=''
 # --- end hosts ---
-manual_lc=0
+manual_lc=0; dt=''; composed=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="${2:?}"; shift 2 ;;
+    --dt) dt="${2:?}"; shift 2 ;;
     --duration) duration="${2:?}"; shift 2 ;;
     --timing) timing="${2:?}"; shift 2 ;;
     --params-dir) params_dir="${2:?}"; shift 2 ;;
@@ -73,6 +81,7 @@ while [ $# -gt 0 ]; do
     --nodes) only_nodes="${2:?}"; shift 2 ;;
     # --- end hosts ---
     --manual-lifecycle) manual_lc=1; shift ;;
+    --composed) composed=1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument $1" ;;
   esac
@@ -81,9 +90,19 @@ case "$mode" in smc|dsmc|dsmc_ltro) ;; *) die "--mode must be smc, dsmc or dsmc_
 case "$timing" in real_time|lockstep) ;; *) die "--timing must be real_time or lockstep, not '$timing'" ;; esac
 [[ "$domain_id" =~ ^[0-9]+$ ]] && [ "$domain_id" -le 232 ] || die "--domain-id must be 0..232, not '$domain_id'"
 [[ "$duration" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--duration must be a number of seconds >= 0, not '$duration'"
+if [ -n "$dt" ]; then
+  if ! [[ "$dt" =~ ^[0-9]*[.]?[0-9]+([eE][-+]?[0-9]+)?$ ]] || ! awk -v d="$dt" 'BEGIN { exit !(d > 0) }'; then
+    die "--dt must be a sampling period in seconds > 0, not '$dt'"
+  fi
+fi
 [ "$sim" = 1 ] || [ "$timing" = real_time ] || die "--no-sim needs --timing real_time (a hardware driver owns its time)"
 [[ "$respawn_delay" =~ ^[0-9]+([.][0-9]*)?$ ]] || die "--respawn-delay must be a number of seconds >= 0, not '$respawn_delay'"
 [[ "$respawn_max" =~ ^[0-9]+$ ]] || die "--respawn-max must be a whole number >= 0, not '$respawn_max'"
+if [ "$composed" = 1 ]; then
+  [ "$sim" = 1 ] || die "--composed runs the plant simulator with the other nodes; not with --no-sim"
+  [ "$respawn" = 0 ] || die "--composed runs the nodes in one process, which --respawn cannot restart one by one"
+  [ -z "$only_nodes" ] || die "--composed runs the three loop nodes on one host; not with --nodes"
+fi
 # --- hosts (deploy): validate, and want NAME: is node NAME started on this host ---
 case "$discovery" in LOCALHOST|SUBNET|SYSTEM_DEFAULT) ;;
   *) die "--discovery-range must be LOCALHOST, SUBNET or SYSTEM_DEFAULT, not '$discovery'" ;; esac
@@ -111,6 +130,12 @@ done
 params_dir="$(cd "$params_dir" && pwd)"
 # ROS double parameters need a decimal point.
 duration_f="$(awk -v d="$duration" 'BEGIN { printf "%.6f", d }')"
+# --dt: one more override per loop node (stored in the bag with the others).
+if [ -n "$dt" ]; then
+  dt="$(awk -v d="$dt" 'BEGIN { printf "%.9g", d }')"
+  [[ "$dt" == *[.eE]* ]] || dt="$dt.0"
+  extra+=("plant_sim:dt:=$dt" "neural_observer:dt:=$dt" "controller:dt:=$dt")
+fi
 
 # shellcheck source=/dev/null
 source "$root/scripts/env.sh"
@@ -132,7 +157,7 @@ EXE=()
 exe_of() {  # EXE := the command that runs executable $1
   if [ ${#launcher[@]} -gt 0 ]; then EXE=("${launcher[@]}" "$1"); else EXE=("$prefix/$1"); fi
 }
-for e in plant_sim neural_observer controller recorder; do
+for e in plant_sim neural_observer controller recorder composed; do
   [ ${#launcher[@]} -gt 0 ] || [ -x "$prefix/$e" ] || die "$prefix/$e is missing; run 'make setup' (or scripts/build.sh)"
 done
 
@@ -173,8 +198,11 @@ if [ ${#extra[@]} -gt 0 ]; then
     || { rm -f "$overrides_tmp"; exit 2; }
   rec_pfiles+=",'$overrides_tmp'"
 fi
+# The run's dt: --dt, else common.yaml's; the recorder has no dt of its own.
+run_dt="${dt:-$(python -c 'import sys; from ndsmc_core import params; print(repr(float(params.load(sys.argv[1:], "/**").get("dt", params.DT))))' "$params_dir/common.yaml")}"
 args_recorder=(--ros-args
-  -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id']"
+  -p "custom_data:=['mode=$mode','timing=$timing','duration=$duration_f','sim=$([ "$sim" = 1 ] && echo true || echo false)','domain_id=$domain_id','dt=$run_dt']"
+  -p "period_s:=$run_dt"
   -p "params_files:=[$rec_pfiles]" "${sim_time[@]+"${sim_time[@]}"}" "${user_p[@]+"${user_p[@]}"}")
 
 # --- pre-flight (issue 10) -------------------------------------------------------------
@@ -214,7 +242,8 @@ set -m
 names=(); pids=(); stopped=()
 start() {  # start NAME CMD...
   local name=$1; shift
-  want "$name" || return 0   # hosts (deploy): --nodes, the node runs on another host
+  # hosts (deploy): --nodes, the node runs on another host (--composed refuses --nodes)
+  [ "$name" = composed ] || want "$name" || return 0
   echo "$*" >"$log_dir/$name.cmd"
   "$@" >"$log_dir/$name.log" 2>&1 &
   names+=("$name"); pids+=($!); stopped+=(0)
@@ -233,13 +262,26 @@ if [ "$manual_lc" = 1 ]; then
   lc_plant=(-p "plant_sim:autostart:=false" -p "plant_sim:wait_timeout_s:=3600.0")
 fi
 # --- end lifecycle ---
-exe_of controller
-start controller "${EXE[@]}" "${args_controller[@]}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}"
-exe_of neural_observer
-start neural_observer "${EXE[@]}" "${args_neural_observer[@]}" "${lc_obs[@]+"${lc_obs[@]}"}"
-if [ "$sim" = 1 ]; then
-  exe_of plant_sim
-  start plant_sim "${EXE[@]}" "${args_plant_sim[@]}" "${lc_plant[@]+"${lc_plant[@]}"}"
+plant_name=plant_sim
+if [ "$composed" = 1 ]; then
+  # One process: the three nodes' arguments together (files with a section per node,
+  # node-qualified -p); the user's overrides once.
+  plant_name=composed
+  exe_of composed
+  start composed "${EXE[@]}" --ros-args "${common[@]}" \
+    --params-file "$params_dir/plant_sim.yaml" --params-file "$params_dir/neural_observer.yaml" \
+    --params-file "$params_dir/controller.yaml" "${args_controller[@]:5}" \
+    "${args_plant_sim[@]:5}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}" "${lc_obs[@]+"${lc_obs[@]}"}" \
+    "${lc_plant[@]+"${lc_plant[@]}"}"
+else
+  exe_of controller
+  start controller "${EXE[@]}" "${args_controller[@]}" "${lc_ctrl[@]+"${lc_ctrl[@]}"}"
+  exe_of neural_observer
+  start neural_observer "${EXE[@]}" "${args_neural_observer[@]}" "${lc_obs[@]+"${lc_obs[@]}"}"
+  if [ "$sim" = 1 ]; then
+    exe_of plant_sim
+    start plant_sim "${EXE[@]}" "${args_plant_sim[@]}" "${lc_plant[@]+"${lc_plant[@]}"}"
+  fi
 fi
 
 # --- hosts (deploy): the bag, its analysis and metrics belong to the recorder's host ---
@@ -352,7 +394,7 @@ t0=$(date +%s)
 tty=0; [ -t 1 ] && tty=1
 died=''
 plant_i=-1
-for ((i = 0; i < ${#names[@]}; i++)); do [ "${names[$i]}" = plant_sim ] && plant_i=$i; done
+for ((i = 0; i < ${#names[@]}; i++)); do [ "${names[$i]}" = "$plant_name" ] && plant_i=$i; done
 last_print=0
 while [ $interrupted = 0 ]; do
   now=$(date +%s)
@@ -363,7 +405,7 @@ while [ $interrupted = 0 ]; do
   [ -z "$died" ] || break
   if [ "$plant_i" -ge 0 ]; then
     alive "${pids[$plant_i]}" || break
-    prog="$(grep -ao 'progress t=[^,]*' "$log_dir/plant_sim.log" 2>/dev/null | tail -n 1 || true)"
+    prog="$(grep -ao 'progress t=[^,]*' "$log_dir/$plant_name.log" 2>/dev/null | tail -n 1 || true)"
     msg="${prog:-starting (waiting for the graph)} [$((now - t0)) s wall]"
   else
     awk -v a="$now" -v b="$t0" -v d="$duration" 'BEGIN { exit !(d > 0 && a - b >= d) }' && break

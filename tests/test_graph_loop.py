@@ -86,3 +86,24 @@ def test_real_time_run_converges(tmp_path):
     assert m['samples'] >= 990
     assert m['loop_latency_ms_p50'] is not None
     graph_util.assert_converged(tmp_path / 'dsmc_rt')
+
+
+def test_composed_lockstep_run_equals_offline_simulation(tmp_path):
+    """--composed: the three loop nodes in one process and one executor, same results."""
+    bags = tmp_path / 'bags'
+    with rosgraph.domain_id() as did:
+        res = graph_util.run_loop(did, bags, 'composed', '--mode', 'dsmc', '--duration', '3',
+                                  '--timing', 'lockstep', '--composed')
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-4000:]
+    logs = bags / 'composed.logs'
+    assert (logs / 'composed.log').exists()
+    assert not any((logs / f'{n}.log').exists()
+                   for n in ('plant_sim', 'neural_observer', 'controller'))
+    log = (logs / 'composed.log').read_text()
+    for node in ('plant_sim', 'neural_observer', 'controller'):
+        assert f'[{node}]' in log, node          # each node ran, under its own name
+    graph = graph_util.read_signals(bags / 'composed')
+    offline = graph_util.offline_samples('dsmc', tmp_path / 'sim', duration=3)
+    assert len(graph['t']) == len(offline['t']) == 300
+    for c in ('x1', 'x2', 'x1hat', 'g1hat', 'W11', 'u', 'v', 's1', 's2'):
+        np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)

@@ -20,6 +20,8 @@ pytestmark = [pytest.mark.graph]
     (['--no-sim', '--timing', 'lockstep'], '--no-sim'),
     (['--params-dir', '/nonexistent'], 'missing parameter file'),
     (['--frobnicate'], 'unknown argument'),
+    (['--dt', '0'], '--dt'),
+    (['--dt', 'fast'], '--dt'),
 ])
 def test_bad_arguments_exit_2_and_start_nothing(tmp_path, args, says):
     res = subprocess.run(['bash', str(graph_util.RUN_LOOP), '--bags-dir', str(tmp_path),
@@ -273,3 +275,25 @@ def test_param_overrides_are_stored_in_the_bag_and_used_by_its_analysis(tmp_path
     assert analyze.run_controller(run).dsmc_lam == (9.0, 2.0)
     assert params.ControllerParams().dsmc_lam != (9.0, 2.0)      # not the default's
     assert 'overrides.yaml' in (bags / 'ov' / 'report.md').read_text()
+
+
+def test_dt_sets_every_nodes_period_and_the_bag_records_it(tmp_path, ros_domain):
+    """--dt 0.002: 500 steps a second, stamps 2 ms apart, dt in the bag and its analysis."""
+    import numpy as np
+    import yaml
+    from ndsmc_analysis import signals
+    from ndsmc_bag import bagmeta
+    bags = tmp_path / 'bags'
+    res = graph_util.run_loop(ros_domain, bags, 'dt', '--mode', 'dsmc', '--timing',
+                              'lockstep', '--duration', '1', '--dt', '0.002')
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    ov = yaml.safe_load((bags / 'dt.logs' / 'overrides.yaml').read_text())
+    assert {n: v['ros__parameters']['dt'] for n, v in ov.items()} == {
+        'plant_sim': 0.002, 'neural_observer': 0.002, 'controller': 0.002}
+    custom = bagmeta.read_metadata(bags / 'dt')['custom_data']
+    assert custom['dt'] == '0.002'
+    run = signals.read_run(bags / 'dt')
+    assert run.dt == 0.002 and run.steps == 500
+    t = run.signals['t']
+    np.testing.assert_allclose(np.diff(t), 0.002, rtol=0, atol=1e-12)
+    assert np.all(np.isfinite(run.signals['v']))

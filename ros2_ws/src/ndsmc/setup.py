@@ -31,6 +31,7 @@ setup(
             'recorder = ndsmc.recorder_node:main',
             'replay = ndsmc.replay_node:main',
             'lifecycle = ndsmc.lifecycle_cli:main',
+            'composed = ndsmc.composed_node:main',
         ],
     },
 )

@@ -13,10 +13,10 @@ import signal
 import sys
 import threading
 import time
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from ndsmc.executor import make_executor
+from ndsmc.executor import make_executor, spin_step
 from ndsmc.params_ros import ConfigError, stop_live
 import numpy as np
 import rclpy
@@ -138,13 +138,14 @@ def spin_until_stopped(executor, stopped: Callable[[], bool], finished=None,
     ``spin_once_until_future_complete``, that is once per executed callback, and keeps
     them until the future completes. plant_sim (the one node that spins on a future)
     grew by about 3 MB a minute at 100 Hz that way (issue 10: 75 -> 103 MB in 9 min).
-    Here the future is only polled. The waits are bounded by the caller's steady timer
-    (:data:`STOP_POLL_S`), so ``stopped`` is looked at within that time.
+    Here the future is only polled. Each wait is bounded (``ndsmc.executor.spin_step``:
+    the executor's timeout, or the caller's steady timer of :data:`STOP_POLL_S` for
+    rclpy's own executor), so ``stopped`` is looked at within that time.
     """
     lost = 0
     while not stopped() and (finished is None or not finished.done()):
         try:
-            executor.spin_once()
+            spin_step(executor)
         except RuntimeError as exc:
             # rclpy's take glitch under heavy load: one message lost, the node is fine
             if _TAKE_GLITCH not in str(exc):
@@ -176,27 +177,45 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
     static destructors of the middleware) has nothing left to do for a node and is
     where no watchdog can reach.
     """
+    run_nodes([factory], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], 'rclpy.node.Node']], args=None) -> None:
+    """Run several nodes in one process and one executor (:func:`run_node` for each).
+
+    A composed process, as a user composes nodes into a container: each node reads its
+    own section of the parameter files and its node-qualified ``-p`` overrides, as it
+    would alone. Any node's ``ConfigError`` ends the process with status 2 before
+    anything spins. Spinning ends when a node's ``finished`` is done (the plant's) or
+    on SIGINT/SIGTERM; the exit status is the largest of the nodes' ``exit_code``.
+    The nodes are closed and destroyed in reverse order of building.
+    """
     StopSignals.while_building()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignals()
-    node = None
+    nodes: List = []
     code = 0
-    try:
-        node = factory()
-    except ConfigError as exc:
-        rclpy.logging.get_logger(getattr(factory, 'node_name', 'ndsmc')).fatal(
-            f'invalid parameters: {exc}')
-        code = EXIT_BAD_PARAMETERS
-    if node is not None:
+    for factory in factories:
+        try:
+            nodes.append(factory())
+        except ConfigError as exc:
+            rclpy.logging.get_logger(getattr(factory, 'node_name', 'ndsmc')).fatal(
+                f'invalid parameters: {exc}')
+            code = EXIT_BAD_PARAMETERS
+            break
+    if code == 0 and nodes:
         stop.install()
         executor = make_executor()
-        executor.add_node(node)
-        poll = node.create_timer(STOP_POLL_S, lambda: None,
-                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
-        finished = getattr(node, 'finished', None)
-        memory = _MemoryTrace.from_env(node)
+        for node in nodes:
+            executor.add_node(node)
+        poll = nodes[0].create_timer(STOP_POLL_S, lambda: None,
+                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
+        finished = [f for f in (getattr(n, 'finished', None) for n in nodes)
+                    if f is not None]
+        memory = _MemoryTrace.from_env(nodes[0])
         try:
-            spin_until_stopped(executor, lambda: stop.requested, finished,
+            spin_until_stopped(executor, lambda: stop.requested,
+                               finished[0] if finished else None,
                                memory.tick if memory is not None else None)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
@@ -204,17 +223,19 @@ def run_node(factory: Callable[[], 'rclpy.node.Node'], args=None) -> None:
             stop.arm_exit()
             if memory is not None:
                 memory.report()
-            code = getattr(node, 'exit_code', 0)
+            code = max(int(getattr(n, 'exit_code', 0) or 0) for n in nodes)
             _arm_exit_watchdog(lambda: code)
-            closer = getattr(node, 'close', None)
-            if closer is not None:
-                try:
-                    closer()
-                except Exception as exc:  # a failing close must not hide the exit status
-                    node.get_logger().error(f'while closing: {exc}')
-            node.destroy_timer(poll)
+            for node in reversed(nodes):
+                closer = getattr(node, 'close', None)
+                if closer is not None:
+                    try:
+                        closer()
+                    except Exception as exc:  # a failing close must not hide the status
+                        node.get_logger().error(f'while closing: {exc}')
+            nodes[0].destroy_timer(poll)
             executor.shutdown(timeout_sec=1.0)
-            node.destroy_node()
+            for node in reversed(nodes):
+                node.destroy_node()
     else:
         stop.arm_exit()
         _arm_exit_watchdog(lambda: code)
