@@ -259,6 +259,8 @@ def figures(pub: np.ndarray, arr: np.ndarray, cpu: CpuSampler, timing: str) -> d
     lat = (arr[ok] - pub[ok]) * 1e3
     out = {'steps': int(pub.size), 'commands': int(ok.sum())}
     if timing == 'real_time':
+        if not ok.any():            # every command late: no latency to report
+            lat = np.array([np.nan])
         per = np.diff(pub) * 1e3
         # A command arriving after the next state was published missed its deadline.
         late = np.zeros(pub.size, bool)
@@ -277,6 +279,22 @@ def figures(pub: np.ndarray, arr: np.ndarray, cpu: CpuSampler, timing: str) -> d
         out.update(lockstep_sim_s_per_wall_s=pub.size * DT / wall, wall_s=wall,
                    latency_ms_p50=float(np.percentile(lat, 50)))
     return out
+
+
+def compare(title: str, names, a_figs: dict, b_figs: dict, keys) -> list:
+    """Print and return the figures ``keys`` of two runs side by side with their ratio."""
+    print(f'\n{title}')
+    print(f'{"figure":<28} {names[0]:>10} {names[1]:>10} {"ratio":>8}')
+    rows = []
+    for key in keys:
+        a, b = a_figs.get(key), b_figs.get(key)
+        if a is None or b is None:          # too short a run to sample the CPU
+            continue
+        ratio = (a / b) if b else None
+        rows.append({'figure': key, names[0]: a, names[1]: b, 'ratio': ratio})
+        rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
+        print(f'{key:<28} {a:10.3f} {b:10.3f} {rs}')
+    return rows
 
 
 def main(argv=None) -> int:
@@ -328,33 +346,18 @@ def main(argv=None) -> int:
                           'baseline': b, 'ratio': ratio})
             rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
             print(f'{ex:<9} {timing:<10} {key:<28} {a:10.3f} {b:10.3f} {rs}')
-    print("\nndsmc on rclpy's EventsExecutor (the default) vs on its SingleThreadedExecutor "
-          "(real time)")
-    print(f'{"figure":<28} {"events":>10} {"rclpy":>10} {"ratio":>8}')
-    executor_table = []
-    for key in ('cpu_percent_mean', 'cpu_percent_max', 'latency_ms_p50', 'latency_ms_p99',
-                'deadline_misses'):
-        a = results['events/real_time']['ndsmc'].get(key)
-        b = results['rclpy/real_time']['ndsmc'].get(key)
-        if a is None or b is None:
-            continue
-        ratio = (a / b) if b else None
-        executor_table.append({'figure': key, 'events': a, 'rclpy': b, 'ratio': ratio})
-        rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
-        print(f'{key:<28} {a:10.3f} {b:10.3f} {rs}')
-    print('\nndsmc composed (one process, one EventsExecutor) vs separate processes '
-          '(real time; CPU: all the loop processes together)')
-    print(f'{"figure":<28} {"composed":>10} {"separate":>10} {"ratio":>8}')
-    composed_table = []
-    for key in ('cpu_percent_sum', 'latency_ms_p50', 'latency_ms_p99',
-                'period_jitter_ms_p99', 'deadline_misses'):
-        a, b = composed.get(key), results['events/real_time']['ndsmc'].get(key)
-        if a is None or b is None:
-            continue
-        ratio = (a / b) if b else None
-        composed_table.append({'figure': key, 'composed': a, 'separate': b, 'ratio': ratio})
-        rs = f'{ratio:8.2f}' if ratio is not None else f'{"-":>8}'
-        print(f'{key:<28} {a:10.3f} {b:10.3f} {rs}')
+    executor_table = compare(
+        "ndsmc on rclpy's EventsExecutor (the default) vs on its SingleThreadedExecutor "
+        '(real time)', ('events', 'rclpy'),
+        results['events/real_time']['ndsmc'], results['rclpy/real_time']['ndsmc'],
+        ('cpu_percent_mean', 'cpu_percent_max', 'latency_ms_p50', 'latency_ms_p99',
+         'deadline_misses'))
+    composed_table = compare(
+        'ndsmc composed (one process, one EventsExecutor) vs separate processes '
+        '(real time; CPU: all the loop processes together)', ('composed', 'separate'),
+        composed, results['events/real_time']['ndsmc'],
+        ('cpu_percent_sum', 'latency_ms_p50', 'latency_ms_p99', 'period_jitter_ms_p99',
+         'deadline_misses'))
     outdir = ROOT / 'bench' / 'results'
     outdir.mkdir(parents=True, exist_ok=True)
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
