@@ -56,6 +56,9 @@ _MAX_PENDING = 100
 class ControllerNode(node_support.ManagedNode):
     """The controller node, a managed (lifecycle) node (see the module docstring)."""
 
+    #: What autostart waits for a publisher of (node_support.autostart).
+    input_topics = (topics.STATE.topic, topics.ESTIMATE.topic)
+
     def __init__(self):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()

@@ -461,16 +461,52 @@ class EventLog:
         return len(events)
 
 
+#: Period of the autostart's look at the node's input publishers [s, steady clock].
+INPUTS_POLL_S = 0.02
+
+
 def autostart(node) -> None:
-    """Configure, then activate.
+    """Configure, then activate once every input topic has a publisher the node sees.
 
     A failed configure raises ConfigError (exit status 2 before anything is published, as
-    for an unmanaged node).
+    for an unmanaged node). ``node.input_topics`` (default none) are the topics the node
+    needs: it activates once its own view of the graph shows a publisher on each, so
+    that a node that is active has discovered its inputs. The plant starts the run only
+    when the managed nodes are active; without this wait a controller whose DDS had not
+    yet discovered the observer (an initial discovery announcement lost on a loaded
+    machine is repeated only seconds later) answered nothing for the first 1.3 s of a
+    run. Until then the node waits inactive and logs once a second what it waits for;
+    an operator's transition meanwhile ends the wait.
     """
     from rclpy.lifecycle import TransitionCallbackReturn
     if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
         raise ConfigError(getattr(node, '_config_error', None) or 'configure failed')
-    node.trigger_activate()
+    topics = tuple(getattr(node, 'input_topics', ()))
+
+    def missing():
+        return [t for t in topics if node.count_publishers(t) == 0]
+
+    if not missing():
+        node.trigger_activate()
+        return
+    began = time.monotonic()
+    said = {'at': began}
+    timer = None
+
+    def check():
+        if node.lifecycle_state != 'inactive':     # an operator acted, or shut it down
+            timer.cancel()
+            return
+        lacking = missing()
+        if not lacking:
+            timer.cancel()
+            node.trigger_activate()
+        elif time.monotonic() - said['at'] >= 1.0:
+            said['at'] = time.monotonic()
+            node.get_logger().info(f'autostart: configured; activating once {lacking} '
+                                   f'have a publisher ({said["at"] - began:.0f} s so far)')
+    timer = node.create_timer(INPUTS_POLL_S, check,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 class ManagedNode(LifecycleNode):

@@ -52,6 +52,9 @@ _MAX_PENDING = 10000
 class ObserverNode(node_support.ManagedNode):
     """The neural observer node, a managed (lifecycle) node (see the module docstring)."""
 
+    #: What autostart waits for a publisher of (node_support.autostart).
+    input_topics = (topics.STATE.topic, topics.COMMAND.topic)
+
     def __init__(self):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()
