@@ -63,6 +63,11 @@ class TimingModel:
     misses : sequence of int
         Steps whose command arrives only after the next state was published (deadline
         misses: the timing record then says ``command_arrival_wall = -1``).
+    lost : sequence of int
+        Steps whose command never arrives (a controller that is down: drop the command
+        and internals of these steps in ``write_bag``): the timing record says
+        ``command_arrival_wall = -1`` and names the newest command received before, as
+        the plant's ``stale_command: hold`` holds it (-1 when there is none).
     seed : int
         Random seed of the jitter and latency draws.
     """
@@ -72,6 +77,7 @@ class TimingModel:
     latency_s: tuple = (0.4e-3, 2.0e-3)
     stage_s: float = 0.1e-3
     misses: Sequence[int] = ()
+    lost: Sequence[int] = ()
     seed: int = 0
 
 
@@ -155,12 +161,21 @@ def _timing(t: np.ndarray, dt: float, model: TimingModel):
     arrival[misses] = -1.0
     # The plant held the previous command in a missed step.
     stamp[misses] = np.where(misses > 0, t[np.maximum(misses - 1, 0)], -1.0)
+    lost = np.asarray(list(model.lost), dtype=int)
+    got = np.ones(n, dtype=bool)
+    got[lost] = False
+    # the newest step before each lost one whose command came: its stamp is held
+    last = np.maximum.accumulate(np.where(got, np.arange(n), -1))
+    prev = np.where(lost > 0, last[np.maximum(lost - 1, 0)], -1)
+    arrival[lost] = -1.0
+    stamp[lost] = np.where(prev >= 0, t[np.maximum(prev, 0)], -1.0)
     rows = np.column_stack([t, pub, arrival, stamp])
     # The plant publishes a step's record when the step completes: at the command's
     # arrival, or for a missed deadline just before the next state.
     timing_ns = cmd_ns + stage_ns
     nxt = np.append(state_ns[1:], state_ns[-1] + int(round(dt * 1e9)))
     timing_ns[misses] = nxt[misses] - 1
+    timing_ns[lost] = nxt[lost] - 1
     return state_ns, est_ns, cmd_ns, timing_ns, rows
 
 

@@ -130,3 +130,51 @@ def test_gaps_are_found_from_the_stamps_and_outages_from_events(tmp_path, sample
     assert '## Gaps and outages' in report
     assert '| controller |' in report and 'SIGKILL' in report
     assert f'| `{topics.COMMAND.topic}` |' in report
+
+
+def test_an_outage_keeps_every_state_in_the_csv_and_the_figures_with_the_held_command(
+        tmp_path, samples):
+    """The controller silent for 0.5 s: the metrics use the complete steps, but
+    signals.csv and the figures hold every state, the controller's values empty in the
+    outage and the v the plant held there from /plant/timing."""
+    from ndsmc_analysis.figures import inputs, states
+    t = np.asarray(samples['t'])
+    gap = _silence(samples, None, 1.0, 1.5)
+    drop = {topics.COMMAND.topic: gap, topics.INTERNALS.topic: gap}
+    bag = synth.write_bag(tmp_path / 'outage' / 'run', samples, 'dsmc', drop=drop,
+                          timing_model=synth.TimingModel(lost=gap))
+    run = read_run(bag.path)
+    n = t.size
+    in_gap = np.zeros(n, dtype=bool)
+    in_gap[gap] = True
+    held_v = samples['v'][gap[0] - 1]
+    np.testing.assert_array_equal(run.record['t'], t)
+    np.testing.assert_array_equal(run.record['x1'], samples['x1'])
+    np.testing.assert_array_equal(run.complete, ~in_gap)
+    assert run.signals['t'].size == n - gap.size
+    assert np.isnan(run.record['v'][in_gap]).all() and np.isnan(run.record['s1'][in_gap]).all()
+    np.testing.assert_array_equal(run.v_applied[in_gap], held_v)
+    np.testing.assert_array_equal(run.v_applied[~in_gap], samples['v'][~in_gap])
+    np.testing.assert_array_equal(inputs.missing_command(run), in_gap)
+
+    # the figures draw the plant's states through the outage, v breaks, the held v is there
+    fig = states.output_y(run, 6)
+    x1_line = fig.axes[0].get_lines()[0]
+    assert np.isfinite(np.asarray(x1_line.get_ydata())[in_gap]).all()
+    fig = inputs.input_v(run, 19)
+    held = [ln for ln in fig.axes[0].get_lines() if 'no command' in str(ln.get_label())]
+    assert len(held) == 1 and (np.asarray(held[0].get_ydata()) == held_v).all()
+    assert np.asarray(held[0].get_xdata()).size == gap.size
+
+    assert analyze.main([str(bag.path), '-q']) == 0
+    csv = np.genfromtxt(bag.path / 'signals.csv', delimiter=',', names=True)
+    assert csv.size == n
+    np.testing.assert_array_equal(csv['x1'], samples['x1'])
+    assert np.isnan(csv['v'][in_gap]).all()
+    np.testing.assert_array_equal(csv['v'][~in_gap], samples['v'][~in_gap])
+    np.testing.assert_array_equal(csv['complete'], (~in_gap).astype(float))
+    np.testing.assert_array_equal(csv['v_applied'][in_gap], held_v)
+    assert np.isnan(csv['log_t_controller_command'][in_gap]).all()
+    assert np.isfinite(csv['log_t_controller_command'][~in_gap]).all()
+    line = (bag.path / 'signals.csv').read_text().split('\n')[1 + gap[0]]
+    assert 'nan' not in line and ',,' in line

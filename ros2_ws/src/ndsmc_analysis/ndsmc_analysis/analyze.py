@@ -15,7 +15,7 @@ Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
   figure, a ``segments`` entry in ``metrics.json`` (the metrics of each segment between
   changes, ``ndsmc_core.metrics.segments``, with the command jump at each switch) and
   the segment and change tables in ``report.md``;
-- ``signals.csv`` (aligned signals) and ``plotjuggler_layout.xml``.
+- ``signals.csv`` (the aligned signals of every state step) and ``plotjuggler_layout.xml``.
 
 With several bags, a comparison (``report.md``, ``comparison_metrics.csv`` and
 ``.json``, overlay figures) goes into ``DIR`` with ``--out DIR``, else into
@@ -175,7 +175,7 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
                         'file': f'{FIG_DIR}/{name}'})
     cols = export.write_csv(out_dir / CSV_NAME, run)
     export.write_plotjuggler_layout(out_dir / LAYOUT_NAME, CSV_NAME, cols,
-                                    (run.signals['t'][0], run.signals['t'][-1]))
+                                    (run.record['t'][0], run.record['t'][-1]))
     rep = report.run_report(out_dir, run, m, figures, CSV_NAME, LAYOUT_NAME,
                             export.foxglove_paths(run), t_tail, gaps=gaps, outages=outs,
                             events=events, segments=segments)

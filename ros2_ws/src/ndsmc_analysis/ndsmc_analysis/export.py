@@ -3,14 +3,16 @@
 Exports that other tools open: the aligned signals as CSV (PlotJuggler's "CSV" loader,
 pandas, a spreadsheet) and a PlotJuggler layout that plots the paper's signals from it.
 
-The CSV has one row per complete step, column ``t`` (the stamp, s) first, then the
-columns of ``ndsmc-sim``'s samples.csv in its order (``ndsmc_core.loop.columns_for``),
-then ``log_t_<topic>`` receive times relative to the first state (s), written with 17
+The CSV has one row per state step, column ``t`` (the stamp, s) first, then the columns
+of ``ndsmc-sim``'s samples.csv in its order (``ndsmc_core.loop.columns_for``), empty
+where the step has no such value (an outage), then ``complete``, ``v_applied`` and
+``log_t_<topic>`` receive times relative to the first state (s), written with 17
 significant digits so that it reads back bit-exact.
 """
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Dict, List, Sequence
 from xml.sax.saxutils import quoteattr
@@ -29,15 +31,31 @@ def signal_columns(signals: Dict[str, np.ndarray], mode: str) -> List[str]:
 
 
 def write_csv(path: Path, run) -> List[str]:
-    """Write the aligned signals of ``run`` as CSV; return the header."""
-    cols = signal_columns(run.signals, run.mode)
-    data = [run.signals[c] for c in cols]
-    t0 = run.signals_log_ns[topics.STATE.topic][0]
-    for topic, ns in run.signals_log_ns.items():
+    """Write the signals of every state step of ``run`` as CSV; return the header.
+
+    One row per state (``run.record``); a value a step does not have (the command of a
+    step the controller was down, a lost message) is an empty field, which pandas and
+    ``numpy.genfromtxt`` read as NaN. Then ``complete`` (1 where every step topic is
+    there: the steps the metrics use), ``v_applied`` (the v the plant applied, from
+    /plant/timing; not for a bag without it) and the ``log_t_<topic>`` columns.
+    """
+    rec = run.record
+    cols = signal_columns(rec, run.mode)
+    data = [rec[c] for c in cols]
+    cols.append('complete')
+    data.append(run.complete.astype(float))
+    if run.v_applied is not None:
+        cols.append('v_applied')
+        data.append(run.v_applied)
+    t0 = run.record_log_ns[topics.STATE.topic][0]
+    for topic, ns in run.record_log_ns.items():
         cols.append('log_t_' + topic.strip('/').replace('/', '_'))
-        data.append((ns - t0) * 1e-9)
-    arr = np.column_stack(data)
-    np.savetxt(path, arr, fmt='%.17g', delimiter=',', header=','.join(cols), comments='')
+        data.append(np.where(ns >= 0, (ns - t0) * 1e-9, np.nan))
+    buf = io.StringIO()
+    np.savetxt(buf, np.column_stack(data), fmt='%.17g', delimiter=',',
+               header=','.join(cols), comments='')
+    # 't' (first) is never missing, so every NaN field follows a comma
+    Path(path).write_text(buf.getvalue().replace(',nan', ','))
     return cols
 
 

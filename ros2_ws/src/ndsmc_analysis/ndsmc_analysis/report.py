@@ -203,9 +203,10 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
             continue
         lines += [f'### {f["title"]}', '', f'![{f["title"]}]({f["file"]})', '']
     lines += ['## Data for other tools', '',
-              f'- [{csv_name}]({csv_name}): the aligned signals, one row per step, column '
-              '`t` first (PlotJuggler: *Data -> Load -> CSV*, time axis `t`; pandas: '
-              f'`pd.read_csv("{csv_name}")`).']
+              f'- [{csv_name}]({csv_name}): the aligned signals, one row per state step, '
+              'column `t` first, a value the step lacks (an outage) empty, `complete` 1 '
+              'on the steps the metrics use (PlotJuggler: *Data -> Load -> CSV*, time '
+              f'axis `t`; pandas: `pd.read_csv("{csv_name}")`).']
     if layout_name:
         lines.append(f"- [{layout_name}]({layout_name}): PlotJuggler layout of the paper's "
                      f'signals: `plotjuggler -l {layout_name}` (it loads `{csv_name}`).')

@@ -9,7 +9,11 @@ layouts of ``ndsmc_core.topics`` and returns a `Run`:
 - ``topics``: per topic, the message rows (n, layout size) and their receive (log) times;
 - ``signals``: the per-step columns keyed like ``ndsmc-sim``'s samples.csv (``t``,
   ``x1``, ``x2``, ``g1`` ... ``v`` ... ``s1``, ``s2``), the topics joined on the stamp t
-  (element 0 of every message), complete steps only;
+  (element 0 of every message), complete steps only (what the metrics use);
+- ``record``: the same columns for every state step, NaN where another step topic has
+  no message of that stamp (an outage: the plant's states go on, the command is
+  missing), with ``complete`` (the mask that gives ``signals``) and ``v_applied`` (the
+  command the plant applied over each step, held or not, from /plant/timing);
 - ``timing``: the /plant/timing columns, or for a bag without that topic (hardware)
   the same columns rebuilt from the log times of state and command with equal stamps;
 - ``counts``: messages expected (one per step per topic over the run's span of steps)
@@ -129,6 +133,18 @@ class Run:
     warnings: List[str] = field(default_factory=list)
     #: Messages left out: topic -> reason (REJECT_REASONS) -> count.
     rejected: Dict[str, Dict[str, int]] = field(default_factory=dict)
+    #: Every state step, keyed like ``signals``: the other topics' columns NaN where the
+    #: topic has no message of that stamp (a controller that was down, a lost message).
+    record: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: Log times of ``record`` per step topic, ns; -1 where the topic has no message.
+    record_log_ns: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: Over ``record``: True where the step is complete (so ``signals`` is
+    #: ``record[complete]``).
+    complete: Optional[np.ndarray] = None
+    #: Over ``record``: the command v the plant applied over the step after the state
+    #: (/plant/timing's ``command_stamp``: its own, a held one, 0 for none); NaN where
+    #: unknown; None for a bag without /plant/timing.
+    v_applied: Optional[np.ndarray] = None
 
     @property
     def has_truth(self) -> bool:
@@ -580,7 +596,9 @@ def read_run(path, mode: Optional[str] = None) -> Run:
         dt = float(np.median(diffs))
         warn.append(f'dt not in custom_data; taken as the median state period {dt:g} s')
 
-    signals, signals_log, dropped = _align(tdata, warn)
+    record, record_log, complete = _align(tdata, warn)
+    signals = {k: v[complete] for k, v in record.items()}
+    signals_log = {k: v[complete] for k, v in record_log.items()}
     if signals['t'].size < 2:
         raise BagError(f'{path}: fewer than two complete steps (a message of every step '
                        f'topic with equal stamps); nothing to analyse')
@@ -590,7 +608,9 @@ def read_run(path, mode: Optional[str] = None) -> Run:
     return Run(path=path, name=name, mode=run_mode, dt=dt, custom_data=custom,
                topics=tdata, other_topics=other, signals=signals,
                signals_log_ns=signals_log, timing=timing, timing_source=timing_source,
-               counts=counts, bag=bag_info, warnings=warn, rejected=rejected)
+               counts=counts, bag=bag_info, warnings=warn, rejected=rejected,
+               record=record, record_log_ns=record_log, complete=complete,
+               v_applied=_applied_command(record, tdata))
 
 
 def _storage_files(path: Path, paths: Sequence[Path], is_dir_bag: bool) -> List[Path]:
@@ -622,7 +642,13 @@ def _resolve_mode(path: Path, mode: Optional[str], custom: Dict[str, str],
 
 
 def _align(tdata: Dict[str, TopicData], warn: List[str]):
-    """Join the step topics on the stamp; keep the steps every step topic has."""
+    """Join the step topics on the stamp.
+
+    Returns the record (one row per state stamp, the first message of each; a column of
+    another step topic NaN where that topic has no message of the stamp), its log times
+    (-1 where missing) and the mask of the complete steps (every step topic present
+    and finite).
+    """
     state = tdata[topics.STATE.topic]
     first = _unique_first(state.t)
     if first.size != state.count:
@@ -631,7 +657,7 @@ def _align(tdata: Dict[str, TopicData], warn: List[str]):
     base = state.t[first]
     n = base.size
     complete = np.isfinite(state.rows[first]).all(axis=1)
-    cols: Dict[str, np.ndarray] = {}
+    cols: Dict[str, np.ndarray] = {'t': base}
     logs: Dict[str, np.ndarray] = {}
     for topic in STEP_TOPICS:
         td = tdata.get(topic)
@@ -669,12 +695,45 @@ def _align(tdata: Dict[str, TopicData], warn: List[str]):
     if dropped:
         lost = np.flatnonzero(~complete)
         warn.append(f'{dropped} of {n} step(s) incomplete (a step topic missing or '
-                    f'non-finite at that stamp, e.g. t = {base[lost[0]]:g} s); the signals '
-                    f'hold the {n - dropped} complete steps')
-    signals = {'t': base[complete]}
-    signals.update({k: v[complete] for k, v in cols.items()})
-    signals_log = {k: v[complete] for k, v in logs.items()}
-    return signals, signals_log, dropped
+                    f'non-finite at that stamp, e.g. t = {base[lost[0]]:g} s); the metrics '
+                    f'use the {n - dropped} complete steps, signals.csv and the figures '
+                    f'every state with the missing values empty')
+    return cols, logs, complete
+
+
+def _applied_command(record: Dict[str, np.ndarray], tdata: Dict[str, TopicData]
+                     ) -> Optional[np.ndarray]:
+    """Return the command the plant applied over the step after each state of the record.
+
+    From /plant/timing's ``command_stamp``: the stamp of the command the plant applied
+    (its own when it came in time, the one it held otherwise, -1 for none: v = 0). NaN
+    where the step has no /plant/timing row or the command it names is not in the bag;
+    None without /plant/timing (hardware).
+    """
+    timing = tdata.get(topics.PLANT_TIMING.topic)
+    if timing is None:
+        return None
+    t = record['t']
+    out = np.full(t.size, np.nan)
+    uf = _unique_first(timing.t)
+    pos = np.searchsorted(t, timing.t[uf])
+    pos_c = np.minimum(pos, t.size - 1)
+    hit = t[pos_c] == timing.t[uf]
+    stamp = np.full(t.size, np.nan)
+    stamp[pos_c[hit]] = timing.column('command_stamp')[uf[hit]]
+    out[stamp == -1] = 0.0
+    cmd = tdata[topics.COMMAND.topic]
+    cf = _unique_first(cmd.t)
+    ct, cv = cmd.t[cf], cmd.column('v')[cf]
+    order = np.argsort(ct, kind='stable')
+    ct, cv = ct[order], cv[order]
+    named = np.isfinite(stamp) & (stamp != -1)
+    if ct.size and named.any():
+        j = np.minimum(np.searchsorted(ct, stamp[named]), ct.size - 1)
+        found = ct[j] == stamp[named]
+        idx = np.flatnonzero(named)
+        out[idx[found]] = cv[j[found]]
+    return out
 
 
 def _timing(tdata, signals, signals_log, warn):

@@ -91,6 +91,13 @@ def legend(ax, outside: bool = False, **kw):
         ax.legend(loc=kw.pop('loc', 'best'), fontsize=8, framealpha=0.85, **kw)
 
 
+def _abs_max(y) -> float:
+    """Largest finite |y|, 0 when ``y`` has no finite value (a column empty in an outage)."""
+    y = np.abs(np.asarray(y, dtype=float))
+    y = y[np.isfinite(y)]
+    return float(y.max()) if y.size else 0.0
+
+
 def symlog_for_tail(ax, t: np.ndarray, series: Sequence) -> None:
     """Use a symmetric log y-scale whose linear band holds the tail's values.
 
@@ -98,9 +105,8 @@ def symlog_for_tail(ax, t: np.ndarray, series: Sequence) -> None:
     transient and a small steady state are both readable.
     """
     sel = t >= tail_start(t)
-    level = max((float(np.nanmax(np.abs(np.asarray(y)[sel]))) for y in series if sel.any()),
-                default=0.0)
-    peak = max((float(np.nanmax(np.abs(y))) for y in series), default=0.0)
+    level = max((_abs_max(np.asarray(y)[sel]) for y in series), default=0.0)
+    peak = max((_abs_max(y) for y in series), default=0.0)
     if level > 0 and peak > 30 * level:
         ax.set_yscale('symlog', linthresh=level)
         ax.text(0.005, 0.985, f'symlog scale, linear for |y| < {level:.3g}',
@@ -108,17 +114,22 @@ def symlog_for_tail(ax, t: np.ndarray, series: Sequence) -> None:
 
 
 def inset_zoom(ax, t: np.ndarray, series: Sequence, t0: float, *, label: str = 'tail'):
-    """Return an inset showing the tail of ``series`` ((y, style kwargs) pairs) magnified."""
+    """Return an inset showing the tail of ``series`` ((y, style kwargs) pairs) magnified.
+
+    Missing values (NaN: a step topic absent in an outage) are left out of the limits;
+    no inset when the tail has no finite value.
+    """
     sel = t >= t0
     if sel.sum() < 2:
         return None
+    tails = [(np.asarray(y, dtype=float)[sel], kw) for y, kw in series]
+    finite = np.concatenate([y[np.isfinite(y)] for y, _ in tails])
+    if finite.size == 0:
+        return None
+    lo, hi = float(finite.min()), float(finite.max())
     ins = ax.inset_axes([0.58, 0.5, 0.4, 0.42])
-    lo, hi = np.inf, -np.inf
-    for y, kw in series:
-        y = np.asarray(y)
-        ins.plot(t[sel], y[sel], **kw)
-        lo = min(lo, float(np.nanmin(y[sel])))
-        hi = max(hi, float(np.nanmax(y[sel])))
+    for y, kw in tails:
+        ins.plot(t[sel], y, **kw)
     pad = 0.1 * (hi - lo) if hi > lo else (abs(hi) * 0.1 + 1e-6)
     ins.set_ylim(lo - pad, hi + pad)
     ins.set_title(f'{label} (zoom)', fontsize=7)

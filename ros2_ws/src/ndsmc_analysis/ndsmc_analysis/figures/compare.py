@@ -33,18 +33,18 @@ def run_label(run) -> str:
 
 def overlay(runs: Sequence, signal: str, what: str, ylabel: str, title_name: str):
     """One signal of every run over aligned time, full run and tail (zoomed)."""
-    have = [r for r in runs if signal in r.signals]
+    have = [r for r in runs if signal in r.record]
     if signal == 'udot':
         have = [r for r in have if r.mode != 'smc']
     if not have:
         return None
     fig, axes = new_figure(2, 1, height=3.0, sharex=False)
     for i, r in enumerate(have):
-        t = r.signals['t'] - r.signals['t'][0]
+        t = r.record['t'] - r.record['t'][0]
         kw = {'color': _COLOURS[i % len(_COLOURS)], 'lw': 0.9, 'label': run_label(r)}
-        axes[0].plot(t, r.signals[signal], **kw)
+        axes[0].plot(t, r.record[signal], **kw)
         sel = t >= 0.5 * (t[-1] + (t[1] - t[0]))
-        axes[1].plot(t[sel], r.signals[signal][sel], **kw)
+        axes[1].plot(t[sel], r.record[signal][sel], **kw)
     axes[0].set_ylabel(ylabel)
     axes[0].set_title('whole run', fontsize=9, loc='left')
     axes[1].set_ylabel(ylabel)

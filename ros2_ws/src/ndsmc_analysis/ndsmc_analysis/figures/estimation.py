@@ -15,7 +15,7 @@ __all__ = ['observer_errors', 'ltro_errors']
 
 def observer_errors(run, number, metrics=None):
     """Extra: x - xhat (and g - ghat) of the neural observer."""
-    s = run.signals
+    s = run.record
     if 'x1hat' not in s:
         return None
     t = s['t']
@@ -45,7 +45,7 @@ def observer_errors(run, number, metrics=None):
 
 def ltro_errors(run, number, metrics=None):
     """Extra: LTRO estimation errors (dsmc_ltro only)."""
-    s = run.signals
+    s = run.record
     if 'X1hat0' not in s:
         return None
     t = s['t']

@@ -8,21 +8,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import EST_C, heading, inset_zoom, legend, mark_tail, new_figure, tail_start, TRUE_C
+from .common import (EST_C, heading, inset_zoom, legend, mark_tail, new_figure, REF_C,
+                     tail_start, TRUE_C)
 
-__all__ = ['input_v', 'udot', 'fft_v', 'amplitude_spectrum', 'HF_CUTOFF_HZ']
+__all__ = ['input_v', 'udot', 'fft_v', 'amplitude_spectrum', 'missing_command',
+           'HF_CUTOFF_HZ']
 
 #: Cutoff of the high-frequency share annotated on the spectrum (below Nyquist at 100 Hz).
 HF_CUTOFF_HZ = 10.0
 
 
 def input_v(run, number, metrics=None):
-    """Figs. 18-20: v = -a1 x1 - a2 x2 + u, the plant input."""
-    s = run.signals
+    """Figs. 18-20: v = -a1 x1 - a2 x2 + u, the plant input.
+
+    Where a state has no command of its stamp (the controller was down, a message lost)
+    the curve of v breaks; the command the plant applied there instead (held, or 0),
+    known from /plant/timing, is drawn as points of its own.
+    """
+    s = run.record
     t = s['t']
     fig, ax = new_figure(1, 1, height=3.8)
     mark_tail(ax, t)
     ax.plot(t, s['v'], color=TRUE_C, lw=0.8, label='v (plant input)')
+    held = missing_command(run)
+    if held is not None and held.any():
+        ax.plot(t[held], run.v_applied[held], '.', color=REF_C, ms=2.5,
+                label='v applied with no command of that stamp (held, or 0)')
     if 'u' in s:
         ax.plot(t, s['u'], color=EST_C, lw=0.8, ls='--', alpha=0.8, label='u')
     tv = (metrics or {}).get('v_tail_tv')
@@ -39,7 +50,7 @@ def input_v(run, number, metrics=None):
 
 def udot(run, number, metrics=None):
     """Figs. 21-22: u', the output of the DSMC laws, integrated to u."""
-    s = run.signals
+    s = run.record
     if 'udot' not in s:
         return None
     t = s['t']
@@ -52,6 +63,16 @@ def udot(run, number, metrics=None):
     inset_zoom(ax, t, [(s['udot'], {'color': TRUE_C, 'lw': 0.6})], tail_start(t))
     heading(fig, number, "derivative u' of the control signal", run.name, run.mode)
     return fig
+
+
+def missing_command(run):
+    """Mask over ``run.record``: no command of the state's stamp, but the applied v known.
+
+    None for a bag without /plant/timing (what the plant applied is unknown there).
+    """
+    if run.v_applied is None:
+        return None
+    return ~np.isfinite(run.record['v']) & np.isfinite(run.v_applied)
 
 
 def amplitude_spectrum(t: np.ndarray, y: np.ndarray):
@@ -74,7 +95,7 @@ def amplitude_spectrum(t: np.ndarray, y: np.ndarray):
 
 
 def fft_v(run, number, metrics=None):
-    """Extra: amplitude spectrum of v over the tail, log scale."""
+    """Extra: amplitude spectrum of v over the tail, log scale (the complete steps)."""
     s = run.signals
     t = s['t']
     sel = t >= tail_start(t)

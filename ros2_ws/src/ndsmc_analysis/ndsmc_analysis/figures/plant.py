@@ -87,7 +87,7 @@ def phase_portrait(run, number, metrics=None):
     simulator run, the plant alone (v = 0) from the same x(0), simulated with
     ndsmc_core.plant and the run's recorded plant parameters.
     """
-    s = run.signals
+    s = run.record
     sim = run.has_truth
     fig, axes = new_figure(1, 2 if sim else 1, height=5.0, width=11.0 if sim else 6.4,
                            sharex=False, squeeze=False)
@@ -121,7 +121,7 @@ def phase_portrait(run, number, metrics=None):
 
 
 def _g_figure(run, number, order: int, what: str):
-    s = run.signals
+    s = run.record
     has_true = 'g1' in s
     suffix = {0: 'hat', 1: 'hat_dot', 2: 'hat_ddot'}[order]
     has_est = f'g1{suffix}' in s

@@ -15,7 +15,7 @@ REACH_BAND = 0.05
 
 
 def _s_figure(run, number, name: str, metrics):
-    s = run.signals
+    s = run.record
     if name not in s:
         return None
     t = s['t']

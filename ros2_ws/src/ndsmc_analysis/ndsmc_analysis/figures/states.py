@@ -15,7 +15,7 @@ __all__ = ['used_estimate', 'output_y', 'state_x2']
 
 def used_estimate(run, i: int):
     """(values, label) of the estimate of x_i the controller used, and the other one."""
-    s = run.signals
+    s = run.record
     neural = (s.get(f'x{i}hat'), f'x{i}hat, neural observer')
     if run.mode == 'dsmc_ltro':
         ltro = (s.get(f'X{i}hat0'), f'X{i}hat[0], LTRO (used)')
@@ -24,7 +24,7 @@ def used_estimate(run, i: int):
 
 
 def _state_figure(run, number, i: int, what: str, extra=None):
-    s = run.signals
+    s = run.record
     t = s['t']
     fig, ax = new_figure(1, 1, height=3.8)
     (est, est_label), (other, other_label) = used_estimate(run, i)
@@ -56,6 +56,6 @@ def output_y(run, number, metrics=None):
 
 def state_x2(run, number, metrics=None):
     """Figs. 9-11: x2, its estimate and the virtual reference x_d2."""
-    s = run.signals
+    s = run.record
     extra = (s['xd2'], 'x_d2, virtual reference') if 'xd2' in s else None
     return _state_figure(run, number, 2, 'state x2 and its estimate', extra)
