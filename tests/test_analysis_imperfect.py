@@ -61,8 +61,8 @@ def test_malformed_messages_are_skipped_counted_and_the_metrics_are_the_good_one
     good = synth.write_bag(tmp_path / 'good', samples, 'dsmc')
     bad, want = _bad_messages(int(good.log_ns[topics.STATE.topic][0]))
     dirty = synth.write_bag(tmp_path / 'dirty', samples, 'dsmc', extra=bad)
-    assert analyze.main([str(good.path), '-q']) == 0
-    assert analyze.main([str(dirty.path), '-q']) == 0
+    assert analyze.main([str(good.path), '--figures', 'none', '-q']) == 0
+    assert analyze.main([str(dirty.path), '--figures', 'none', '-q']) == 0
     m_good = json.loads((good.path / 'metrics.json').read_text())
     m_dirty = json.loads((dirty.path / 'metrics.json').read_text())
     assert m_good.pop('messages_rejected') == {}
@@ -125,7 +125,7 @@ def test_gaps_are_found_from_the_stamps_and_outages_from_events(tmp_path, sample
     assert len(outs) == 1 and outs[0]['back']
     assert outs[0]['t_died'] == pytest.approx(t[i_die], abs=DT)
     assert outs[0]['t_back'] == pytest.approx(t[i_back])
-    assert analyze.main([str(bag.path), '-q']) == 0
+    assert analyze.main([str(bag.path), '--figures', 'none', '-q']) == 0
     report = (bag.path / 'report.md').read_text()
     assert '## Gaps and outages' in report
     assert '| controller |' in report and 'SIGKILL' in report
@@ -166,7 +166,7 @@ def test_an_outage_keeps_every_state_in_the_csv_and_the_figures_with_the_held_co
     assert len(held) == 1 and (np.asarray(held[0].get_ydata()) == held_v).all()
     assert np.asarray(held[0].get_xdata()).size == gap.size
 
-    assert analyze.main([str(bag.path), '-q']) == 0
+    assert analyze.main([str(bag.path), '--figures', 'none', '-q']) == 0
     csv = np.genfromtxt(bag.path / 'signals.csv', delimiter=',', names=True)
     assert csv.size == n
     np.testing.assert_array_equal(csv['x1'], samples['x1'])

@@ -51,7 +51,7 @@ def test_events_from_the_change_log(switched):
 
 def test_segments_in_metrics_json_and_report(switched, tmp_path):
     path, sig, events = switched
-    res = analyze.analyse_run(read_run(path), tmp_path / 'out')
+    res = analyze.analyse_run(read_run(path), tmp_path / 'out', draw=False)
     m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
     segs = m['segments']
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc']
@@ -94,7 +94,7 @@ def test_true_surfaces_per_segment_use_the_gains_in_force(tmp_path):
     files = {'controller': {'ros__parameters': {'dsmc': {'k': k0}, 'smc': {'k': [2.0, 0.2]}}}}
     synth.write_bag(tmp_path / 'retuned', sig, 'dsmc', events=cl.events,
                     custom_data={'params:controller.yaml': yaml.safe_dump(files)})
-    analyze.analyse_run(read_run(tmp_path / 'retuned'), tmp_path / 'out')
+    analyze.analyse_run(read_run(tmp_path / 'retuned'), tmp_path / 'out', draw=False)
     segs = json.loads((tmp_path / 'out' / 'metrics.json').read_text())['segments']
     assert [(s['t_start'], s['mode']) for s in segs] == [(0.0, 'dsmc'), (3.0, 'dsmc'),
                                                          (6.0, 'smc')]
@@ -117,7 +117,7 @@ def test_true_surfaces_per_segment_use_the_gains_in_force(tmp_path):
 def test_a_run_without_changes_has_no_segments(tmp_path):
     sig = loop.build(params.CommonParams(), params.PlantParams(duration=2.0)).run(2.0)
     synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
-    analyze.analyse_run(read_run(tmp_path / 'plain'), tmp_path / 'out')
+    analyze.analyse_run(read_run(tmp_path / 'plain'), tmp_path / 'out', draw=False)
     m = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
     assert 'segments' not in m and tuple(m) == metrics.KEYS + (analyze.REJECTED_KEY,)
 
@@ -203,7 +203,7 @@ def test_comparison_of_a_switched_and_a_plain_run_still_works(switched, tmp_path
     sig = loop.build(params.CommonParams(), params.PlantParams(duration=2.0)).run(2.0)
     synth.write_bag(tmp_path / 'plain', sig, 'dsmc')
     rc = analyze.main([str(path), str(tmp_path / 'plain'), '--out', str(tmp_path / 'cmp'),
-                       '-q'])
+                       '--figures', 'none', '-q'])
     assert rc == 0
     data = json.loads((tmp_path / 'cmp' / 'comparison_metrics.json').read_text())
     assert [d['run'] for d in data] == ['switched', 'plain']

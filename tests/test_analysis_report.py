@@ -138,7 +138,8 @@ def test_hardware_bag_gives_null_ghat_error_and_numbers_for_the_rest(tmp_path, s
 def test_comparison_of_three_runs(tmp_path, samples):
     bags = [synth.write_bag(tmp_path / 'bags' / m, samples[m], m) for m in MODES]
     out = tmp_path / 'cmp'
-    assert analyze.main([str(b.path) for b in bags] + ['--out', str(out), '-q']) == 0
+    assert analyze.main([str(b.path) for b in bags] +
+                        ['--out', str(out), '--figures', 'comparison', '-q']) == 0
     for b in bags:
         got = json.loads((out / b.path.name / 'metrics.json').read_text())
         assert got.pop('messages_rejected') == {}
@@ -156,6 +157,10 @@ def test_comparison_of_three_runs(tmp_path, samples):
     for key in ('y', 'x2', 's1', 's2', 'v', 'udot', 'v_tail_tv'):
         assert (out / 'figures' / f'compare_{key}.png').exists()
         assert f'figures/compare_{key}.png' in report
+    for b in bags:          # --figures comparison: none of a run's own
+        assert not list((out / b.path.name).rglob('*.png'))
+        assert 'Not drawn (`ndsmc-analyze --figures`' in (out / b.path.name / 'report.md'
+                                                          ).read_text()
     table = json.loads((out / 'comparison_metrics.json').read_text())
     assert [r['run'] for r in table] == list(MODES)
     assert 'Chattering: SMC against DSMC' in report
@@ -163,7 +168,12 @@ def test_comparison_of_three_runs(tmp_path, samples):
 
 def test_comparison_default_goes_next_to_the_first_bag(tmp_path, samples):
     bags = [synth.write_bag(tmp_path / m, samples[m], m) for m in ('smc', 'dsmc')]
-    assert analyze.main([str(b.path) for b in bags] + ['-q']) == 0
+    assert analyze.main([str(b.path) for b in bags] + ['--figures', 'none', '-q']) == 0
     for b in bags:
         assert (b.path / 'metrics.json').exists() and (b.path / 'report.md').exists()
+        assert (b.path / 'signals.csv').exists()
     assert (tmp_path / 'comparison' / 'report.md').exists()
+    assert (tmp_path / 'comparison' / 'comparison_metrics.csv').exists()
+    assert not list(tmp_path.rglob('*.png'))             # --figures none
+    assert 'Not drawn (`ndsmc-analyze --figures none`)' in (
+        tmp_path / 'comparison' / 'report.md').read_text()

@@ -163,7 +163,7 @@ def test_mode_unknown_or_inconsistent(tmp_path, run_samples, capsys):
     bag = synth.write_bag(tmp_path / 'nomode', run_samples, 'dsmc', record_mode=False)
     rc, err = _err(capsys, [bag.path])
     assert rc == 2 and '--mode' in err
-    assert analyze.main([str(bag.path), '--mode', 'dsmc', '-q']) == 0
+    assert analyze.main([str(bag.path), '--mode', 'dsmc', '--figures', 'none', '-q']) == 0
     rc, err = _err(capsys, [bag.path, '--mode', 'dsmc_ltro'])
     assert rc == 2 and "mode 'dsmc_ltro' but /controller/internals has the layout" in err
     rc, err = _err(capsys, [bag.path, '--mode', 'dsmc', '--t-tail', '99'])

@@ -17,6 +17,9 @@ Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
   the segment and change tables in ``report.md``;
 - ``signals.csv`` (the aligned signals of every state step) and ``plotjuggler_layout.xml``.
 
+``--figures comparison`` draws only the comparison's figures, ``--figures none`` no figure
+at all (metrics, reports and CSV only: many bags of a sweep, say).
+
 With several bags, a comparison (``report.md``, ``comparison_metrics.csv`` and
 ``.json``, overlay figures) goes into ``DIR`` with ``--out DIR``, else into
 ``comparison/`` next to the first bag.
@@ -48,6 +51,8 @@ __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_di
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
 
 FIG_DIR = 'figures'
+#: --figures: which figures are drawn
+FIGURE_CHOICES = ('all', 'comparison', 'none')
 #: metrics.json key, after the metrics.md keys: messages left out of the analysis,
 #: topic -> reason (signals.REJECT_REASONS) -> count; {} for a clean bag.
 REJECTED_KEY = 'messages_rejected'
@@ -132,8 +137,11 @@ def _clean(fig_dir: Path) -> None:
         old.unlink()
 
 
-def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict:
+def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None,
+                draw: bool = True) -> Dict:
     """Write metrics.json, the figures, signals.csv, the layout and report.md of one run.
+
+    The figures are drawn unless ``draw`` is false.
 
     Returns
     -------
@@ -157,7 +165,7 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None) -> Dict
     outs = outages.find_outages(run, outages.read_events(run.path))
     shade = outages.spans(gaps, outs, float(run.signals['t'][-1]))
     figures = []
-    for spec in figures_for(run.mode):
+    for spec in figures_for(run.mode) if draw else ():
         number = spec.number(run.mode)
         fig = spec.draw(run, number, m)
         if fig is not None and shade:
@@ -191,8 +199,9 @@ def _title(number, mode, what) -> str:
     return f'Fig. {number}: {what}'
 
 
-def compare_runs(runs: Sequence[Run], results: Sequence[Dict], out_dir: Path) -> Dict:
-    """Write the comparison of several runs into ``out_dir``."""
+def compare_runs(runs: Sequence[Run], results: Sequence[Dict], out_dir: Path,
+                 draw: bool = True) -> Dict:
+    """Write the comparison of several runs into ``out_dir``, its figures if ``draw``."""
     out_dir = Path(out_dir)
     fig_dir = out_dir / FIG_DIR
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -202,14 +211,14 @@ def compare_runs(runs: Sequence[Run], results: Sequence[Dict], out_dir: Path) ->
     if len(title_name) > 90:
         title_name = f'{len(runs)} runs'
     figures = []
-    for key, signal, what, ylabel in compare_figs.OVERLAYS:
+    for key, signal, what, ylabel in compare_figs.OVERLAYS if draw else ():
         fig = compare_figs.overlay(runs, signal, what, ylabel, title_name)
         if fig is None:
             continue
         name = f'compare_{key}.png'
         save(fig, fig_dir / name)
         figures.append({'title': f'Comparison: {what}', 'file': f'{FIG_DIR}/{name}'})
-    fig = compare_figs.tv_bars(runs, metrics, title_name)
+    fig = compare_figs.tv_bars(runs, metrics, title_name) if draw else None
     if fig is not None:
         save(fig, fig_dir / 'compare_v_tail_tv.png')
         figures.append({'title': 'Comparison: chattering index v_tail_tv',
@@ -258,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='controller mode, for bags whose custom_data does not say it')
     p.add_argument('--t-tail', type=float, metavar='S',
                    help='start of the tail [s] for the tail metrics (default T/2)')
+    p.add_argument('--figures', choices=FIGURE_CHOICES, default='all',
+                   help='which figures to draw: all (default), only the comparison of '
+                        'several bags, or none (metrics, reports and CSV only)')
     p.add_argument('-q', '--quiet', action='store_true', help='print only errors')
     return p
 
@@ -284,7 +296,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     dirs = _run_dirs(args.bags, runs, args.out)
     results = []
     for run, d in zip(runs, dirs):
-        res = analyse_run(run, d, args.t_tail)
+        res = analyse_run(run, d, args.t_tail, draw=args.figures == 'all')
         results.append(res)
         for w in run.warnings:
             log(f'{run.name}: warning: {w}')
@@ -294,7 +306,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if len(runs) > 1:
         cdir = args.out if args.out is not None else default_out_dir(args.bags[0]).parent / \
             'comparison'
-        res = compare_runs(runs, results, cdir)
+        res = compare_runs(runs, results, cdir, draw=args.figures != 'none')
         log(f'comparison of {len(runs)} runs -> {res["report"]}')
     log(f'done in {time.perf_counter() - t0:.2f} s')
     return 0

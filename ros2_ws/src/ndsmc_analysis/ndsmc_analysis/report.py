@@ -197,6 +197,8 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
     if report:
         lines += _recorder_report(report)
     lines += ['## Figures', '']
+    if not figures:
+        lines += ['Not drawn (`ndsmc-analyze --figures` asked for none of this run).', '']
     for f in figures:
         if f['file'] is None:
             lines += [f'### {f["title"]}', '', f'Not drawn: {f["reason"]}.', '']
@@ -312,6 +314,8 @@ def comparison_report(out_dir: Path, runs: Sequence, metrics: Sequence[Dict],
     lines += _chattering_check(runs, metrics)
     lines += ['## Overlays on aligned time', '',
               "Each run's time axis starts at its first step (t - t0).", '']
+    if not figures:
+        lines += ['Not drawn (`ndsmc-analyze --figures none`).', '']
     for f in figures:
         lines += [f'### {f["title"]}', '', f'![{f["title"]}]({f["file"]})', '']
     path = out_dir / 'report.md'
