@@ -1,4 +1,4 @@
-# ndsmc: the two commands that matter are `make run` and `make test`.
+# ndsmc: the commands that matter are `make run`, `make test` and `make test-fast`.
 # Each bootstraps what is missing first (`make setup`): a venv of pinned wheels and a
 # colcon build of ros2_ws. Nothing is downloaded at run time.
 
@@ -11,7 +11,7 @@ MODE     ?= dsmc
 DURATION ?= 10
 TIMING   ?= real_time
 
-.PHONY: setup venv build run test test-container bench clean
+.PHONY: setup venv build run test test-fast test-container bench clean
 
 setup: $(STAMP) build
 
@@ -32,8 +32,14 @@ build: $(STAMP)
 run: setup
 	bash scripts/run_loop.sh --mode $(MODE) --duration $(DURATION) --timing $(TIMING)
 
+# Every tier (tests/conftest.py): what CI runs; the 25 slowest tests are listed.
 test: setup
-	bash scripts/test.sh
+	bash scripts/test.sh --durations=25
+
+# The loop to work in: the core and ros tiers (the library, the CLIs, the analysis of
+# synthetic bags, rclpy in-process); no node process, no wall-clock run.
+test-fast: setup
+	bash scripts/test.sh -m 'core or ros' --durations=10
 
 bench: setup
 	bash scripts/bench.sh
@@ -43,7 +49,7 @@ clean:
 
 # The image, built and run: docker/build.sh (docker or podman; where the official ROS
 # base cannot be pulled, a local Debian base), a 5 s lockstep DSMC loop in the container
-# whose bag, metrics.json and report.md must land in ./bags/ on the host, then the test
-# suite inside the image. Times and the image size are printed.
+# whose bag, metrics.json and report.md must land in ./bags/ on the host, then in the
+# image the smoke set and the graph and tools tiers. Times and the image size are printed.
 test-container:
 	bash docker/test_container.sh

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # make test-container: build the image, run the loop in it, check what it left on the
-# host, run the test suite inside it. Prints the image size and the build and run times.
+# host, then in the image the smoke set (the installed commands, machine-independent
+# results) and the graph and tools tiers (tests/conftest.py): what the image changes.
+# The core tier is the host's (make test). Prints the image size and the times.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -27,9 +29,9 @@ assert m['messages_recorded'] == m['messages_expected'], m
 print(f"test-container: {sys.argv[1]}: mode dsmc, {m['samples']} samples, "
       f"{m['messages_recorded']}/{m['messages_expected']} messages recorded")
 PY
-echo "test-container: the test suite inside the image"
-bash docker/run.sh -- make test
+echo "test-container: the smoke set and the graph and tools tiers inside the image"
+bash docker/run.sh -- bash scripts/test.sh -m 'smoke or graph or tools' --durations=10
 t3=$(date +%s)
 source docker/engine.sh
 size="$("${ENGINE[@]}" image inspect ndsmc:latest --format '{{.Size}}')"
-echo "test-container: passed. image $((size / 1000000)) MB; build $((t1 - t0)) s, loop run $((t2 - t1)) s, make test in the image $((t3 - t2)) s"
+echo "test-container: passed. image $((size / 1000000)) MB; build $((t1 - t0)) s, loop run $((t2 - t1)) s, tests in the image $((t3 - t2)) s"

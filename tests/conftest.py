@@ -23,3 +23,87 @@ def ros_domain():
     import rosgraph
     with rosgraph.domain_id() as did:
         yield did
+
+
+# ---------------------------------------------------------------------------------------
+# Tiers, assigned by rule (README "Tests"). Each test gets exactly one tier marker:
+#   realtime  a wall-clock run of the node graph, judged by graph_util.real_time
+#             (marked `graph` too)
+#   graph     real nodes in separate processes over DDS (the module is marked `graph`)
+#   tools     the repository's own checks (lint, packaging)
+#   ros       rclpy in the test's own process (it asks for the `ros_domain` fixture)
+#   core      everything else: the library, the CLIs without ROS, synthetic bags
+# `make test-fast` runs core and ros; `make test` runs every tier.
+TIERS = ('core', 'ros', 'graph', 'realtime', 'tools')
+TOOLS_MODULES = {'test_lint', 'test_packaging'}
+PROCESS_TIERS = {'graph', 'realtime'}
+
+
+def tier_of(item) -> str:
+    if getattr(getattr(item, 'function', None), 'ndsmc_real_time', False):
+        return 'realtime'
+    if item.get_closest_marker('graph'):
+        return 'graph'
+    if item.module.__name__ in TOOLS_MODULES:
+        return 'tools'
+    if 'ros_domain' in item.fixturenames:
+        return 'ros'
+    return 'core'
+
+
+def pytest_configure(config):
+    for name in TIERS[:2] + TIERS[3:]:     # `graph` is registered in pytest.ini
+        config.addinivalue_line('markers', f'{name}: a test of the {name} tier (conftest.py)')
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        item.ndsmc_tier = tier_of(item)
+        item.add_marker(item.ndsmc_tier)
+        if item.ndsmc_tier == 'realtime':       # a real-time test is a graph test too
+            item.add_marker('graph')
+
+
+@pytest.fixture(autouse=True)
+def _processes_only_in_the_process_tiers(request):
+    """A test outside the graph and realtime tiers that starts a node process (asks
+    rosgraph.ros_env for its environment) fails, naming the rule: its module must be
+    marked `graph`, so that `make test-fast` never starts the node graph."""
+    import rosgraph
+    rosgraph.PROCESSES_FOR = (None if getattr(request.node, 'ndsmc_tier', 'graph')
+                              in PROCESS_TIERS else request.node.nodeid)
+    yield
+    rosgraph.PROCESSES_FOR = None
+
+
+_REAL_TIME = {'judged': [], 'not judged': []}
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    if getattr(item, 'ndsmc_tier', None) != 'realtime' or rep.when != 'call':
+        return
+    import graph_util
+    skipped_unjudged = rep.skipped and graph_util.NOT_JUDGED in str(rep.longrepr)
+    _REAL_TIME['not judged' if skipped_unjudged else 'judged'].append(item.nodeid)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    judged, unjudged = _REAL_TIME['judged'], _REAL_TIME['not judged']
+    if not judged and not unjudged:
+        return
+    tr = terminalreporter
+    tr.section('real-time tests')
+    tr.write_line(f'{len(judged)} judged, {len(unjudged)} not judged (every run overloaded)')
+    for nodeid in unjudged:
+        tr.write_line(f'  not judged: {nodeid}')
+    if not judged:
+        tr.write_line('FAILED: no real-time test was judged: this run says nothing about '
+                      'convergence in real time', red=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _REAL_TIME['not judged'] and not _REAL_TIME['judged']:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -148,6 +148,11 @@ def read_signals(bag_dir: pathlib.Path) -> Dict[str, np.ndarray]:
 OVERLOADED_FRACTION = 0.5
 
 
+# The reason of a real-time test's skip when every run was overloaded; tests/conftest.py
+# counts these apart from the judged ones.
+NOT_JUDGED = 'not judged'
+
+
 class Overloaded(Exception):
     """A real-time run missed a convergence bound in a run that was not real time."""
 
@@ -204,8 +209,9 @@ def real_time(attempts: int = 2):
                 except Overloaded as exc:
                     why.append(str(exc))
                     print(f'{test.__name__}: run {k + 1} overloaded: {exc}')
-            pytest.skip(f'not judged: the machine did not run the 100 Hz loop in real time '
-                        f'in any of {attempts} runs: ' + ' | '.join(why))
+            pytest.skip(f'{NOT_JUDGED}: the machine did not run the 100 Hz loop in real '
+                        f'time in any of {attempts} runs: ' + ' | '.join(why))
+        wrapper.ndsmc_real_time = True      # the realtime tier (tests/conftest.py)
         return wrapper
     return decorate
 

@@ -37,8 +37,17 @@ def domain_id():
     raise RuntimeError(f'no free ROS domain id in {DOMAIN_RANGE}')
 
 
+# The node id of the running test when it may not start node processes (its tier is not
+# graph or realtime: tests/conftest.py), else None.
+PROCESSES_FOR = None
+
+
 def ros_env(did: int, **extra) -> dict:
     """The environment for a node process of a test on domain ``did``."""
+    if PROCESSES_FOR is not None:
+        raise RuntimeError(f'{PROCESSES_FOR} starts a node process but is not in the graph '
+                           f'tier: mark its module `pytestmark = pytest.mark.graph` '
+                           f'(tests/conftest.py, tiers)')
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(did)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -22,6 +22,8 @@ CONFIG = bh.ROOT / 'config'
 STEPS = 1000
 LOOP_TOPICS = [t for t in topics.LAYOUTS]  # every contract topic is published by plant_sim
 
+pytestmark = [pytest.mark.graph]
+
 
 def params(node):
     return ['--params-file', CONFIG / 'common.yaml', '--params-file', CONFIG / f'{node}.yaml']

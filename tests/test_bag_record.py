@@ -19,6 +19,8 @@ from ndsmc_core import topics
 PUBLISHER = bh.ROOT / 'tests' / 'bag_publisher.py'
 DT = 0.01
 
+pytestmark = [pytest.mark.graph]
+
 
 def record(procs, out, *params):
     argv = [bh.exe('recorder'), '--ros-args', '-p', f'output:={out}']

@@ -13,6 +13,8 @@ from ndsmc_core import cli, loop, metrics, params
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
+pytestmark = [pytest.mark.smoke]      # in the image too: the installed commands
+
 
 def read_csv(path):
     with open(path, newline='') as fh:

@@ -31,6 +31,8 @@ from ndsmc_core import (controllers, inputs, linalg, loop, observer, params, pla
 COMMON = params.CommonParams()
 RNG_SEEDS = range(40)
 
+pytestmark = [pytest.mark.smoke]      # in the image too: results independent of the machine
+
 
 # ------------------------------------------------------------ linalg against LAPACK
 

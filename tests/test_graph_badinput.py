@@ -292,7 +292,6 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
         assert y.max() <= 0.1, float(y.max())
 
 
-@pytest.mark.flaky(reruns=1)   # real time on shared cores (tests/test_graph_hardware.py)
 @graph_util.real_time()
 def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
     with rosgraph.domain_id() as did:

@@ -69,6 +69,7 @@ def test_watchdog_expires_without_commands_and_after_the_timeout():
     assert wd.expired(10.06)
 
 
+@pytest.mark.graph          # a node process, if one that exits at once
 def test_driver_without_a_device_exits_2_naming_the_parameter():
     res = subprocess.run([sys.executable, str(DRIVER)], capture_output=True, text=True,
                          timeout=60, env=rosgraph.ros_env(0))
@@ -104,9 +105,7 @@ def _closed_loop_run(run_dir, env, ros_domain):
 
 
 # Real time on shared cores, as the hardware stand-in's (tests/test_graph_hardware.py):
-# an overloaded run is not counted (graph_util.real_time), a miss gets one rerun
-# (pytest-rerunfailures), which pytest's summary lists.
-@pytest.mark.flaky(reruns=1)
+# an overloaded run is not counted (graph_util.real_time), a miss in a real-time run fails.
 @graph_util.real_time()
 def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     env = rosgraph.ros_env(ros_domain)

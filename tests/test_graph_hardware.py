@@ -24,9 +24,8 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 # loop latency p99 > 50 ms, seen at 50 % CPU steal) regulates no better than the offline
 # loop with that much delay (docs/method.md). Such a run is not counted
 # (graph_util.real_time: another run; every run overloaded is reported as skipped, with
-# its figures). A miss in a run that was real time gets one rerun (pytest-rerunfailures,
-# a colcon-core dependency), which the report lists as a rerun.
-@pytest.mark.flaky(reruns=1)
+# its figures). A miss in a run that was real time fails: graph_util.real_time is the
+# one retry, and only for a run the machine did not run in real time.
 @pytest.mark.parametrize('mode', ['dsmc'])
 @graph_util.real_time()
 def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
@@ -55,7 +54,6 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     assert h.std() > 5e-4, 'the stand-in stamps were expected to jitter'
 
 
-@pytest.mark.flaky(reruns=1)   # as above
 @graph_util.real_time()
 def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path, ros_domain):
     """The stand-in publishes nothing for 0.3 s at t = 3 s, the physics going on under
