@@ -92,7 +92,7 @@ def run_controller(run: Run):
             node = doc.get(section)
             if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
                 flat: Dict = {}
-                core_params._flatten(node['ros__parameters'], '', flat)
+                core_params.flatten(node['ros__parameters'], '', flat)
                 values.update(flat)
     values['mode'] = run.mode
     try:

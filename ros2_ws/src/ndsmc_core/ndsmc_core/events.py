@@ -31,6 +31,8 @@ import json
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
+from .params.schedule_entries import format_value
+
 __all__ = ['KINDS', 'SEGMENT_KINDS', 'TOPIC_SUFFIX', 'MSGTYPE', 'topic_of', 'encode',
            'decode', 'label', 'EventError', 'segment_events', 'first_mode']
 
@@ -103,14 +105,6 @@ def decode(text: str) -> Dict[str, Any]:
     return ev
 
 
-def _fmt(v) -> str:
-    if isinstance(v, (list, tuple)):
-        return '[' + ', '.join(_fmt(x) for x in v) + ']'
-    if isinstance(v, float):
-        return f'{v:g}'
-    return str(v)
-
-
 def label(event: Mapping[str, Any]) -> str:
     """Return a short marker label: ``-> smc``, ``h1=3``, ``deactivate``."""
     kind = event.get('kind')
@@ -122,7 +116,7 @@ def label(event: Mapping[str, Any]) -> str:
     for name, value in (event.get('changes') or {}).items():
         if kind == 'switch' and name == 'mode':
             continue
-        parts.append(f'{name}={_fmt(value)}')
+        parts.append(f'{name}={format_value(value)}')
     return ', '.join(parts) or kind or '?'
 
 

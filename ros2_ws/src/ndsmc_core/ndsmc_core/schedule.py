@@ -22,175 +22,19 @@ included), so a schedule that would break a rule at 12 s is refused before step 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-import math
-import re
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-import yaml
-
 from . import params
+from .params import parse_schedule as parse
+from .params.schedule_entries import Change, NODES
 
 __all__ = ['Change', 'Schedule', 'Cursor', 'parse', 'REACH_TOL', 'NODES', 'merged',
            'from_params', 'describe']
 
 #: A stamp t reaches the time T of an entry when t >= T - REACH_TOL [s].
 REACH_TOL = 1e-9
-#: Nodes whose live parameters a schedule may change.
-NODES = ('controller', 'neural_observer')
-
-
-class _Loader(yaml.SafeLoader):
-    """YAML as ROS reads a value: ``1e9`` is a float (PyYAML's YAML 1.1 wants ``1.0e9``)."""
-
-
-_Loader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-               |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-               |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-               |[-+]?\.(?:inf|Inf|INF)
-               |\.(?:nan|NaN|NAN))$""", re.X),
-    list('-+0123456789.'))
-
-
-def read_value(text: str):
-    """Return a value as written after ``name=`` (YAML, with ``1e9`` a float as in ROS)."""
-    return yaml.load(text, Loader=_Loader)
-
-
-@dataclass(frozen=True)
-class Change:
-    """One entry of a schedule.
-
-    Attributes
-    ----------
-    t : float
-        Time of the change [s].
-    node : str
-        ``controller`` or ``neural_observer``.
-    values : tuple of (name, value)
-        ROS names and canonical values (validated by their spec).
-    text : str
-        The entry as written (for logs, events and figure labels).
-    index : int
-        Position in the schedule.
-    """
-
-    t: float
-    node: str
-    values: Tuple[Tuple[str, Any], ...]
-    text: str
-    index: int
-
-    def as_dict(self) -> Dict[str, Any]:
-        """Return name -> value (lists for arrays, as ROS and JSON want them)."""
-        return {n: (list(v) if isinstance(v, tuple) else v) for n, v in self.values}
-
-    @property
-    def label(self) -> str:
-        """Short label for a figure marker: ``mode=smc``, ``h1=3``."""
-        return ', '.join(f'{n}={_fmt(v)}' for n, v in self.values)
-
-
-def _fmt(v) -> str:
-    if isinstance(v, (list, tuple)):
-        return '[' + ', '.join(_fmt(x) for x in v) + ']'
-    if isinstance(v, float):
-        return f'{v:g}'
-    return str(v)
-
-
-def _split_assignments(text: str) -> List[str]:
-    """Split ``a=1, b=[1, 2]`` at the commas outside brackets."""
-    parts, depth, cur = [], 0, []
-    for ch in text:
-        if ch in '[(':
-            depth += 1
-        elif ch in '])':
-            depth -= 1
-        if ch == ',' and depth == 0:
-            parts.append(''.join(cur))
-            cur = []
-        else:
-            cur.append(ch)
-    parts.append(''.join(cur))
-    return [p.strip() for p in parts]
-
-
-def _live_specs() -> Dict[str, Tuple[str, params.ParamSpec]]:
-    out = {}
-    for node in NODES:
-        for spec in params.SPECS[node]:
-            if spec not in params.COMMON_SPECS:
-                out[spec.name] = (node, spec)
-    return out
-
-
-def parse(entries: Sequence[str], source: str = '<schedule>') -> Tuple[Change, ...]:
-    """Parse and validate the entries (each on its own) into changes.
-
-    Raises
-    ------
-    params.ParameterError
-        Naming the entry, what is wrong and the expected form.
-    """
-    if isinstance(entries, str):
-        entries = [entries]
-    specs = _live_specs()
-    out: List[Change] = []
-    last_t = -math.inf
-    form = "expected 'T: name=value[, name=value ...]', e.g. '5.0: mode=dsmc_ltro'"
-    for i, entry in enumerate(entries):
-        where = f"{source}: parameter 'schedule' entry {i} {entry!r} is refused"
-        if not isinstance(entry, str):
-            raise params.ParameterError(f'{where}: not a string ({form})')
-        head, sep, rest = entry.partition(':')
-        if not sep:
-            raise params.ParameterError(f"{where}: no ':' after the time ({form})")
-        try:
-            t = float(head.strip())
-        except ValueError:
-            raise params.ParameterError(
-                f'{where}: time {head.strip()!r} is not a number ({form})') from None
-        if not (math.isfinite(t) and t >= 0.0):
-            raise params.ParameterError(f'{where}: time {t!r} must be finite and >= 0')
-        if t < last_t:
-            raise params.ParameterError(
-                f'{where}: time {t!r} is before the previous entry ({last_t!r}); entries '
-                'must be in non-decreasing time')
-        last_t = t
-        values: List[Tuple[str, Any]] = []
-        node: Optional[str] = None
-        for part in _split_assignments(rest):
-            name, eq, raw = part.partition('=')
-            name = name.strip()
-            if not eq or not name:
-                raise params.ParameterError(f'{where}: {part!r} is not name=value ({form})')
-            if name not in specs:
-                ro = [s for n in params.SPECS.values() for s in n if s.name == name]
-                why = f'read-only, {ro[0].reason}' if ro else 'unknown parameter'
-                live = sorted(n for n, (_o, s) in specs.items() if s.live)
-                raise params.ParameterError(
-                    f"{where}: '{name}' cannot be scheduled: {why} (expected a live "
-                    f"parameter: {', '.join(live)})")
-            owner, spec = specs[name]
-            if spec.read_only:
-                raise params.ParameterError(
-                    f"{where}: '{name}' cannot be scheduled: read-only, {spec.reason}")
-            if node is not None and owner != node:
-                raise params.ParameterError(
-                    f'{where}: mixes parameters of {node} and {owner}; write one entry '
-                    'per node')
-            node = owner
-            try:
-                value = read_value(raw.strip())
-            except yaml.YAMLError:
-                raise params.ParameterError(f'{where}: value {raw.strip()!r} of '
-                                            f"'{name}' is not valid YAML") from None
-            values.append((name, spec.validate(value, where)))
-        out.append(Change(t, node, tuple(values), entry.strip(), i))
-    return tuple(out)
+# parse(entries, source): the entries each on their own (ndsmc_core.params.parse_schedule);
+# Change and NODES: ndsmc_core.params.schedule_entries.
 
 
 class Schedule:
