@@ -344,6 +344,8 @@ def write_bag(path, signals: Mapping[str, Iterable[float]], mode: str, *,
     cdata = {'mode': mode} if record_mode else {}
     cdata.update({'dt': repr(float(dt)), 'source': 'tests/synth.py'})
     cdata.update({k: str(v) for k, v in (custom_data or {}).items()})
+    for k in [k for k, v in (custom_data or {}).items() if v is None]:
+        del cdata[k]                     # None: leave the entry out (dt=None: no dt entry)
 
     if not split_steps or split_steps >= n:
         _write_part(path, streams, cdata, clock)

@@ -224,3 +224,30 @@ def test_state_and_command_only_gives_what_it_can(tmp_path, run_samples):
     assert 'fig13_s1.png' not in figs
     report = (bag.path / 'report.md').read_text()
     assert '/controller/internals not in the bag' in report
+
+
+def test_dt_and_gains_come_from_the_recorded_files_merged_in_the_order_of_the_run(
+        tmp_path, run_samples):
+    """Two recorded files: the later one wins, as it did for the nodes (params_files)."""
+    import json
+
+    import yaml
+    from ndsmc_analysis.signals import recorded_params
+    first = yaml.safe_dump({'/**': {'ros__parameters': {'dt': 0.02}},
+                            'controller': {'ros__parameters': {'h1': 3.0}}})
+    later = yaml.safe_dump({'/**': {'ros__parameters': {'dt': 0.01}},
+                            'controller': {'ros__parameters': {'h1': 2.5}}})
+    # custom_data lists z_first before a_later only by insertion; params_files says
+    # the run gave z_first, then a_later (name order would put a_later first)
+    custom = {'params:z_first.yaml': first, 'params:a_later.yaml': later,
+              'params_files': json.dumps(['z_first.yaml', 'a_later.yaml'])}
+    values = recorded_params(custom, 'controller')
+    assert values['dt'] == 0.01 and values['h1'] == 2.5
+    custom['params_files'] = json.dumps(['a_later.yaml', 'z_first.yaml'])
+    assert recorded_params(custom, 'controller')['h1'] == 3.0
+    custom['params_files'] = json.dumps(['z_first.yaml', 'a_later.yaml'])
+    bag = synth.write_bag(tmp_path / 'two_files', run_samples, 'dsmc',
+                          custom_data=dict(custom, dt=None))     # dt from the files only
+    run = read_run(bag.path)
+    assert 'dt' not in run.custom_data and run.dt == 0.01
+    assert analyze.run_controller(run).h1 == 2.5

@@ -104,6 +104,22 @@ def test_load_merges_wildcard_first_then_node_and_files_in_order(tmp_path):
     assert params.common_params(values).dt == 0.02
 
 
+def test_texts_merge_as_the_files_do(tmp_path):
+    """The loader of a bag's recorded files is the files' loader: same values, same order."""
+    a = yaml.safe_dump({'/**': {'ros__parameters': {'dt': 0.02, 'h1': 9.0}},
+                        'controller': {'ros__parameters': {'h1': 3.0}}})
+    b = yaml.safe_dump({'/**': {'ros__parameters': {'dt': 0.005}}})
+    (tmp_path / 'a.yaml').write_text(a)
+    (tmp_path / 'b.yaml').write_text(b)
+    from_files = params.load([tmp_path / 'a.yaml', tmp_path / 'b.yaml'], 'controller')
+    from_texts = params.load_texts([('a.yaml', a), ('b.yaml', b)], 'controller')
+    assert dict(from_texts) == dict(from_files) == {'dt': 0.005, 'h1': 3.0}
+    assert from_texts.origin == {'dt': 'b.yaml', 'h1': 'a.yaml'}
+    assert params.load_texts([('b.yaml', b), ('a.yaml', a)], 'controller')['dt'] == 0.02
+    with pytest.raises(params.ParameterError, match='bag.yaml: not valid YAML'):
+        params.load_texts([('bag.yaml', 'a: [1')], 'controller')
+
+
 def test_error_names_file_parameter_value_rule(tmp_path):
     f = tmp_path / 'bad.yaml'
     f.write_text('controller:\n  ros__parameters:\n    dsmc:\n      lam: [10.0, -1.0]\n')

@@ -45,7 +45,7 @@ from . import export, outages, report
 from .figures import compare as compare_figs
 from .figures import figures_for
 from .figures.common import MODE_NAMES, save, shade_spans
-from .signals import BagError, MODES, read_run, Run
+from .signals import BagError, MODES, read_run, recorded_params, Run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
@@ -71,31 +71,15 @@ def surface_gains(run: Run) -> Dict:
 def run_controller(run: Run):
     """Return the run's controller parameters at its start (``params.ControllerParams``).
 
-    From the parameter files the recorder stored in ``custom_data`` (``params:<path>``,
-    merged in their order as ROS does), else the paper defaults (what the nodes declare
-    without a file). A file that does not validate falls back to the defaults. The mode
-    is the run's.
+    From the parameter files the recorder stored in ``custom_data``, merged as ROS
+    merges them (:func:`ndsmc_analysis.signals.recorded_params`), else the paper
+    defaults (what the nodes declare without a file). Files that do not validate fall
+    back to the defaults. The mode is the run's.
     """
-    import yaml
     from ndsmc_core import params as core_params
-    values: Dict = {}
-    for key, text in run.custom_data.items():
-        if not key.startswith('params:'):
-            continue
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError:
-            continue
-        if not isinstance(doc, dict):
-            continue
-        for section in ('/**', 'controller', '/controller'):
-            node = doc.get(section)
-            if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
-                flat: Dict = {}
-                core_params.flatten(node['ros__parameters'], '', flat)
-                values.update(flat)
-    values['mode'] = run.mode
     try:
+        values = recorded_params(run.custom_data, 'controller')
+        values['mode'] = run.mode
         return core_params.controller_params(values, 'bag custom_data', strict=False)
     except core_params.ParameterError:
         return core_params.ControllerParams(mode=run.mode)

@@ -409,31 +409,52 @@ def _positive(value) -> Optional[float]:
     return value if math.isfinite(value) and value > 0 else None
 
 
+def recorded_params(custom: Dict[str, str], node_name: str):
+    """Return what ``node_name`` took from the parameter files the bag records.
+
+    The recorder stores each file's text as ``params:<name>`` and their order as
+    ``params_files`` (a JSON list); they are merged as ROS merges the files, in that
+    order, later files winning and in each the node's own section over ``/**``
+    (:func:`ndsmc_core.params.load_texts`, the loader of the nodes' files). A bag without
+    ``params_files`` gives them in the order its ``custom_data`` lists them.
+
+    Returns
+    -------
+    ndsmc_core.params.ParamValues
+        Empty if the bag records no file.
+
+    Raises
+    ------
+    ndsmc_core.params.ParameterError
+        A recorded text is not a parameter file.
+    """
+    import json
+
+    from ndsmc_core import params
+    keys = [k for k in custom if k.startswith('params:')]
+    try:
+        order = [f'params:{n}' for n in json.loads(custom.get('params_files', '[]'))]
+    except (TypeError, ValueError):
+        order = []
+    if sorted(order) == sorted(keys):
+        keys = order
+    return params.load_texts([(k[len('params:'):], custom[k]) for k in keys], node_name)
+
+
 def _dt_from_custom(custom: Dict[str, str]) -> Optional[float]:
     """Return dt from ``custom_data``.
 
-    A ``dt`` entry, else the ``/**`` section's ``dt`` of a recorded parameter file
-    (``params:<path>``, the recorder's convention).
+    A ``dt`` entry, else the ``dt`` plant_sim took from the recorded parameter files
+    (:func:`recorded_params`); None if neither says it or a file does not parse.
     """
+    from ndsmc_core import params
     dt = _positive(custom.get('dt'))
     if dt is not None:
         return dt
-    import yaml
-    for key, text in sorted(custom.items()):
-        if not key.startswith('params:'):
-            continue
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError:
-            continue
-        if not isinstance(doc, dict):
-            continue
-        for section in ('/**', 'plant_sim', '/plant_sim'):
-            params = (doc.get(section) or {}).get('ros__parameters') \
-                if isinstance(doc.get(section), dict) else None
-            if isinstance(params, dict) and _positive(params.get('dt')) is not None:
-                return _positive(params['dt'])
-    return None
+    try:
+        return _positive(recorded_params(custom, 'plant_sim').get('dt'))
+    except params.ParameterError:
+        return None
 
 
 def timing_from_log_times(t: np.ndarray, state_log_ns: np.ndarray,

@@ -34,26 +34,17 @@ def recorded_plant_params(run):
     (PlantParams, str)
         The parameters and where they came from.
     """
-    import tempfile
-    from pathlib import Path
-
     from ndsmc_core import params
 
-    texts = [(k[len('params:'):], v) for k, v in sorted(run.custom_data.items())
-             if k.startswith('params:')]
-    if not texts:
+    from ..signals import recorded_params
+
+    if not any(k.startswith('params:') for k in run.custom_data):
         return params.PlantParams(), 'paper defaults (the bag records no parameter files)'
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            files = []
-            for i, (name, text) in enumerate(texts):
-                f = Path(tmp) / f'{i}_{Path(name).name}'
-                f.write_text(text)
-                files.append(f)
-            values = params.load(files, 'plant_sim')
-            return params.plant_params(values, 'recorded parameter files', strict=False), \
-                'the recorded parameter files'
-    except (ValueError, OSError) as err:
+        values = recorded_params(run.custom_data, 'plant_sim')
+        return params.plant_params(values, 'recorded parameter files', strict=False), \
+            'the recorded parameter files'
+    except params.ParameterError as err:
         return params.PlantParams(), f'paper defaults (recorded files unreadable: {err})'
 
 

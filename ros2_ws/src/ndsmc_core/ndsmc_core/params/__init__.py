@@ -19,7 +19,8 @@ from .engine import (check_change, DT, ParameterError, ParamSpec, ROS_TYPES, spe
                      specs_of)
 from .graph import AUTOSTART
 from .loading import (apply_changes, as_ros_values, check_cross, common_params,
-                      controller_params, flatten, load, node_settings, NodeSettings,
+                      controller_params, flatten, load, load_texts, node_settings,
+                      NodeSettings,
                       observer_params, ParamValues, plant_params, validate_node)
 from .paper import (ALL_NODES, COMMON_SECTION, COMMON_SPECS, CommonParams, CONTROLLER_SPECS,
                     ControllerParams, defaults, GRAPH_SPECS, LAWS, MODELS, MODES, NODE_NAMES,
@@ -36,5 +37,5 @@ __all__ = [
     'ALL_NODES', 'qos_overrides_refusal', 'check_change', 'ROS_TYPES', 'ROS_BUILTIN',
     'COMMON_SPECS', 'PLANT_SPECS', 'OBSERVER_SPECS', 'CONTROLLER_SPECS', 'GRAPH_SPECS',
     'AUTOSTART', 'NodeSettings', 'node_settings', 'as_ros_values', 'validate_node',
-    'flatten', 'parse_schedule',
+    'flatten', 'parse_schedule', 'load_texts',
 ]

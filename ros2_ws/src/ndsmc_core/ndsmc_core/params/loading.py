@@ -84,16 +84,36 @@ def load(files: Union[str, pathlib.Path, Iterable[Union[str, pathlib.Path]]],
     """
     if isinstance(files, (str, pathlib.Path)):
         files = [files]
-    sections = (COMMON_SECTION,) if node_name == COMMON_SECTION else (
-        COMMON_SECTION,) + _node_keys(node_name)
-    values = ParamValues()
+    texts = []
     for path in files:
         path = str(path)
         try:
             with open(path, encoding='utf-8') as fh:
-                doc = yaml.safe_load(fh)
+                texts.append((path, fh.read()))
         except OSError as exc:
             raise ParameterError(f'{path}: cannot read parameter file: {exc.strerror}') from None
+    return load_texts(texts, node_name)
+
+
+def load_texts(texts: Iterable[Tuple[str, str]], node_name: str) -> ParamValues:
+    """Merge what applies to one node from parameter files given as texts.
+
+    ``texts`` are ``(source, YAML text)`` pairs in the order ROS takes the files (later
+    values win; in each, the ``/**`` section first, then the node's own): what
+    :func:`load` reads from disk, or the files a bag's ``custom_data`` holds
+    (``params:<path>``, in the order the run gave them). ``.origin`` names the source.
+
+    Raises
+    ------
+    ParameterError
+        If a text is not YAML or does not have the ``ros__parameters`` layout.
+    """
+    sections = (COMMON_SECTION,) if node_name == COMMON_SECTION else (
+        COMMON_SECTION,) + _node_keys(node_name)
+    values = ParamValues()
+    for path, text in texts:
+        try:
+            doc = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise ParameterError(f'{path}: not valid YAML: {exc}') from None
         if doc is None:
