@@ -80,6 +80,21 @@ def test_an_override_for_another_node_is_not_this_nodes():
     assert 'eta' in refusal('neural_observer', 'neural_observer:eta:=-1.0')
 
 
+def test_one_parser_of_the_parameter_arguments_for_the_preflight_and_the_nodes():
+    argv = ['controller', '--ros-args', '--params-file', 'a.yaml', '-p', 'h1:=3.0',
+            '-p', 'controller:h2:=0.25', '--param', '/plant_sim:duration:=0.0',
+            '-p', '/**:dt:=0.005', '--params-file', 'b.yaml', '-p', 'no_value']
+    files, overrides = preflight.parse_ros_args(argv)
+    assert files == ['a.yaml', 'b.yaml']
+    assert overrides == [('', 'h1', '3.0'), ('controller', 'h2', '0.25'),
+                         ('plant_sim', 'duration', '0.0'), ('**', 'dt', '0.005')]
+    assert [preflight.applies_to(t, 'controller') for t, _n, _v in overrides] == [
+        True, True, False, True]
+    got = preflight.parse_node_args('controller', argv)
+    assert got.files == files
+    assert got.overrides == [('h1', 3.0, False), ('h2', 0.25, True), ('dt', 0.005, False)]
+
+
 def test_core_cross_rules_and_lengths():
     assert 'wrong length 2, expected 3' in refusal('controller', 'controller:dsmc.k:=[1.0,2.0]')
     assert "'mode' = 'pid'" in refusal('controller', 'controller:mode:=pid')

@@ -29,6 +29,7 @@ from __future__ import annotations
 import sys
 from typing import Dict, Iterable, List, Optional, Sequence
 
+from ndsmc_core import preflight
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
@@ -45,8 +46,7 @@ class ConfigError(ValueError):
 
 def params_files_from_argv(argv: Optional[Sequence[str]] = None) -> List[str]:
     """Return the files given after ``--params-file`` in the ROS arguments."""
-    argv = list(sys.argv if argv is None else argv)
-    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+    return preflight.parse_ros_args(sys.argv if argv is None else argv)[0]
 
 
 def overrides_from_argv(argv: Optional[Sequence[str]] = None,
@@ -60,16 +60,10 @@ def overrides_from_argv(argv: Optional[Sequence[str]] = None,
 
 
 def _overrides(argv, node_name):
-    argv = list(sys.argv if argv is None else argv)
-    out = []
-    for i, a in enumerate(argv[:-1]):
-        if a in ('-p', '--param') and ':=' in argv[i + 1]:
-            lhs = argv[i + 1].split(':=', 1)[0]
-            node, _, name = lhs.rpartition(':')
-            if node and node_name is not None and node.strip('/') != node_name.strip('/'):
-                continue
-            out.append((name, bool(node)))
-    return out
+    """(name, qualified) of the overrides that apply to ``node_name`` (all with None)."""
+    _files, overrides = preflight.parse_ros_args(sys.argv if argv is None else argv)
+    return [(name, target not in ('', '**')) for target, name, _v in overrides
+            if node_name is None or preflight.applies_to(target, node_name)]
 
 
 def source_text(argv: Optional[Sequence[str]] = None) -> str:

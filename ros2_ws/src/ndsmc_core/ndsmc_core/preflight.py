@@ -44,8 +44,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 from ndsmc_core import params
 import yaml
 
-__all__ = ['NodeArgs', 'parse_value', 'ros_type_of', 'parse_node_args', 'check_node',
-           'node_specs', 'overrides_document', 'main']
+__all__ = ['NodeArgs', 'parse_value', 'ros_type_of', 'parse_node_args', 'parse_ros_args',
+           'applies_to', 'check_node', 'node_specs', 'overrides_document', 'main']
 
 #: ROS parameters every node has; never refused.
 ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
@@ -139,27 +139,46 @@ def ros_type_of(value: Any) -> Optional[str]:
 
 # ------------------------------------------------------------------ argument parsing
 
-def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
-    """Return the ``--params-file`` files and the ``-p`` overrides that apply to ``node``."""
-    out = NodeArgs(node)
+def parse_ros_args(ros_args: Sequence[str]) -> Tuple[List[str], List[Tuple[str, str, str]]]:
+    """Return the parameter arguments of a command line, as rcl reads them.
+
+    The ``--params-file`` files, and the ``-p`` / ``--param`` overrides as
+    ``(target, name, value text)`` with the target node of ``-p node:name:=value``
+    (``''`` for an unqualified one, ``'**'`` for ``/**:``), in command-line order. The
+    one parser of these arguments: the pre-flight's and the nodes' (``ndsmc.params_ros``).
+    """
+    files: List[str] = []
+    overrides: List[Tuple[str, str, str]] = []
     args = list(ros_args)
     i = 0
     while i < len(args):
         a = args[i]
         if a == '--params-file' and i + 1 < len(args):
-            out.files.append(args[i + 1])
+            files.append(args[i + 1])
             i += 2
             continue
         if a in ('-p', '--param') and i + 1 < len(args) and ':=' in args[i + 1]:
             lhs, value = args[i + 1].split(':=', 1)
             target, _, name = lhs.rpartition(':')
-            target = target.strip('/')
-            if not target or target == '**' or target == node:
-                out.overrides.append((name, parse_value(value), bool(target)
-                                      and target != '**'))
+            overrides.append((target.strip('/'), name, value))
             i += 2
             continue
         i += 1
+    return files, overrides
+
+
+def applies_to(target: str, node: str) -> bool:
+    """Return True if an override of ``target`` (:func:`parse_ros_args`) sets ``node``'s."""
+    return target in ('', '**') or target == node.strip('/')
+
+
+def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
+    """Return the ``--params-file`` files and the ``-p`` overrides that apply to ``node``."""
+    files, overrides = parse_ros_args(ros_args)
+    out = NodeArgs(node, files=files)
+    for target, name, value in overrides:
+        if applies_to(target, node):
+            out.overrides.append((name, parse_value(value), target not in ('', '**')))
     return out
 
 
