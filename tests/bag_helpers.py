@@ -92,14 +92,21 @@ def rosbags_counts(bag) -> collections.Counter:
 
 def rosbags_stamps(bag, topic: str) -> list:
     """Element 0 (t) of every message of a Float64MultiArray topic, by rosbags."""
+    return [t for _log_ns, t in rosbags_logged_stamps(bag, topic)]
+
+
+def rosbags_logged_stamps(bag, topic: str) -> list:
+    """(log time in ns after the bag start, element 0) of every message of a
+    Float64MultiArray topic in log-time order, by rosbags."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     out = []
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
-        for conn, _t, raw in reader.messages(connections=conns):
-            out.append(float(store.deserialize_cdr(raw, conn.msgtype).data[0]))
+        for conn, log_ns, raw in reader.messages(connections=conns):
+            out.append((log_ns - reader.start_time,
+                        float(store.deserialize_cdr(raw, conn.msgtype).data[0])))
     return out
 
 

@@ -209,7 +209,7 @@ def test_replay_topics_remap_offset_clock(ten_second_bag, ros_domain, tmp_path):
     out = tmp_path / 'played'
     procs = bh.Procs(ros_domain, tmp_path / 'logs')
     try:
-        rec = record(procs, out, "regex:=^/replayed/", 'discovery_s:=0.2')
+        rec = record(procs, out, "regex:=^/replayed/|^/clock$", 'discovery_s:=0.2')
         play = procs.start('replay', [
             bh.exe('replay'), ten_second_bag['bag'], '--rate', '4', '--start-offset', '2.0',
             '--topics', '/plant/state', '--remap', '/plant/state:=/replayed/state',
@@ -219,8 +219,14 @@ def test_replay_topics_remap_offset_clock(ten_second_bag, ros_domain, tmp_path):
     finally:
         procs.close()
     counts = bh.rosbags_counts(out)
-    assert set(counts) == {'/replayed/state'}
+    assert set(counts) == {'/replayed/state', '/clock'}
     stamps = bh.rosbags_stamps(out, '/replayed/state')
+    clock = clock_times(out)
+    # /clock is the playback position: from the offset on, never back, never past the end.
+    assert len(clock) >= len(stamps)
+    assert all(a <= b for a, b in zip(clock, clock[1:]))
+    bag_start, bag_end = bag_span(ten_second_bag['bag'])
+    assert bag_start + 2e9 <= clock[0] and clock[-1] <= bag_end
     # The offset counts from the bag's start (its first message, of any topic), as in
     # ros2 bag play: the first replayed state is the first one logged >= start + 2 s.
     from rosbags.rosbag2 import Reader
@@ -235,9 +241,29 @@ def test_replay_topics_remap_offset_clock(ten_second_bag, ros_domain, tmp_path):
     assert f'published {len(stamps)} messages' in procs.log(play)
 
 
+def clock_times(bag) -> list:
+    """The /clock values (ns) of a bag in log-time order."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == '/clock']
+        return [(m.clock.sec * 1_000_000_000 + m.clock.nanosec) for m in (
+            store.deserialize_cdr(raw, c.msgtype) for c, _t, raw in
+            reader.messages(connections=conns))]
+
+
+def bag_span(bag):
+    """(start, end) log times of a bag, ns."""
+    from rosbags.rosbag2 import Reader
+    with Reader(bag) as reader:
+        return reader.start_time, reader.end_time
+
+
 def test_replay_refuses_bad_arguments(tmp_path):
     import subprocess
-    for args in (['--rate', '0'], ['--remap', 'nope'], ['--topics', '/not/there']):
+    for args in (['--rate', '0'], ['--rate', 'nan'], ['--rate', '1e300'], ['--remap', 'nope'],
+                 ['--playback-duration', '-1'], ['--topics', '/not/there']):
         res = subprocess.run([bh.exe('replay'), str(tmp_path / 'missing'), *args],
                              capture_output=True, text=True, timeout=30)
         assert res.returncode == 2, (args, res.stdout, res.stderr)
