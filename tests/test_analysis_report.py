@@ -20,6 +20,7 @@ from ndsmc_analysis import analyze
 
 import synth
 from ndsmc_analysis.figures import PAPER_FIGURE_MAP, figures_for
+from ndsmc_analysis.signals import read_run
 from ndsmc_core import loop, metrics, params, topics
 
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
@@ -95,6 +96,21 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
     assert layout.find('./previouslyLoaded_Datafiles/fileInfo').get('filename') == 'signals.csv'
     curves = [c.get('name') for c in layout.iter('curve')]
     assert 'x1' in curves and set(curves) <= set(header)
+    # The Foxglove layout: the same panes, each curve the message path of its field in
+    # the bag's layouts, and the panel tree holding every panel once.
+    fox = json.loads((bag.path / 'foxglove_layout.json').read_text())
+    paths = {p['label']: p['value'] for cfg in fox['configById'].values() for p in cfg['paths']}
+    assert set(paths) == set(curves)
+    layouts = {name: td.layout for name, td in read_run(bag.path).topics.items()}
+    for label, path in paths.items():
+        topic, index = re.fullmatch(r'(/[\w/]+)\.data\[(\d+)\]', path).groups()
+        assert layouts[topic].fields[int(index)] == label, path
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node['first']) + leaves(
+            node['second'])
+    assert sorted(leaves(fox['layout'])) == sorted(fox['configById'])
+    assert 'foxglove_layout.json' in report
 
 
 def test_figure_registry_covers_figs_2_to_22():

@@ -15,7 +15,8 @@ Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
   figure, a ``segments`` entry in ``metrics.json`` (the metrics of each segment between
   changes, ``ndsmc_core.metrics.segments``, with the command jump at each switch) and
   the segment and change tables in ``report.md``;
-- ``signals.csv`` (the aligned signals of every state step) and ``plotjuggler_layout.xml``.
+- ``signals.csv`` (the aligned signals of every state step), ``plotjuggler_layout.xml``
+  (over the CSV) and ``foxglove_layout.json`` (over the bag).
 
 ``--figures comparison`` draws only the comparison's figures, ``--figures none`` no figure
 at all (metrics, reports and CSV only: many bags of a sweep, say).
@@ -48,7 +49,7 @@ from .figures.common import MODE_NAMES, save, shade_spans
 from .signals import BagError, MODES, read_run, recorded_params, Run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
-           'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME']
+           'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME', 'FOXGLOVE_LAYOUT_NAME']
 
 FIG_DIR = 'figures'
 #: --figures: which figures are drawn
@@ -58,6 +59,7 @@ FIGURE_CHOICES = ('all', 'comparison', 'none')
 REJECTED_KEY = 'messages_rejected'
 CSV_NAME = 'signals.csv'
 LAYOUT_NAME = 'plotjuggler_layout.xml'
+FOXGLOVE_LAYOUT_NAME = 'foxglove_layout.json'
 
 
 def surface_gains(run: Run) -> Dict:
@@ -168,9 +170,11 @@ def analyse_run(run: Run, out_dir: Path, t_tail: Optional[float] = None,
     cols = export.write_csv(out_dir / CSV_NAME, run)
     export.write_plotjuggler_layout(out_dir / LAYOUT_NAME, CSV_NAME, cols,
                                     (run.record['t'][0], run.record['t'][-1]))
+    export.write_foxglove_layout(out_dir / FOXGLOVE_LAYOUT_NAME, run)
     rep = report.run_report(out_dir, run, m, figures, CSV_NAME, LAYOUT_NAME,
                             export.foxglove_paths(run), t_tail, gaps=gaps, outages=outs,
-                            events=events, segments=segments)
+                            events=events, segments=segments,
+                            foxglove_layout=FOXGLOVE_LAYOUT_NAME)
     return {'metrics': m, 'figures': figures, 'report': rep, 'out_dir': out_dir,
             'events': events, 'segments': segments}
 

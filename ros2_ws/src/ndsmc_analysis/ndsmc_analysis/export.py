@@ -21,6 +21,7 @@ from ndsmc_core import loop, topics
 import numpy as np
 
 __all__ = ['signal_columns', 'write_csv', 'write_plotjuggler_layout', 'foxglove_paths',
+           'foxglove_layout', 'write_foxglove_layout',
            'PJ_PLOTS']
 
 
@@ -132,3 +133,45 @@ def foxglove_paths(run) -> List[tuple]:
         for i, name in enumerate(td.layout.fields):
             rows.append((name, f'{topic}.data[{i}]'))
     return rows
+
+
+def foxglove_layout(paths: Sequence[tuple]) -> dict:
+    """Return a Foxglove layout of the panes of PJ_PLOTS over the bag's topics.
+
+    The JSON of Foxglove's *Layout -> Import from file*: one Plot panel per pane,
+    stacked, each curve the message path of :func:`foxglove_paths` (``<topic>.data[i]``)
+    against the receive (log) time; a curve the bag lacks is left out, a pane without
+    curves too.
+    """
+    where = dict(paths)
+    config, ids = {}, []
+    for k, (title, curves) in enumerate(PJ_PLOTS):
+        lines = [{'value': where[c], 'enabled': True, 'timestampMethod': 'receiveTime',
+                  'label': c, 'color': _COLOURS[i % 4]}
+                 for i, c in enumerate(c for c in curves if c in where)]
+        if not lines:
+            continue
+        pid = f'Plot!ndsmc{k}'
+        config[pid] = {'title': title, 'paths': lines, 'showXAxisLabels': True,
+                       'showYAxisLabels': True, 'showLegend': True,
+                       'legendDisplay': 'floating', 'isSynced': True,
+                       'xAxisVal': 'timestamp'}
+        ids.append(pid)
+
+    def stack(rest):                 # equal heights: the first gets 1/len of the column
+        if len(rest) == 1:
+            return rest[0]
+        return {'first': rest[0], 'second': stack(rest[1:]), 'direction': 'column',
+                'splitPercentage': 100.0 / len(rest)}
+
+    return {'configById': config, 'globalVariables': {}, 'userNodes': {},
+            'linkedGlobalVariables': [],
+            'playbackConfig': {'speed': 1, 'messageOrder': 'receiveTime'},
+            'layout': stack(ids) if ids else None}
+
+
+def write_foxglove_layout(path: Path, run) -> Path:
+    """Write :func:`foxglove_layout` of a run's bag to ``path`` (JSON)."""
+    import json
+    Path(path).write_text(json.dumps(foxglove_layout(foxglove_paths(run)), indent=1) + '\n')
+    return Path(path)

@@ -141,8 +141,8 @@ def _outage_section(gaps: Sequence[dict], outages: Sequence[dict]) -> List[str]:
 def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name: str,
                layout_name: Optional[str], foxglove: Sequence[tuple], t_tail,
                gaps: Sequence[dict] = (), outages: Sequence[dict] = (), *,
-               events: Sequence[Dict] = (), segments: Optional[Sequence[Dict]] = None
-               ) -> Path:
+               events: Sequence[Dict] = (), segments: Optional[Sequence[Dict]] = None,
+               foxglove_layout: Optional[str] = None) -> Path:
     """Write ``out_dir/report.md`` for one run (with its gaps, change log, segments)."""
     mode = run.mode
     lines = [f'# Run `{run.name}`: {MODE_NAMES.get(mode, mode)}', '']
@@ -212,6 +212,10 @@ def run_report(out_dir: Path, run, metrics: Dict, figures: List[dict], csv_name:
     if layout_name:
         lines.append(f"- [{layout_name}]({layout_name}): PlotJuggler layout of the paper's "
                      f'signals: `plotjuggler -l {layout_name}` (it loads `{csv_name}`).')
+    if foxglove_layout:
+        lines.append(f'- [{foxglove_layout}]({foxglove_layout}): Foxglove layout of the same '
+                     "panes over the bag's topics (*Layout -> Import from file*, then open "
+                     "the bag's `.mcap` file).")
     lines += ["- Foxglove / PlotJuggler (ROS 2 bag): open the bag's `.mcap` file(s) directly; "
               'Float64MultiArray fields are `data[i]`:', '',
               '| signal | message path |', '| --- | --- |']
