@@ -28,8 +28,9 @@ Run it next to the graph (the simulator off)::
     python3 examples/hardware_driver.py --ros-args -p device:=my_rig:MyRig
 
 The command gate, the watchdog and the echo are plain classes (:class:`CommandGate`,
-:class:`Watchdog`, :class:`AppliedEcho`), tested without ROS in tests/test_graph_driver_template.py, which
-also closes the real loop with this node on a simulated rig.
+:class:`Watchdog`, :class:`AppliedEcho`), tested without ROS in
+tests/test_graph_driver_template.py, which also closes the real loop with this node on a
+simulated rig.
 """
 
 from __future__ import annotations

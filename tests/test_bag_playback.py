@@ -137,6 +137,33 @@ def test_a_stop_ends_at_once():
     assert n == len(sim.out) == 20 and logs(sim) == LOGS[:20]
 
 
+def test_the_controls_are_served_while_messages_are_due_back_to_back():
+    """At the highest rate every message is due at once: the loop still serves the
+    controls (wait(0)) every SERVE_S, so a pause takes effect within the burst."""
+    t = {'now': 0.0}
+    waits = []
+
+    def publish(msg, ns):
+        t['now'] += 0.001                        # publishing takes 1 ms
+
+    def wait(left):
+        waits.append(left)
+        if len(waits) == 1:
+            tl.pause(t['now'])
+
+    def resume_later(left):
+        wait(left)
+        if left is None:
+            tl.resume(t['now'])
+
+    tl = Timeline(0, LOGS[-1], 0.0, rate=playback.MAX_RATE)
+    n = playback.play(lambda s: [(ns, ns) for ns in LOGS], tl, lambda: t['now'],
+                      resume_later, publish)
+    assert n == 100
+    assert waits[0] == 0.0 and None in waits          # served within the burst, paused
+    assert waits.index(None) == 1
+
+
 @pytest.mark.parametrize('rate, expected', [
     (0.0, 'rate must be finite and > 0, got 0.0'),
     (-1, 'rate must be finite and > 0, got -1'),

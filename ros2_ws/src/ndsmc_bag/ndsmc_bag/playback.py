@@ -26,6 +26,10 @@ __all__ = ['Timeline', 'play', 'KEYS', 'RATE_STEP', 'apply_key', 'split_keys', '
 #: A message due within this many steady seconds is due now.
 DUE_S = 1e-9
 
+#: Longest steady time without a ``wait`` (where the controls are served) while messages
+#: are due back to back, s.
+SERVE_S = 0.05
+
 #: The fastest playback rate; a larger one is refused.
 MAX_RATE = 1e6
 
@@ -267,7 +271,8 @@ def play(messages: Callable[[int], Iterable[Message]], timeline: Timeline,
         The steady clock (s).
     wait
         ``wait(seconds)``: return after at most ``seconds`` (None: while paused, a short
-        poll), earlier when a control came; where the caller serves its controls.
+        poll; 0: serve what is pending, every :data:`SERVE_S` while messages are due back
+        to back), earlier when a control came; where the caller serves its controls.
     publish
         ``publish(message, log_ns)``.
     stopped
@@ -281,12 +286,16 @@ def play(messages: Callable[[int], Iterable[Message]], timeline: Timeline,
     published = 0
     start = timeline.take_seek()
     start = timeline.start_ns if start is None else start
+    served = clock()
     while True:
         restart = None
         source: Iterator[Message] = iter(messages(start))
         for log_ns, msg in source:
             if timeline.beyond(log_ns):
                 break
+            if clock() - served > SERVE_S:     # a burst or a high rate: no wait in it
+                wait(0.0)
+                served = clock()
             while not stopped():
                 if timeline.seek_pending:
                     break
@@ -294,6 +303,7 @@ def play(messages: Callable[[int], Iterable[Message]], timeline: Timeline,
                 if left == 0.0:
                     break
                 wait(left)
+                served = clock()
             if stopped():
                 return published
             if timeline.seek_pending:
