@@ -9,7 +9,10 @@ The driver owns the plant's side of the topic contract (docs/hardware.md):
 - it takes ``/controller/command`` = [t, v], the input for the state it stamped t, and
   writes v to the actuator after the gate below;
 - a watchdog writes ``safe_output`` when no valid command has arrived for
-  ``command_timeout_s``, and at start-up and shutdown.
+  ``command_timeout_s``, and at start-up and shutdown;
+- optionally (this one does) it echoes on ``/plant/timing`` what the actuator held over
+  each interval (:class:`AppliedEcho`), so that the observer integrates the input the
+  rig really had.
 
 Your hardware I/O is a class with three methods, named by the ``device`` parameter as
 ``module:Class`` (importable from PYTHONPATH) and built without arguments::
@@ -24,8 +27,8 @@ Run it next to the graph (the simulator off)::
     bash scripts/run_loop.sh --no-sim --duration 0 &
     python3 examples/hardware_driver.py --ros-args -p device:=my_rig:MyRig
 
-The command gate and the watchdog are plain classes (:class:`CommandGate`,
-:class:`Watchdog`), tested without ROS in tests/test_graph_driver_template.py, which
+The command gate, the watchdog and the echo are plain classes (:class:`CommandGate`,
+:class:`Watchdog`, :class:`AppliedEcho`), tested without ROS in tests/test_graph_driver_template.py, which
 also closes the real loop with this node on a simulated rig.
 """
 
@@ -46,6 +49,14 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 STATE_LABEL = 't,x1,x2'      # ndsmc_core.topics: the /plant/state layout
 COMMAND_LABEL = 't,v'        # ndsmc_core.topics: the /controller/command layout
+TIMING_LABEL = 't,state_pub_wall,command_arrival_wall,command_stamp'   # /plant/timing
+
+
+def _array(label: str, data: Sequence[float]) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
+    msg.data = [float(x) for x in data]
+    return msg
 
 
 class CommandGate:
@@ -119,6 +130,61 @@ class Watchdog:
         return self.last_arrival is None or now - self.last_arrival > self.timeout_s
 
 
+class AppliedEcho:
+    """What the actuator held over each sampling interval: the ``/plant/timing`` echo.
+
+    For the interval [t_k, t_k+1] it gives, at sample k+1, ``[t_k, state_pub_wall,
+    command_arrival_wall, command_stamp]`` (``ndsmc_core.topics.PLANT_TIMING``): the
+    arrival (epoch s) of the command stamped t_k if it reached the actuator within the
+    interval, else -1 and the stamp of the command held instead (-1: none was held and
+    the output was 0). The neural observer then integrates each interval with the input
+    the rig really had, as with the simulator; a driver without it leaves the observer
+    its stamp rule. An interval in which the safe output was written names no command,
+    so it has no echo unless the safe output is 0.
+
+    Parameters
+    ----------
+    safe_output : float
+        The watchdog's output [plant input units].
+    """
+
+    def __init__(self, safe_output: float):
+        self.safe_output = float(safe_output)
+        self._step: Optional[list] = None   # [t_k, pub_wall, arrival or None]
+        self._held: Optional[float] = None  # stamp of the command in force, None: safe
+        self._safe_in_step = True
+
+    def command(self, stamp: float, wall: float) -> None:
+        """Record that the command stamped ``stamp`` reached the actuator at ``wall``."""
+        self._held = stamp
+        if self._step is not None and stamp == self._step[0] and self._step[2] is None:
+            self._step[2] = wall
+
+    def safe(self) -> None:
+        """Record that the safe output was written (the watchdog)."""
+        self._held = None
+        self._safe_in_step = True
+
+    def sampled(self, t: float, wall: float) -> Optional[list]:
+        """Close the interval ending at the sample ``t`` (published at ``wall``).
+
+        Returns its echo, or None (the first sample; an interval under the safe output
+        with a safe output other than 0).
+        """
+        out = None
+        if self._step is not None:
+            t_k, pub_wall, arrival = self._step
+            if arrival is not None:
+                out = [t_k, pub_wall, arrival, t_k]
+            elif self._held is not None and not self._safe_in_step:
+                out = [t_k, pub_wall, -1.0, self._held]
+            elif self.safe_output == 0.0:
+                out = [t_k, pub_wall, -1.0, -1.0]
+        self._step = [t, wall, None]
+        self._safe_in_step = self._held is None
+        return out
+
+
 def load_device(spec: str):
     """Build the device named ``module:Class``; ValueError names what is wrong."""
     if ':' not in spec:
@@ -183,6 +249,8 @@ class HardwareDriver(Node):
                                            if reliability == 'reliable'
                                            else ReliabilityPolicy.BEST_EFFORT))
         self.pub = self.create_publisher(Float64MultiArray, '/plant/state', qos(1000))
+        self.echo = AppliedEcho(self.safe_output)
+        self.pub_timing = self.create_publisher(Float64MultiArray, '/plant/timing', qos(1000))
         self.create_subscription(Float64MultiArray, '/controller/command', self._on_command,
                                  qos(100))
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -226,6 +294,7 @@ class HardwareDriver(Node):
                     f'no valid command for {self.watchdog.timeout_s:g} s: '
                     f'writing safe_output = {self.safe_output:g}')
             self.device.write(self.safe_output)
+            self.echo.safe()
             self._safe = True
             self.stats['safe_ticks'] += 1
         x1, x2 = self.device.read()
@@ -235,12 +304,13 @@ class HardwareDriver(Node):
                                     'sample not published',
                                     throttle_duration_sec=1.0)
             return
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label=STATE_LABEL, size=3, stride=3)]
-        msg.data = [t, float(x1), float(x2)]
+        wall = time.time()
+        echo = self.echo.sampled(t, wall)
+        if echo is not None:     # the interval that ends here, before its next state
+            self.pub_timing.publish(_array(TIMING_LABEL, echo))
         self.gate.sampled(t)
         self._last_t = t
-        self.pub.publish(msg)
+        self.pub.publish(_array(STATE_LABEL, [t, float(x1), float(x2)]))
         self.stats['samples'] += 1
 
     def _on_command(self, msg: Float64MultiArray) -> None:
@@ -250,6 +320,7 @@ class HardwareDriver(Node):
             self.get_logger().warning(f'command refused: {why}', throttle_duration_sec=1.0)
             return
         self.device.write(v)
+        self.echo.command(float(msg.data[0]), time.time())
         self.watchdog.fed(self._now())
         self._safe = False
         self.stats['commands'] += 1

@@ -69,6 +69,36 @@ def test_watchdog_expires_without_commands_and_after_the_timeout():
     assert wd.expired(10.06)
 
 
+def test_the_labels_are_the_topic_contracts():
+    from ndsmc_core import topics
+    d = _template()
+    assert d.STATE_LABEL == ','.join(topics.STATE.fields)
+    assert d.COMMAND_LABEL == ','.join(topics.COMMAND.fields)
+    assert d.TIMING_LABEL == ','.join(topics.PLANT_TIMING.fields)
+
+
+def test_the_echo_names_what_the_actuator_held_over_each_interval():
+    echo = _template().AppliedEcho(safe_output=0.0)
+    assert echo.sampled(0.0, 100.0) is None              # no interval closed yet
+    # [0, 0.01]: no command yet, the safe output 0 -> "none held, v = 0"
+    assert echo.sampled(0.01, 100.01) == [0.0, 100.0, -1.0, -1.0]
+    echo.command(0.01, 100.013)                           # its own command, in time
+    assert echo.sampled(0.02, 100.02) == [0.01, 100.01, 100.013, 0.01]
+    # the command for 0.02 comes after the next sample: the one of 0.01 was held
+    assert echo.sampled(0.03, 100.03) == [0.02, 100.02, -1.0, 0.01]
+    echo.command(0.02, 100.031)                           # late, held over [0.03, 0.04]
+    assert echo.sampled(0.04, 100.04) == [0.03, 100.03, -1.0, 0.02]
+    echo.safe()                                           # the watchdog: the safe output
+    assert echo.sampled(0.05, 100.05) == [0.04, 100.04, -1.0, -1.0]
+    other = _template().AppliedEcho(safe_output=0.5)      # a safe output that is no command
+    other.sampled(0.0, 1.0)
+    assert other.sampled(0.01, 1.01) is None
+    other.command(0.01, 1.012)
+    assert other.sampled(0.02, 1.02) == [0.01, 1.01, 1.012, 0.01]
+    other.safe()
+    assert other.sampled(0.03, 1.03) is None
+
+
 @pytest.mark.graph          # a node process, if one that exits at once
 def test_driver_without_a_device_exits_2_naming_the_parameter():
     res = subprocess.run([sys.executable, str(DRIVER)], capture_output=True, text=True,
@@ -123,4 +153,10 @@ def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     m = graph_util.metrics(run_dir / 'driver')
     assert m['samples'] >= 0.9 * stats['samples'], (m, stats)
     assert m['ghat_err_tail_rms'] is None            # hardware: no ground truth
+    # The driver's echo: one /plant/timing message per closed interval, before its next
+    # state, so the loop latency is the driver's own (state published -> command in).
+    from bag_helpers import rosbags_stamps
+    timing = rosbags_stamps(run_dir / 'driver', '/plant/timing')
+    assert len(timing) >= stats['samples'] - 2, (len(timing), stats)
+    assert m['loop_latency_ms_p99'] is not None, m
     graph_util.assert_converged(run_dir / 'driver')
