@@ -3,6 +3,9 @@
 
 The driver owns the plant's side of the topic contract (docs/hardware.md):
 
+- it takes its first sample once the graph is up (:class:`StartRule`: the observer and
+  the controller active, ``wait_for_subscribers`` on ``/plant/state``), so the loop is
+  closed from t = 0;
 - it samples the rig on its own steady-clock timer (``rate_hz``, default 100 Hz) and
   publishes ``/plant/state`` = [t, x1, x2], label ``t,x1,x2``, t = its own sampling time
   in seconds since the driver started;
@@ -27,9 +30,10 @@ Run it next to the graph (the simulator off)::
     bash scripts/run_loop.sh --no-sim --duration 0 &
     python3 examples/hardware_driver.py --ros-args -p device:=my_rig:MyRig
 
-The command gate, the watchdog and the echo are plain classes (:class:`CommandGate`,
-:class:`Watchdog`, :class:`AppliedEcho`), tested without ROS in tests/test_graph_driver_template.py, which
-also closes the real loop with this node on a simulated rig.
+The start rule, the command gate, the watchdog and the echo are plain classes
+(:class:`StartRule`, :class:`CommandGate`, :class:`Watchdog`, :class:`AppliedEcho`),
+tested without ROS in tests/test_graph_driver_template.py, which also closes the real
+loop with this node on a simulated rig.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ import sys
 import time
 from typing import Optional, Sequence, Tuple
 
+from lifecycle_msgs.srv import GetState
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -130,6 +135,58 @@ class Watchdog:
         return self.last_arrival is None or now - self.last_arrival > self.timeout_s
 
 
+class StartRule:
+    """Decide when the driver may take its first sample.
+
+    The run starts once ``/plant/state`` has at least ``subscribers`` subscribers,
+    every managed node named in ``active`` reports the lifecycle state ``active``
+    (``/<name>/get_state``), and both have held for ``settle_s``. A node's subscription
+    exists from its configure on, so a count alone lets the rig start while the
+    observer and the controller are still waiting for each other: the plant then runs
+    unforced (``safe_output``) until they join.
+
+    Parameters
+    ----------
+    subscribers : int
+        Subscribers ``/plant/state`` must have (3: observer, controller, recorder).
+    active : sequence of str
+        Managed nodes that must be active (``neural_observer``, ``controller``).
+    settle_s : float
+        How long the conditions must hold [s].
+    """
+
+    def __init__(self, subscribers: int, active: Sequence[str], settle_s: float):
+        self.subscribers = int(subscribers)
+        self.active = [str(n) for n in active]
+        self.settle_s = float(settle_s)
+        self._ready_at: Optional[float] = None
+
+    def missing(self, subscription_count: int, states: dict) -> list:
+        """What the run still waits for (empty: nothing)."""
+        out = []
+        if subscription_count < self.subscribers:
+            out.append(f'{self.subscribers} subscribers on /plant/state '
+                       f'(have {subscription_count})')
+        out += [f'{name} ({states.get(name, "no answer yet")})' for name in self.active
+                if states.get(name) != 'active']
+        return out
+
+    def ready(self, now: float, subscription_count: int, states: dict) -> bool:
+        """True once nothing is missing and has not been for ``settle_s`` (steady ``now``)."""
+        if self.missing(subscription_count, states):
+            self._ready_at = None
+            return False
+        if self._ready_at is None:
+            self._ready_at = now + self.settle_s
+        return now >= self._ready_at
+
+
+def parse_node_list(text: str) -> list:
+    """``'neural_observer,controller'`` -> the names; ``''`` or ``'none'`` -> []."""
+    names = [n.strip() for n in str(text).split(',') if n.strip()]
+    return [] if names == ['none'] else names
+
+
 class AppliedEcho:
     """What the actuator held over each sampling interval: the ``/plant/timing`` echo.
 
@@ -216,6 +273,7 @@ class HardwareDriver(Node):
         self.duration_s = float(p('duration_s', 0.0).value)
         self.wait_for_subscribers = int(p('wait_for_subscribers', 0).value)
         self.settle_s = float(p('settle_s', 1.0).value)
+        active = parse_node_list(p('wait_for_active', 'neural_observer,controller').value)
         reliability = str(p('qos_reliability', 'reliable').value)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f'parameter rate_hz must be > 0 [Hz], got {self.rate_hz!r}')
@@ -234,6 +292,10 @@ class HardwareDriver(Node):
             raise ValueError('parameter device is empty: set -p device:=module:Class, the '
                              'class reading and writing your rig (docs/hardware.md)')
         self.device = load_device(spec)
+        self.start = StartRule(self.wait_for_subscribers, active, self.settle_s)
+        self._states = {}       # node -> lifecycle label, from /<node>/get_state
+        self._state_clients = {name: [self.create_client(GetState, f'/{name}/get_state'),
+                                      None] for name in active}
         self.gate = CommandGate(v_limit, max_age_s=timeout)
         self.watchdog = Watchdog(timeout)
         self.stats = {'samples': 0, 'skipped': 0, 'commands': 0, 'refused': 0, 'safe_ticks': 0}
@@ -255,7 +317,6 @@ class HardwareDriver(Node):
                                  qos(100))
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.t0: Optional[float] = None
-        self._ready_at: Optional[float] = None
         self._last_t: Optional[float] = None
         self.done = False
         # the sampling timer on the steady clock: wall-clock jumps do not move it
@@ -264,18 +325,34 @@ class HardwareDriver(Node):
     def _now(self) -> float:
         return time.monotonic()
 
+    def _poll_states(self) -> None:
+        """Ask each node of ``wait_for_active`` its lifecycle state, without blocking."""
+        for name, entry in self._state_clients.items():
+            cli, fut = entry
+            if fut is None:
+                if cli.service_is_ready():
+                    entry[1] = cli.call_async(GetState.Request())
+            elif fut.done():
+                res = fut.result()
+                self._states[name] = res.current_state.label if res is not None else 'no answer'
+                entry[1] = None
+
     def _sample(self) -> None:
         now = self._now()
         if self.t0 is None:
-            # start once the graph listens (wait_for_subscribers on /plant/state), then
+            # start once the graph listens and its nodes are active (StartRule), then
             # settle_s more: DDS matching between the other nodes can lag what we see
-            if self.pub.get_subscription_count() < self.wait_for_subscribers:
-                self._ready_at = None
+            self._poll_states()
+            count = self.pub.get_subscription_count()
+            if not self.start.ready(now, count, self._states):
+                missing = self.start.missing(count, self._states)
+                if missing:
+                    self.get_logger().info(f'waiting for {", ".join(missing)}',
+                                           throttle_duration_sec=2.0)
                 return
-            if self._ready_at is None:
-                self._ready_at = now + self.settle_s
-            if now < self._ready_at:
-                return
+            for cli, _fut in self._state_clients.values():
+                self.destroy_client(cli)
+            self._state_clients = {}
             self.t0 = now
             self.get_logger().info(f'sampling at {self.rate_hz:g} Hz')
         t = now - self.t0

@@ -69,6 +69,72 @@ def test_watchdog_expires_without_commands_and_after_the_timeout():
     assert wd.expired(10.06)
 
 
+def _first_sample(rule, timeline, period=0.01, end=20.0):
+    """Step the rule at the driver's tick over ``timeline(now) -> (count, states)``."""
+    for k in range(int(end / period)):
+        now = k * period
+        if rule.ready(now, *timeline(now)):
+            return now
+    return None
+
+
+def test_start_waits_for_the_nodes_to_be_active_not_only_subscribed():
+    # The trace of a failed closed-loop run: the three subscriptions of /plant/state
+    # were there at 0.3 s (the nodes subscribe when they configure), the observer and
+    # the controller activated at 3.0 / 3.05 s once each had discovered the other;
+    # on the count alone the driver began at 1.3 s and the plant ran unforced until
+    # the observer joined at t = 1.1 s of the run.
+    hd = _template()
+
+    def timeline(now):
+        states = {'neural_observer': 'inactive' if now < 3.0 else 'active',
+                  'controller': 'inactive' if now < 3.05 else 'active'}
+        return (3 if now >= 0.3 else 0), (states if now >= 0.3 else {})
+
+    count_only = hd.StartRule(3, [], settle_s=1.0)
+    assert 1.3 <= _first_sample(count_only, timeline) <= 1.31 + 1e-9     # within a tick
+    rule = hd.StartRule(3, ['neural_observer', 'controller'], settle_s=1.0)
+    assert 4.05 <= _first_sample(rule, timeline) <= 4.06 + 1e-9
+    assert rule.missing(3, {'neural_observer': 'active'}) == ['controller (no answer yet)']
+    assert rule.missing(1, {'neural_observer': 'active', 'controller': 'active'}) == [
+        '3 subscribers on /plant/state (have 1)']
+
+
+def test_start_rule_over_seeded_discovery_delays():
+    # Random discovery and activation times, and a node that drops back to inactive
+    # once before settling (an operator's deactivate): the first sample is never
+    # before every condition has held for settle_s, and never a tick later.
+    import random
+    hd = _template()
+    for seed in range(200):
+        rnd = random.Random(seed)
+        subs = rnd.uniform(0.0, 3.0)
+        act = {n: subs + rnd.uniform(0.0, 4.0) for n in ('neural_observer', 'controller')}
+        dip = (act['controller'] + rnd.uniform(0.0, 0.8), rnd.uniform(0.01, 0.5))
+
+        def timeline(now, subs=subs, act=act, dip=dip):
+            states = {n: 'active' if now >= t else 'inactive' for n, t in act.items()}
+            if dip[0] <= now < dip[0] + dip[1]:
+                states['controller'] = 'inactive'
+            return (3 if now >= subs else 2), states
+
+        settle = 1.0
+        start = _first_sample(hd.StartRule(3, list(act), settle), timeline)
+        # the conditions hold continuously from `held` on
+        held = max(max(act.values()), subs)
+        if dip[0] < held + settle:
+            held = max(held, dip[0] + dip[1])
+        assert start is not None, seed
+        assert held + settle - 1e-9 <= start <= held + settle + 0.02, (seed, start, held)
+
+
+def test_node_list_parameter():
+    hd = _template()
+    assert hd.parse_node_list('neural_observer, controller') == ['neural_observer',
+                                                                 'controller']
+    assert hd.parse_node_list('none') == [] and hd.parse_node_list('') == []
+
+
 def test_the_labels_are_the_topic_contracts():
     from ndsmc_core import topics
     d = _template()
@@ -152,6 +218,12 @@ def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     assert stats['samples'] >= 800 and stats['commands'] >= 0.9 * stats['samples'], stats
     m = graph_util.metrics(run_dir / 'driver')
     assert m['samples'] >= 0.9 * stats['samples'], (m, stats)
+    # the driver's first sample waited for the active graph: step 0 is a closed-loop
+    # step (state, estimate and command), not one the plant ran unforced
+    import numpy as np
+    csv = np.genfromtxt(run_dir / 'driver' / 'signals.csv', delimiter=',', names=True,
+                        max_rows=1)
+    assert float(csv['t']) == 0.0 and float(csv['complete']) == 1.0, csv
     assert m['ghat_err_tail_rms'] is None            # hardware: no ground truth
     # The driver's echo: one /plant/timing message per closed interval, before its next
     # state, so the loop latency is the driver's own (state published -> command in).
