@@ -89,9 +89,13 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
         assert f'](figures/{name})' in report
 
     header = (bag.path / 'signals.csv').read_text().split('\n', 1)[0].split(',')
-    data = np.loadtxt(bag.path / 'signals.csv', delimiter=',', skiprows=1)
+    data = np.genfromtxt(bag.path / 'signals.csv', delimiter=',', skip_header=1)  # '' = NaN
     for col in loop.columns_for(mode):
         np.testing.assert_array_equal(data[:, header.index(col)], s[col], err_msg=col)
+    # the latency of every step, from what the bag's /plant/timing says
+    arr, pub = bag.timing['command_arrival_wall'], bag.timing['state_pub_wall']
+    np.testing.assert_allclose(data[:, header.index('loop_latency_ms')],
+                               np.where(arr >= 0, (arr - pub) * 1e3, np.nan), rtol=1e-12)
     layout = ET.parse(bag.path / 'plotjuggler_layout.xml').getroot()
     assert layout.find('./previouslyLoaded_Datafiles/fileInfo').get('filename') == 'signals.csv'
     curves = [c.get('name') for c in layout.iter('curve')]
@@ -100,7 +104,8 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
     # the bag's layouts, and the panel tree holding every panel once.
     fox = json.loads((bag.path / 'foxglove_layout.json').read_text())
     paths = {p['label']: p['value'] for cfg in fox['configById'].values() for p in cfg['paths']}
-    assert set(paths) == set(curves)
+    # (the latency is a difference of two /plant/timing fields: in the CSV only)
+    assert set(paths) == set(curves) - {'loop_latency_ms'} and 'loop_latency_ms' in curves
     layouts = {name: td.layout for name, td in read_run(bag.path).topics.items()}
     for label, path in paths.items():
         topic, index = re.fullmatch(r'(/[\w/]+)\.data\[(\d+)\]', path).groups()
@@ -111,6 +116,25 @@ def test_every_figure_and_metric_with_the_values_the_bag_implies(tmp_path, sampl
             node['second'])
     assert sorted(leaves(fox['layout'])) == sorted(fox['configById'])
     assert 'foxglove_layout.json' in report
+
+
+def test_the_latency_figure_draws_each_step_and_marks_those_without_their_command(
+        tmp_path, samples):
+    from ndsmc_analysis.figures import timing
+    model = synth.TimingModel(misses=(120, 480), lost=np.arange(300, 310), seed=3)
+    bag = synth.write_bag(tmp_path / 'lat', samples['dsmc'], 'dsmc', timing_model=model)
+    run = read_run(bag.path)
+    arr = bag.timing['command_arrival_wall']
+    assert (arr < 0).sum() == 12              # 2 late + 10 lost: none of their own
+    fig = timing.loop_latency(run, None, {'loop_latency_ms_p99': 3.0, 'deadline_misses': 12})
+    lines = {str(ln.get_label()): ln for ln in fig.axes[0].get_lines()}
+    drawn = lines['state published -> command in']
+    np.testing.assert_allclose(np.asarray(drawn.get_ydata()),
+                               ((arr - bag.timing['state_pub_wall']) * 1e3)[arr >= 0],
+                               rtol=1e-12)
+    np.testing.assert_array_equal(np.asarray(lines['12 step(s) without their own command']
+                                             .get_xdata()), samples['dsmc']['t'][arr < 0])
+    assert 'deadline misses 12' in fig.axes[0].texts[0].get_text()
 
 
 def test_figure_registry_covers_figs_2_to_22():
@@ -148,6 +172,8 @@ def test_hardware_bag_gives_null_ghat_error_and_numbers_for_the_rest(tmp_path, s
         assert got[key] == want[key], key
     report = (bag.path / 'report.md').read_text()
     assert 'receive times' in report
+    csv = np.genfromtxt(bag.path / 'signals.csv', delimiter=',', names=True)
+    np.testing.assert_allclose(csv['loop_latency_ms'], lat_ms, rtol=1e-9)
     assert (bag.path / 'figures' / 'fig03_uncertainty.png').exists()
 
 

@@ -8,7 +8,7 @@ Per run, into the bag directory (or ``DIR/<bag name>/`` with ``--out DIR``):
   ``ndsmc_core.metrics.compute_metrics`` (timing keys from /plant/timing, or from the
   receive times of state and command for a bag without it);
 - ``figures/figNN_<what>.png``: the paper's Figs. 2-22 that apply to the run's mode,
-  and ``figures/extra_<what>.png`` (estimation errors, spectrum of v);
+  and ``figures/extra_<what>.png`` (estimation errors, spectrum of v, loop latency);
 - ``report.md``: metrics table, message counts, figures, how to open the data;
 - with a change log in the bag (live changes, switches, a schedule; see
   ``ndsmc_analysis.events``): a labelled marker per change on every time-series

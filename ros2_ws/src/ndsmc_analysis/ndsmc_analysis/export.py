@@ -5,9 +5,9 @@ pandas, a spreadsheet) and a PlotJuggler layout that plots the paper's signals f
 
 The CSV has one row per state step, column ``t`` (the stamp, s) first, then the columns
 of ``ndsmc-sim``'s samples.csv in its order (``ndsmc_core.loop.columns_for``), empty
-where the step has no such value (an outage), then ``complete``, ``v_applied`` and
-``log_t_<topic>`` receive times relative to the first state (s), written with 17
-significant digits so that it reads back bit-exact.
+where the step has no such value (an outage), then ``complete``, ``v_applied``,
+``loop_latency_ms`` (ms) and ``log_t_<topic>`` receive times relative to the first
+state (s), written with 17 significant digits so that it reads back bit-exact.
 """
 
 from __future__ import annotations
@@ -38,7 +38,9 @@ def write_csv(path: Path, run) -> List[str]:
     step the controller was down, a lost message) is an empty field, which pandas and
     ``numpy.genfromtxt`` read as NaN. Then ``complete`` (1 where every step topic is
     there: the steps the metrics use), ``v_applied`` (the v the plant applied, from
-    /plant/timing; not for a bag without it) and the ``log_t_<topic>`` columns.
+    /plant/timing; not for a bag without it), ``loop_latency_ms`` (state publication to
+    the step's own command, empty where it did not arrive; not without timing) and the
+    ``log_t_<topic>`` columns.
     """
     rec = run.record
     cols = signal_columns(rec, run.mode)
@@ -48,6 +50,9 @@ def write_csv(path: Path, run) -> List[str]:
     if run.v_applied is not None:
         cols.append('v_applied')
         data.append(run.v_applied)
+    if run.latency_ms is not None:
+        cols.append('loop_latency_ms')
+        data.append(run.latency_ms)
     t0 = run.record_log_ns[topics.STATE.topic][0]
     for topic, ns in run.record_log_ns.items():
         cols.append('log_t_' + topic.strip('/').replace('/', '_'))
@@ -68,6 +73,7 @@ PJ_PLOTS = (
     ('input v (Figs. 18-20)', ('v', 'u')),
     ("u' (Figs. 21-22)", ('udot',)),
     ('uncertainties (Figs. 3-5)', ('g1', 'g1hat', 'g2', 'g2hat')),
+    ('loop latency [ms]', ('loop_latency_ms',)),
 )
 _COLOURS = ('#1f77b4', '#d62728', '#9467bd', '#2ca02c')
 

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 import warnings as _warnings
 
-from ndsmc_core import topics
+from ndsmc_core import metrics as core_metrics, topics
 import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
@@ -145,6 +145,10 @@ class Run:
     #: (/plant/timing's ``command_stamp``: its own, a held one, 0 for none); NaN where
     #: unknown; None for a bag without /plant/timing.
     v_applied: Optional[np.ndarray] = None
+    #: Over ``record``: state publication to the arrival of the step's own command [ms]
+    #: (``ndsmc_core.metrics.loop_latency_ms`` of ``timing``); NaN where it did not
+    #: arrive or the step has no timing; None without timing.
+    latency_ms: Optional[np.ndarray] = None
 
     @property
     def has_truth(self) -> bool:
@@ -631,7 +635,21 @@ def read_run(path, mode: Optional[str] = None) -> Run:
                signals_log_ns=signals_log, timing=timing, timing_source=timing_source,
                counts=counts, bag=bag_info, warnings=warn, rejected=rejected,
                record=record, record_log_ns=record_log, complete=complete,
-               v_applied=_applied_command(record, tdata))
+               v_applied=_applied_command(record, tdata),
+               latency_ms=(None if timing is None else _on_record(
+                   record['t'], timing['t'], core_metrics.loop_latency_ms(
+                       timing['state_pub_wall'], timing['command_arrival_wall']))))
+
+
+def _on_record(t: np.ndarray, keys: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Place ``values`` (stamped ``keys``, the first of each) on the stamps ``t`` of the
+    record; NaN where a stamp has none."""
+    out = np.full(t.size, np.nan)
+    uf = _unique_first(keys)
+    pos_c = np.minimum(np.searchsorted(t, keys[uf]), t.size - 1)
+    hit = t[pos_c] == keys[uf]
+    out[pos_c[hit]] = values[uf[hit]]
+    return out
 
 
 def _storage_files(path: Path, paths: Sequence[Path], is_dir_bag: bool) -> List[Path]:
@@ -736,12 +754,7 @@ def _applied_command(record: Dict[str, np.ndarray], tdata: Dict[str, TopicData]
         return None
     t = record['t']
     out = np.full(t.size, np.nan)
-    uf = _unique_first(timing.t)
-    pos = np.searchsorted(t, timing.t[uf])
-    pos_c = np.minimum(pos, t.size - 1)
-    hit = t[pos_c] == timing.t[uf]
-    stamp = np.full(t.size, np.nan)
-    stamp[pos_c[hit]] = timing.column('command_stamp')[uf[hit]]
+    stamp = _on_record(t, timing.t, timing.column('command_stamp'))
     out[stamp == -1] = 0.0
     cmd = tdata[topics.COMMAND.topic]
     cf = _unique_first(cmd.t)

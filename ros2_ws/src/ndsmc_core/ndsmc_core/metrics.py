@@ -13,7 +13,7 @@ from typing import Any, Dict, Mapping, Optional
 import numpy as np
 
 __all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'true_surfaces',
-           'surface_gains', 'segments']
+           'surface_gains', 'segments', 'loop_latency_ms']
 
 KEYS = (
     'mode', 'duration_s', 'samples', 'y_tail_max', 'y_iae', 's1_tail_max', 's2_tail_max',
@@ -202,13 +202,26 @@ def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional
     return {k: (_num(val) if isinstance(val, float) else val) for k, val in m.items()}
 
 
+def loop_latency_ms(state_pub_wall, command_arrival_wall) -> np.ndarray:
+    """Per step: state publication to the arrival of its own command [ms].
+
+    NaN where the step's command did not arrive (``command_arrival_wall`` -1 or NaN:
+    the plant held another command, or none). The ``loop_latency_ms_*`` metrics are
+    its percentiles over the steps whose command arrived.
+    """
+    pub = np.asarray(state_pub_wall, dtype=float).reshape(-1)
+    arr = np.asarray(command_arrival_wall, dtype=float).reshape(-1)
+    arrived = np.isfinite(arr) & (arr >= 0.0)
+    return np.where(arrived, (arr - pub) * 1e3, np.nan)
+
+
 def _timing_metrics(timing: Mapping[str, Any]) -> Dict[str, Any]:
     pub = np.asarray(timing['state_pub_wall'], dtype=float).reshape(-1)
     arr = np.asarray(timing['command_arrival_wall'], dtype=float).reshape(-1)
     dt = float(timing['dt'])
     arrived = np.isfinite(arr) & (arr >= 0.0)
     out: Dict[str, Any] = {}
-    lat = (arr[arrived] - pub[arrived]) * 1e3
+    lat = loop_latency_ms(pub, arr)[arrived]
     if lat.size:
         out['loop_latency_ms_p50'] = float(np.percentile(lat, 50))
         out['loop_latency_ms_p99'] = float(np.percentile(lat, 99))

@@ -1,7 +1,7 @@
 """The paper-figure map: which function draws which figure of the paper.
 
 One module per figure group (``plant``, ``states``, ``sliding``, ``inputs``,
-``estimation``, ``compare``); this registry is the one place that says which paper
+``estimation``, ``timing``, ``compare``); this registry is the one place that says which paper
 figure each function reproduces. Figs. 6-22 come in one figure per controller mode, so
 a run of mode m gets the figure number of m. Every function takes
 ``(run, number, metrics)`` and returns a matplotlib Figure, or None when the run lacks
@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, Tuple
 
-from . import estimation, inputs, plant, sliding, states
+from . import estimation, inputs, plant, sliding, states, timing
 
 __all__ = ['FigureSpec', 'FIGURES', 'PAPER_FIGURE_MAP', 'figures_for']
 
@@ -84,6 +84,7 @@ FIGURES: Tuple[FigureSpec, ...] = (
     FigureSpec('ltro_error', None, 'LTRO estimation errors', estimation.ltro_errors,
                modes=('dsmc_ltro',)),
     FigureSpec('fft_v', None, 'amplitude spectrum of v over the tail', inputs.fft_v),
+    FigureSpec('loop_latency', None, 'loop latency per step', timing.loop_latency),
 )
 
 #: Paper figure number -> (mode or None for every mode, drawing function).
