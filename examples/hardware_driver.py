@@ -4,8 +4,9 @@
 The driver owns the plant's side of the topic contract (docs/hardware.md):
 
 - it takes its first sample once the graph is up (:class:`StartRule`: the observer and
-  the controller active, ``wait_for_subscribers`` on ``/plant/state``), so the loop is
-  closed from t = 0;
+  the controller active, the recorder matched with every publisher,
+  ``wait_for_subscribers`` on ``/plant/state``), so the loop is closed and recorded from
+  t = 0;
 - it samples the rig on its own steady-clock timer (``rate_hz``, default 100 Hz) and
   publishes ``/plant/state`` = [t, x1, x2], label ``t,x1,x2``, t = its own sampling time
   in seconds since the driver started;
@@ -51,6 +52,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
 
 STATE_LABEL = 't,x1,x2'      # ndsmc_core.topics: the /plant/state layout
 COMMAND_LABEL = 't,v'        # ndsmc_core.topics: the /controller/command layout
@@ -140,10 +142,12 @@ class StartRule:
 
     The run starts once ``/plant/state`` has at least ``subscribers`` subscribers,
     every managed node named in ``active`` reports the lifecycle state ``active``
-    (``/<name>/get_state``), and both have held for ``settle_s``. A node's subscription
-    exists from its configure on, so a count alone lets the rig start while the
-    observer and the controller are still waiting for each other: the plant then runs
-    unforced (``safe_output``) until they join.
+    (``/<name>/get_state``), the ``recorder`` (if one is named) answers its
+    ``~/is_ready`` with success (it is DDS-matched with every publisher), and all of it
+    has held for ``settle_s``. A node's subscription exists from its configure on, so a
+    count alone lets the rig start while the observer and the controller are still
+    waiting for each other (the plant then runs unforced until they join), or before
+    the recorder has matched their publishers (their first messages are not recorded).
 
     Parameters
     ----------
@@ -153,27 +157,40 @@ class StartRule:
         Managed nodes that must be active (``neural_observer``, ``controller``).
     settle_s : float
         How long the conditions must hold [s].
+    recorder : str
+        A recorder node whose ``~/is_ready`` must succeed ('' none).
     """
 
-    def __init__(self, subscribers: int, active: Sequence[str], settle_s: float):
+    def __init__(self, subscribers: int, active: Sequence[str], settle_s: float,
+                 recorder: str = ''):
         self.subscribers = int(subscribers)
         self.active = [str(n) for n in active]
         self.settle_s = float(settle_s)
+        self.recorder = str(recorder)
         self._ready_at: Optional[float] = None
 
-    def missing(self, subscription_count: int, states: dict) -> list:
-        """What the run still waits for (empty: nothing)."""
+    def missing(self, subscription_count: int, states: dict,
+                recorder_says: Optional[Tuple[bool, str]] = None) -> list:
+        """What the run still waits for (empty: nothing).
+
+        ``states``: node -> lifecycle label; ``recorder_says``: the recorder's last
+        ``~/is_ready`` answer (success, message), None before the first.
+        """
         out = []
         if subscription_count < self.subscribers:
             out.append(f'{self.subscribers} subscribers on /plant/state '
                        f'(have {subscription_count})')
         out += [f'{name} ({states.get(name, "no answer yet")})' for name in self.active
                 if states.get(name) != 'active']
+        if self.recorder and not (recorder_says and recorder_says[0]):
+            why = recorder_says[1] if recorder_says else 'no answer yet'
+            out.append(f'{self.recorder} ({why})')
         return out
 
-    def ready(self, now: float, subscription_count: int, states: dict) -> bool:
+    def ready(self, now: float, subscription_count: int, states: dict,
+              recorder_says: Optional[Tuple[bool, str]] = None) -> bool:
         """True once nothing is missing and has not been for ``settle_s`` (steady ``now``)."""
-        if self.missing(subscription_count, states):
+        if self.missing(subscription_count, states, recorder_says):
             self._ready_at = None
             return False
         if self._ready_at is None:
@@ -274,6 +291,10 @@ class HardwareDriver(Node):
         self.wait_for_subscribers = int(p('wait_for_subscribers', 0).value)
         self.settle_s = float(p('settle_s', 1.0).value)
         active = parse_node_list(p('wait_for_active', 'neural_observer,controller').value)
+        recorder = parse_node_list(p('wait_for_recorder', 'recorder').value)
+        if len(recorder) > 1:
+            raise ValueError(f'parameter wait_for_recorder names one node or none, got '
+                             f'{recorder!r}')
         reliability = str(p('qos_reliability', 'reliable').value)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f'parameter rate_hz must be > 0 [Hz], got {self.rate_hz!r}')
@@ -292,10 +313,14 @@ class HardwareDriver(Node):
             raise ValueError('parameter device is empty: set -p device:=module:Class, the '
                              'class reading and writing your rig (docs/hardware.md)')
         self.device = load_device(spec)
-        self.start = StartRule(self.wait_for_subscribers, active, self.settle_s)
+        self.start = StartRule(self.wait_for_subscribers, active, self.settle_s,
+                               recorder[0] if recorder else '')
         self._states = {}       # node -> lifecycle label, from /<node>/get_state
         self._state_clients = {name: [self.create_client(GetState, f'/{name}/get_state'),
                                       None] for name in active}
+        self._recorder_says: Optional[Tuple[bool, str]] = None
+        self._recorder_client = ([self.create_client(Trigger, f'/{recorder[0]}/is_ready'),
+                                  None] if recorder else None)
         self.gate = CommandGate(v_limit, max_age_s=timeout)
         self.watchdog = Watchdog(timeout)
         self.stats = {'samples': 0, 'skipped': 0, 'commands': 0, 'refused': 0, 'safe_ticks': 0}
@@ -326,7 +351,8 @@ class HardwareDriver(Node):
         return time.monotonic()
 
     def _poll_states(self) -> None:
-        """Ask each node of ``wait_for_active`` its lifecycle state, without blocking."""
+        """Ask the nodes of ``wait_for_active`` their lifecycle state and the recorder
+        whether it is ready, without blocking (an answer is taken at a later tick)."""
         for name, entry in self._state_clients.items():
             cli, fut = entry
             if fut is None:
@@ -336,6 +362,17 @@ class HardwareDriver(Node):
                 res = fut.result()
                 self._states[name] = res.current_state.label if res is not None else 'no answer'
                 entry[1] = None
+        entry = self._recorder_client
+        if entry is not None:
+            cli, fut = entry
+            if fut is None:
+                if cli.service_is_ready():
+                    entry[1] = cli.call_async(Trigger.Request())
+            elif fut.done():
+                res = fut.result()
+                self._recorder_says = ((bool(res.success), res.message) if res is not None
+                                       else (False, 'no answer'))
+                entry[1] = None
 
     def _sample(self) -> None:
         now = self._now()
@@ -344,15 +381,16 @@ class HardwareDriver(Node):
             # settle_s more: DDS matching between the other nodes can lag what we see
             self._poll_states()
             count = self.pub.get_subscription_count()
-            if not self.start.ready(now, count, self._states):
-                missing = self.start.missing(count, self._states)
+            if not self.start.ready(now, count, self._states, self._recorder_says):
+                missing = self.start.missing(count, self._states, self._recorder_says)
                 if missing:
                     self.get_logger().info(f'waiting for {", ".join(missing)}',
                                            throttle_duration_sec=2.0)
                 return
-            for cli, _fut in self._state_clients.values():
+            for cli, _fut in list(self._state_clients.values()) + (
+                    [self._recorder_client] if self._recorder_client else []):
                 self.destroy_client(cli)
-            self._state_clients = {}
+            self._state_clients, self._recorder_client = {}, None
             self.t0 = now
             self.get_logger().info(f'sampling at {self.rate_hz:g} Hz')
         t = now - self.t0

@@ -100,10 +100,33 @@ def test_start_waits_for_the_nodes_to_be_active_not_only_subscribed():
         '3 subscribers on /plant/state (have 1)']
 
 
+def test_start_waits_for_the_recorder_to_match_every_publisher():
+    # The trace of another failed run (s from the driver's first log line): the nodes
+    # active at 3.3 s, the driver began on them at 4.3 s, the recorder matched their
+    # publishers at 5.5 s: the first 104 estimates and commands were not recorded.
+    hd = _template()
+
+    def timeline(now):
+        states = {n: 'active' if now >= 3.3 else 'inactive'
+                  for n in ('neural_observer', 'controller')}
+        return 3, states, (now >= 5.5, 'every publisher matched' if now >= 5.5 else
+                           'not matched yet: /controller/command')
+
+    nodes_only = hd.StartRule(3, ['neural_observer', 'controller'], settle_s=1.0)
+    assert 4.3 <= _first_sample(nodes_only, timeline) <= 4.31 + 1e-9
+    rule = hd.StartRule(3, ['neural_observer', 'controller'], 1.0, recorder='recorder')
+    assert 6.5 <= _first_sample(rule, timeline) <= 6.51 + 1e-9
+    active = timeline(4.0)[1]
+    assert rule.missing(3, active, None) == ['recorder (no answer yet)']
+    assert rule.missing(3, active, (False, 'not matched yet: /x')) == [
+        'recorder (not matched yet: /x)']
+    assert rule.missing(3, active, (True, 'every publisher matched')) == []
+
+
 def test_start_rule_over_seeded_discovery_delays():
-    # Random discovery and activation times, and a node that drops back to inactive
-    # once before settling (an operator's deactivate): the first sample is never
-    # before every condition has held for settle_s, and never a tick later.
+    # Random discovery, activation and recorder-match times, and a node that drops
+    # back to inactive once before settling (an operator's deactivate): the first
+    # sample is never before every condition has held for settle_s, nor a tick later.
     import random
     hd = _template()
     for seed in range(200):
@@ -112,16 +135,18 @@ def test_start_rule_over_seeded_discovery_delays():
         act = {n: subs + rnd.uniform(0.0, 4.0) for n in ('neural_observer', 'controller')}
         dip = (act['controller'] + rnd.uniform(0.0, 0.8), rnd.uniform(0.01, 0.5))
 
-        def timeline(now, subs=subs, act=act, dip=dip):
+        rec = subs + rnd.uniform(0.0, 5.0)        # the recorder matched everything
+
+        def timeline(now, subs=subs, act=act, dip=dip, rec=rec):
             states = {n: 'active' if now >= t else 'inactive' for n, t in act.items()}
             if dip[0] <= now < dip[0] + dip[1]:
                 states['controller'] = 'inactive'
-            return (3 if now >= subs else 2), states
+            return (3 if now >= subs else 2), states, (now >= rec, '')
 
         settle = 1.0
-        start = _first_sample(hd.StartRule(3, list(act), settle), timeline)
+        start = _first_sample(hd.StartRule(3, list(act), settle, 'recorder'), timeline)
         # the conditions hold continuously from `held` on
-        held = max(max(act.values()), subs)
+        held = max(max(act.values()), subs, rec)
         if dip[0] < held + settle:
             held = max(held, dip[0] + dip[1])
         assert start is not None, seed
