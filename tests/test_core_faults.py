@@ -112,3 +112,55 @@ def test_bad_jitter_specs_are_refused_by_name():
         faults.jittered(1.0, 0, jitter_s=0.005)
     with pytest.raises(ValueError, match='late_p'):
         faults.jittered(1.0, 0, late_p=1.5)
+
+
+def test_the_mean_input_enters_the_prediction_only():
+    """``v_mean`` replaces v in the Euler prediction; x' and v' keep ``v_prev``."""
+    from ndsmc_core.observer import NeuralObserver
+
+    def two_steps(v_prev, v_mean):
+        obs = NeuralObserver(params.ObserverParams(), params.CommonParams())
+        obs.step(0.0, (-1.0, 3.0), None)
+        obs.step(0.01, (-0.97, 2.99), 4.0)
+        return obs.step(0.02, (-0.94, 2.97), v_prev, v_mean)
+
+    plain = two_steps(5.0, None)
+    same = two_steps(5.0, 5.0)                              # the mean of a held input
+    for a, b in zip(same.to_message(0.02), plain.to_message(0.02)):
+        assert a == b
+    mixed, other = two_steps(5.0, 2.0), two_steps(2.0, None)
+    assert list(mixed.xhat) == list(other.xhat)
+    assert list(mixed.ghat_ddot) != list(other.ghat_ddot)  # v' from v_prev = 5, not 2
+    with pytest.raises(faults.NonFiniteError, match='v_mean'):
+        two_steps(5.0, float('nan'))
+
+
+def test_without_latency_every_echo_is_the_plain_loop():
+    """Commands applied at their own sample: the plant held each one over a whole
+    interval, so what the echo says is the command computed at the previous sample."""
+    import numpy as np
+    runs = [faults.jittered(3.0, 0, jitter_s=0.002, latency_s=(0.0, 0.0), late_p=0.0,
+                            echo=echo, controller=DSMC) for echo in ('off', 'held', 'piecewise')]
+    for other in runs[1:]:
+        np.testing.assert_allclose(other['x1'], runs[0]['x1'], rtol=0, atol=1e-9)
+
+
+def _converged(echo, seeds, observer):
+    return sum(faults.tail_max(faults.jittered(15.0, s, latency_s=(0.005, 0.020),
+                                               late_p=0.0, echo=echo, observer=observer,
+                                               controller=DSMC), 10.0, 15.0) <= 0.02
+               for s in seeds)
+
+
+def test_the_piecewise_echo_keeps_the_tight_observer_at_5_to_20_ms():
+    """The measured-start design (eta 15, rho 10) with commands 5-20 ms late: lost when
+    it integrates the previous command (0 of 10 seeds converged here), held by the
+    mean of what the plant held over each interval (docs/latency.md: 100 seeds)."""
+    design = params.ObserverParams(start='measured', eta=15.0, rho=10.0)
+    assert _converged('off', range(10), design) <= 2
+    assert _converged('piecewise', range(10), design) == 10
+
+
+def test_a_bad_echo_is_refused_by_name():
+    with pytest.raises(ValueError, match="echo = 'yes'"):
+        faults.jittered(1.0, 0, echo='yes')

@@ -186,7 +186,7 @@ def tail_max(result: Dict[str, np.ndarray], t_from: float, duration: float) -> f
 
 def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
              latency_s: Tuple[float, float] = (0.0005, 0.003), late_p: float = 0.02,
-             late_s: Tuple[float, float] = (0.005, 0.025),
+             late_s: Tuple[float, float] = (0.005, 0.025), echo: str = 'off',
              common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
              observer: ObserverParams = ObserverParams(),
              controller: ControllerParams = ControllerParams()) -> Dict[str, np.ndarray]:
@@ -206,6 +206,13 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
         ... and with probability ``late_p`` another U(*late_s) s later (a descheduled
         process). Commands arrive in order (one reliable stream): a late one delays
         those behind it.
+    echo : {'off', 'held', 'piecewise'}
+        What the observer integrates each interval with. ``off``: the command computed
+        at the previous sample (a driver that publishes no /plant/timing). With a
+        driver's echo of what it applied: ``held``, the input in force at the sample
+        over the whole interval; ``piecewise``, the mean of the piecewise input the
+        plant held over the interval (``NeuralObserver.step``'s ``v_mean``; x' and v'
+        from the input in force at the sample).
     common, plant, observer, controller
         The parameters of the run (defaults: the paper's).
 
@@ -213,16 +220,17 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
     -------
     dict of str -> ndarray
         As :func:`run`: ``t`` (the sampling stamps), ``x1``, ``x2``, ``v`` (the command
-        computed at each sample) and ``diverged``. The observer integrates with the
-        command computed at the previous sample (a driver publishes no /plant/timing).
+        computed at each sample) and ``diverged``.
 
     Raises
     ------
     ValueError
-        A jitter outside [0, dt / 2), a negative or inverted latency band, or a
-        probability outside [0, 1].
+        A jitter outside [0, dt / 2), a negative or inverted latency band, a
+        probability outside [0, 1], or another ``echo``.
     """
     dt = common.dt
+    if echo not in ('off', 'held', 'piecewise'):
+        raise ValueError(f"echo = {echo!r}: expected 'off', 'held' or 'piecewise'")
     if not 0.0 <= jitter_s < dt / 2:
         raise ValueError(f'jitter_s = {jitter_s!r}: expected 0 <= jitter_s < dt / 2 = '
                          f'{dt / 2!r} (samples in order)')
@@ -241,12 +249,15 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
     arriving = []              # (arrival time, command), in arrival order
     v_prev = None
     rows = []
+    held_integral = 0.0        # integral of the held input since the previous sample
+    t_sample = None
 
     def advance(t_end):
-        nonlocal t_pl, x1, x2
+        nonlocal t_pl, x1, x2, held_integral
         while t_pl < t_end - 1e-12:
             h = min(1e-3, t_end - t_pl)
             x1, x2 = pl.step_floats(t_pl, x1, x2, held, h)
+            held_integral += held * h
             t_pl += h
 
     diverged = False
@@ -259,7 +270,12 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
                 held = v_arr
             advance(due)
             t, x = t_pl, (x1, x2)
-            est = obs.step(t, x, v_prev)
+            if echo == 'off' or t_sample is None:
+                est = obs.step(t, x, v_prev)
+            else:
+                est = obs.step(t, x, held, held_integral / (t - t_sample)
+                               if echo == 'piecewise' else None)
+            t_sample, held_integral = t, 0.0
             v = ctrl.step(t, x, est).v
             v_prev = v
             lat = rng.uniform(*latency_s)

@@ -12,7 +12,9 @@ Discretisation (what :meth:`NeuralObserver.step` does at a stamp t_k), semi-impl
 (symplectic) Euler over the actual interval h = t_k - t_{k-1}:
 
 1. *Predict* xhat from t_{k-1} to t_k by forward Euler with the input held as the
-   plant held it, u_{k-1} = v_{k-1} + a1 x1_{k-1} + a2 x2_{k-1}, and ghat_{k-1}.
+   plant held it, u_{k-1} = v_{k-1} + a1 x1_{k-1} + a2 x2_{k-1}, and ghat_{k-1}; where
+   the plant's input changed within the interval (a command applied on its arrival)
+   and the mean of what it held is known, v_{k-1} is that mean (``v_mean``).
 2. *Correct* with the measured x_k: xtil_k, sigma_k = sigma(x_k, t_k), the law
    W'_k = law(xtil_k, sigma_k, W_{k-1}), then W_k = W_{k-1} + h W'_k and
    ghat_k = W_k sigma_k.
@@ -299,7 +301,8 @@ class NeuralObserver:
             self._W = W
 
     @atomic_step
-    def step(self, t: float, x: Sequence[float], v_prev: Optional[float]) -> Estimate:
+    def step(self, t: float, x: Sequence[float], v_prev: Optional[float],
+             v_mean: Optional[float] = None) -> Estimate:
         """Predict to stamp t with the command held since the previous stamp, correct with x.
 
         Parameters
@@ -309,7 +312,14 @@ class NeuralObserver:
         x : sequence of 2 floats
             Measured state [x1, x2] at t.
         v_prev : float or None
-            Plant input v applied since the previous stamp (None at the first step).
+            Plant input v applied since the previous stamp (None at the first step):
+            the one in force at t.
+        v_mean : float, optional
+            The mean of the input the plant held over the interval, when it changed
+            within it (a command applied on its arrival: the old one until then, the
+            new one after): (1/h) * integral of v. The prediction integrates with it,
+            which for a piecewise-constant input is exact in the input term; x' and v'
+            keep ``v_prev``. None: ``v_prev`` held over the whole interval.
 
         Returns
         -------
@@ -338,9 +348,10 @@ class NeuralObserver:
             if not h > 0.0:
                 raise ValueError(f'{where}: stamp does not increase (previous {self._t!r})')
             vp = 0.0 if v_prev is None else float(v_prev)
-            if not math.isfinite(vp):
-                check_finite(where, ('v_prev',), (vp,))
-            u = vp + a1 * self._xprev[0] + a2 * self._xprev[1]
+            vm = vp if v_mean is None else float(v_mean)
+            if not (math.isfinite(vp) and math.isfinite(vm)):
+                check_finite(where, ('v_prev', 'v_mean'), (vp, vm))
+            u = vm + a1 * self._xprev[0] + a2 * self._xprev[1]
             s = self._sig
             g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
             g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
@@ -444,8 +455,12 @@ class OracleObserver:
         self._vprev: Optional[float] = None
         self._hprev: Optional[float] = None
 
-    def step(self, t: float, x: Sequence[float], v_prev: Optional[float]) -> Estimate:
-        """Step with the same interface as :meth:`NeuralObserver.step`."""
+    def step(self, t: float, x: Sequence[float], v_prev: Optional[float],
+             v_mean: Optional[float] = None) -> Estimate:
+        """Step with the same interface as :meth:`NeuralObserver.step`.
+
+        No prediction here: ``v_mean`` plays no part.
+        """
         t = float(t)
         vp = 0.0 if v_prev is None else float(v_prev)
         vdot = 0.0
