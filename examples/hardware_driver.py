@@ -56,7 +56,7 @@ from std_srvs.srv import Trigger
 
 STATE_LABEL = 't,x1,x2'      # ndsmc_core.topics: the /plant/state layout
 COMMAND_LABEL = 't,v'        # ndsmc_core.topics: the /controller/command layout
-TIMING_LABEL = 't,state_pub_wall,command_arrival_wall,command_stamp'   # /plant/timing
+TIMING_LABEL = 't,state_pub_wall,command_arrival_wall,command_stamp,applied_from'
 
 
 def _array(label: str, data: Sequence[float]) -> Float64MultiArray:
@@ -208,13 +208,16 @@ class AppliedEcho:
     """What the actuator held over each sampling interval: the ``/plant/timing`` echo.
 
     For the interval [t_k, t_k+1] it gives, at sample k+1, ``[t_k, state_pub_wall,
-    command_arrival_wall, command_stamp]`` (``ndsmc_core.topics.PLANT_TIMING``): the
-    arrival (epoch s) of the command stamped t_k if it reached the actuator within the
-    interval, else -1 and the stamp of the command held instead (-1: none was held and
-    the output was 0). The neural observer then integrates each interval with the input
-    the rig really had, as with the simulator; a driver without it leaves the observer
-    its stamp rule. An interval in which the safe output was written names no command,
-    so it has no echo unless the safe output is 0.
+    command_arrival_wall, command_stamp, applied_from]``
+    (``ndsmc_core.topics.PLANT_TIMING_ONSET``): the arrival (epoch s) of the command
+    stamped t_k if it reached the actuator within the interval, else -1; the stamp of
+    the command in force at the end of the interval (-1: none was held and the output
+    was 0); and when, in s after the sample, that command began to hold (0: before the
+    interval; the publication of the state stands for the sample instant). Before it
+    the command named for the previous interval held, so the neural observer integrates
+    each interval with the piecewise input the rig really had; a driver without the
+    echo leaves the observer its stamp rule. An interval in which the safe output was
+    written names no command, so it has no echo unless the safe output is 0.
 
     Parameters
     ----------
@@ -226,11 +229,12 @@ class AppliedEcho:
         self.safe_output = float(safe_output)
         self._step: Optional[list] = None   # [t_k, pub_wall, arrival or None]
         self._held: Optional[float] = None  # stamp of the command in force, None: safe
+        self._held_since = 0.0              # wall time it began to hold
         self._safe_in_step = True
 
     def command(self, stamp: float, wall: float) -> None:
         """Record that the command stamped ``stamp`` reached the actuator at ``wall``."""
-        self._held = stamp
+        self._held, self._held_since = stamp, wall
         if self._step is not None and stamp == self._step[0] and self._step[2] is None:
             self._step[2] = wall
 
@@ -248,12 +252,14 @@ class AppliedEcho:
         out = None
         if self._step is not None:
             t_k, pub_wall, arrival = self._step
-            if arrival is not None:
-                out = [t_k, pub_wall, arrival, t_k]
+            onset = max(0.0, self._held_since - pub_wall)
+            if arrival is not None and self._held == t_k:
+                out = [t_k, pub_wall, arrival, t_k, onset]
             elif self._held is not None and not self._safe_in_step:
-                out = [t_k, pub_wall, -1.0, self._held]
+                out = [t_k, pub_wall, -1.0 if arrival is None else arrival, self._held,
+                       onset]
             elif self.safe_output == 0.0:
-                out = [t_k, pub_wall, -1.0, -1.0]
+                out = [t_k, pub_wall, -1.0 if arrival is None else arrival, -1.0, 0.0]
         self._step = [t, wall, None]
         self._safe_in_step = self._held is None
         return out

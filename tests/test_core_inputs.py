@@ -332,6 +332,38 @@ def test_command_pairing_takes_the_command_the_plant_held():
         assert not p.add_applied(0.0, 0.0)           # an interval already integrated
 
 
+def test_pairing_gives_the_mean_of_the_piecewise_input_a_driver_echoes():
+    """A driver that applies on arrival says from when the named command held; before
+    it the previous interval's input did: v_mean is the mean over the interval."""
+    p = inputs.CommandPairing('real_time')
+    p.add_state(0.0, [0, 0])
+    p.commit(*p.pop_ready()[::2])
+    p.add_command(0.0, 2.0)
+    assert p.add_applied(0.0, 0.0)                    # held throughout: no mean
+    p.add_state(0.01, [0, 0])
+    r = p.pop_ready()
+    assert r[2] == 2.0 and p.v_mean is None
+    p.commit(r[0], r[2])
+    p.add_command(0.01, 5.0)
+    assert p.add_applied(0.01, 0.01, 0.004)           # 2.0 for 4 ms, then 5.0 for 6 ms
+    p.add_state(0.02, [0, 0])
+    r = p.pop_ready()
+    assert r[2] == 5.0 and p.v_mean == pytest.approx((0.004 * 2.0 + 0.006 * 5.0) / 0.01)
+    p.commit(r[0], r[2])
+    # finite nonsense: an onset past the interval is the old input throughout, for this
+    # interval only
+    p.add_command(0.02, 7.0)
+    assert p.add_applied(0.02, 0.02, 1e300)
+    p.add_state(0.03, [0, 0])
+    r = p.pop_ready()
+    assert r[2] == 7.0 and p.v_mean == 5.0
+    p.commit(r[0], r[2])
+    p.add_command(0.03, 1.0)
+    p.add_state(0.04, [0, 0])                         # no echo for this interval
+    r = p.pop_ready()
+    assert r[2] == 1.0 and p.v_mean is None
+
+
 # ------------------------------------------------------------------ plant schedulers
 
 def test_lockstep_scheduler_waits_for_command_and_sync_topics():

@@ -165,27 +165,30 @@ def test_the_labels_are_the_topic_contracts():
     d = _template()
     assert d.STATE_LABEL == ','.join(topics.STATE.fields)
     assert d.COMMAND_LABEL == ','.join(topics.COMMAND.fields)
-    assert d.TIMING_LABEL == ','.join(topics.PLANT_TIMING.fields)
+    assert d.TIMING_LABEL == ','.join(topics.PLANT_TIMING_ONSET.fields)
 
 
 def test_the_echo_names_what_the_actuator_held_over_each_interval():
     echo = _template().AppliedEcho(safe_output=0.0)
     assert echo.sampled(0.0, 100.0) is None              # no interval closed yet
     # [0, 0.01]: no command yet, the safe output 0 -> "none held, v = 0"
-    assert echo.sampled(0.01, 100.01) == [0.0, 100.0, -1.0, -1.0]
-    echo.command(0.01, 100.013)                           # its own command, in time
-    assert echo.sampled(0.02, 100.02) == [0.01, 100.01, 100.013, 0.01]
-    # the command for 0.02 comes after the next sample: the one of 0.01 was held
-    assert echo.sampled(0.03, 100.03) == [0.02, 100.02, -1.0, 0.01]
-    echo.command(0.02, 100.031)                           # late, held over [0.03, 0.04]
-    assert echo.sampled(0.04, 100.04) == [0.03, 100.03, -1.0, 0.02]
+    assert echo.sampled(0.01, 100.01) == [0.0, 100.0, -1.0, -1.0, 0.0]
+    echo.command(0.01, 100.013)                           # its own command, 3 ms in
+    got = echo.sampled(0.02, 100.02)
+    assert got[:4] == [0.01, 100.01, 100.013, 0.01] and got[4] == pytest.approx(0.003)
+    # the command for 0.02 comes after the next sample: the one of 0.01 held throughout
+    assert echo.sampled(0.03, 100.03) == [0.02, 100.02, -1.0, 0.01, 0.0]
+    echo.command(0.02, 100.031)                 # late: 0.01's until 1 ms in, then 0.02's
+    got = echo.sampled(0.04, 100.04)
+    assert got[:4] == [0.03, 100.03, -1.0, 0.02] and got[4] == pytest.approx(0.001)
     echo.safe()                                           # the watchdog: the safe output
-    assert echo.sampled(0.05, 100.05) == [0.04, 100.04, -1.0, -1.0]
+    assert echo.sampled(0.05, 100.05) == [0.04, 100.04, -1.0, -1.0, 0.0]
     other = _template().AppliedEcho(safe_output=0.5)      # a safe output that is no command
     other.sampled(0.0, 1.0)
     assert other.sampled(0.01, 1.01) is None
     other.command(0.01, 1.012)
-    assert other.sampled(0.02, 1.02) == [0.01, 1.01, 1.012, 0.01]
+    got = other.sampled(0.02, 1.02)
+    assert got[:4] == [0.01, 1.01, 1.012, 0.01] and got[4] == pytest.approx(0.002)
     other.safe()
     assert other.sampled(0.03, 1.03) is None
 
@@ -256,4 +259,11 @@ def test_driver_template_closes_the_loop_with_the_graph(tmp_path, ros_domain):
     timing = rosbags_stamps(run_dir / 'driver', '/plant/timing')
     assert len(timing) >= stats['samples'] - 2, (len(timing), stats)
     assert m['loop_latency_ms_p99'] is not None, m
+    # ... with its onsets, which the analysis reads and the observer takes (drops none)
+    from ndsmc_analysis.signals import read_run
+    run = read_run(run_dir / 'driver')
+    assert run.timing_source == '/plant/timing' and 'applied_from' in run.timing, run.warnings
+    assert (run.timing['applied_from'] >= 0).all() and (run.timing['applied_from'] > 0).any()
+    observer_log = (run_dir / 'driver.logs' / 'neural_observer.log').read_text()
+    assert 'dropped a message on /plant/timing' not in observer_log, observer_log[-2000:]
     graph_util.assert_converged(run_dir / 'driver')

@@ -116,8 +116,8 @@ class ObserverNode(node_support.ManagedNode):
             st.resync_after_s, st.max_stamp_skip)
         self._in_cmd = input_adapter.StreamInput(
             'command', topics.COMMAND, log, self._throttle, [st.command_limit])
-        self._in_applied = input_adapter.StreamInput('timing', topics.PLANT_TIMING, log,
-                                                     self._throttle)
+        self._in_applied = input_adapter.StreamInput(
+            'timing', (topics.PLANT_TIMING, topics.PLANT_TIMING_ONSET), log, self._throttle)
         self._pairing = inputs.CommandPairing(self.sync, _MAX_PENDING)
         self._interval = inputs.IntervalRule(st.max_interval_s)
         self._pub_watch = input_adapter.SecondPublisherCheck(
@@ -203,13 +203,14 @@ class ObserverNode(node_support.ManagedNode):
         self._process()
 
     def _on_applied(self, msg):
-        """plant_sim's /plant/timing: which command the plant held over each step."""
+        """/plant/timing: which command the plant held over each step (and from when)."""
         if not self._active:
             return
         data, _verdict = self._in_applied.accept(msg)
         if data is None:
             return
-        if self._pairing.add_applied(float(data[0]), float(data[3])):
+        onset = float(data[4]) if len(data) > 4 else 0.0
+        if self._pairing.add_applied(float(data[0]), float(data[3]), onset):
             self._process()
 
     def _on_command(self, msg):
@@ -228,6 +229,7 @@ class ObserverNode(node_support.ManagedNode):
             if ready is None:
                 return
             t, x, v_prev = ready
+            v_mean = self._pairing.v_mean
             if self._pairing.last_late:
                 self._throttle.warn('late', f'command for t={self._pairing.prev_t!r} missing '
                                     'when the next state arrived; using the latest '
@@ -249,7 +251,7 @@ class ObserverNode(node_support.ManagedNode):
                 self._throttle.warn('gap', f'observer restarted at t={t!r}: '
                                     f'{t - self._pairing.prev_t:.3f} s since the last step '
                                     f'> max_interval_s {self._interval.max_interval}')
-                v_prev = None
+                v_prev = v_mean = None
             due = self._cursor.due(t)
             if due:
                 try:
@@ -258,7 +260,7 @@ class ObserverNode(node_support.ManagedNode):
                     self.get_logger().error(f'schedule: {exc}')
             began = time.monotonic()
             try:
-                est = self.observer.step(t, x, v_prev)
+                est = self.observer.step(t, x, v_prev, v_mean)
             except ValueError as exc:   # NonFiniteError: do not publish
                 self.errors += 1
                 self._failed = True

@@ -642,8 +642,10 @@ def read_run(path, mode: Optional[str] = None) -> Run:
 
 
 def _on_record(t: np.ndarray, keys: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Place ``values`` (stamped ``keys``, the first of each) on the stamps ``t`` of the
-    record; NaN where a stamp has none."""
+    """Place ``values`` (stamped ``keys``) on the record's stamps ``t``.
+
+    The first value of each key is used; NaN where a stamp of ``t`` has none.
+    """
     out = np.full(t.size, np.nan)
     uf = _unique_first(keys)
     pos_c = np.minimum(np.searchsorted(t, keys[uf]), t.size - 1)

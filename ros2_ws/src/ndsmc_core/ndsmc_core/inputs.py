@@ -449,7 +449,11 @@ class CommandPairing:
     2-step delay of the command lost every run offline when the observer took the
     computed command and none when it took the applied one (docs/nodes.md). Commands
     of the last ``keep_s`` seconds are kept for this. Without that word (a hardware
-    driver, or it comes after the state) the stamp rule above applies.
+    driver, or it comes after the state) the stamp rule above applies. A driver that
+    applies each command on its arrival also says when within the interval the named
+    command began to hold (``applied_from``, s after t); before that the input of the
+    previous interval held, and :attr:`v_mean` is the mean of that piecewise input over
+    the interval (``NeuralObserver.step``'s ``v_mean``; None when it held throughout).
 
     Use: ``add_state``/``add_command``/``add_applied``, then ``pop_ready()`` until
     None; after a successful core step ``commit(t, v_prev)``.
@@ -477,6 +481,8 @@ class CommandPairing:
         self.last_v: Optional[float] = None
         self._newest: Optional[float] = None
         self.last_late = False
+        self.v_mean: Optional[float] = None
+        self._onset: 'OrderedDict[float, float]' = OrderedDict()
 
     def add_state(self, t: float, x) -> bool:
         """Queue the state stamped t; False (counted) if it is not newer / a duplicate."""
@@ -506,16 +512,22 @@ class CommandPairing:
             self.commands_evicted += 1
         return True
 
-    def add_applied(self, t: float, stamp: float) -> bool:
+    def add_applied(self, t: float, stamp: float, applied_from: float = 0.0) -> bool:
         """Record that the plant held the command stamped ``stamp`` from t (< 0: none).
 
-        False (ignored) for an interval already integrated.
+        ``applied_from``: from t + applied_from on (a driver that applies on arrival);
+        before it the input of the previous interval. False (ignored) for an interval
+        already integrated.
         """
         if self.prev_t is not None and t < self.prev_t:
             return False
         self.applied[float(t)] = float(stamp)
+        if applied_from > 0.0:
+            self._onset[float(t)] = float(applied_from)
+        else:
+            self._onset.pop(float(t), None)
         while len(self.applied) > self.max_pending:
-            self.applied.popitem(last=False)
+            self._onset.pop(self.applied.popitem(last=False)[0], None)
         return True
 
     def _input_for(self, prev_t: float, newer_state_waiting: bool) -> Optional[float]:
@@ -541,6 +553,7 @@ class CommandPairing:
     def pop_ready(self) -> Optional[Tuple[float, np.ndarray, Optional[float]]]:
         """Take the next ``(t, x, v_prev)`` to step (v_prev None at the first step), or None."""
         self.last_late = False
+        self.v_mean = None
         if not self.pending:
             return None
         t, x = self.pending[0]
@@ -550,6 +563,11 @@ class CommandPairing:
             v_prev = self._input_for(self.prev_t, len(self.pending) > 1)
             if v_prev is None:
                 return None
+            onset = self._onset.get(self.prev_t)
+            if onset is not None and self.last_v is not None:
+                h = t - self.prev_t
+                a = min(onset, h)        # finite nonsense (1e300) is the whole interval
+                self.v_mean = (a * self.last_v + (h - a) * v_prev) / h
         self.pending.pop(0)
         return t, x, v_prev
 
@@ -562,6 +580,7 @@ class CommandPairing:
             del self.commands[s]
         for s in [s for s in self.applied if s < t]:
             del self.applied[s]
+            self._onset.pop(s, None)
 
 
 # ---------------------------------------------------------------------- plant_sim

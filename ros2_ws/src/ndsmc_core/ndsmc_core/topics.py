@@ -25,8 +25,8 @@ import numpy as np
 
 __all__ = [
     'Layout', 'STATE', 'UNCERTAINTY', 'ESTIMATE', 'WEIGHTS', 'COMMAND', 'INTERNALS',
-    'INTERNALS_LTRO', 'PLANT_TIMING', 'LAYOUTS', 'internals_layout', 'layout_for_label',
-    'LayoutError',
+    'INTERNALS_LTRO', 'PLANT_TIMING', 'PLANT_TIMING_ONSET', 'LAYOUTS', 'internals_layout',
+    'layout_for_label', 'LayoutError',
 ]
 
 
@@ -143,6 +143,14 @@ PLANT_TIMING = Layout(
     'when the command had not arrived by the next step, -1 when none was held and v = 0 '
     'applied). The neural observer integrates with the command it names.')
 
+PLANT_TIMING_ONSET = Layout(
+    '/plant/timing', PLANT_TIMING.fields + ('applied_from',),
+    "As the simulator's /plant/timing, from a driver that applies each command on its "
+    'arrival: applied_from is when, in s after the sample t, the command named by '
+    'command_stamp began to hold (0: over the whole interval; before it, the command '
+    'of the previous interval held). The neural observer integrates the interval with '
+    'that piecewise input.')
+
 #: Every fixed layout by topic. /controller/internals has two layouts; see
 #: internals_layout() and layout_for_label().
 LAYOUTS: Dict[str, Layout] = {
@@ -164,7 +172,8 @@ def layout_for_label(topic: str, label: str) -> Layout:
     LayoutError
         If the topic is unknown or the label matches none of its layouts.
     """
-    candidates = [lay for lay in (*LAYOUTS.values(), INTERNALS_LTRO) if lay.topic == topic]
+    candidates = [lay for lay in (*LAYOUTS.values(), INTERNALS_LTRO, PLANT_TIMING_ONSET)
+                  if lay.topic == topic]
     if not candidates:
         raise LayoutError(f'{topic} is not an ndsmc topic')
     for lay in candidates:
