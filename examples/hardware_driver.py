@@ -265,6 +265,23 @@ class AppliedEcho:
         return out
 
 
+def _answer(entry: list, srv_type) -> Tuple[bool, object]:
+    """One service call at a time, without blocking: ``entry`` is ``[client, future]``.
+
+    Sends the request when the service is there and none is out; returns ``(True,
+    response or None)`` once it has come back, else ``(False, None)``.
+    """
+    cli, fut = entry
+    if fut is None:
+        if cli.service_is_ready():
+            entry[1] = cli.call_async(srv_type.Request())
+        return False, None
+    if not fut.done():
+        return False, None
+    entry[1] = None
+    return True, fut.result()
+
+
 def load_device(spec: str):
     """Build the device named ``module:Class``; ValueError names what is wrong."""
     if ':' not in spec:
@@ -360,25 +377,14 @@ class HardwareDriver(Node):
         """Ask the nodes of ``wait_for_active`` their lifecycle state and the recorder
         whether it is ready, without blocking (an answer is taken at a later tick)."""
         for name, entry in self._state_clients.items():
-            cli, fut = entry
-            if fut is None:
-                if cli.service_is_ready():
-                    entry[1] = cli.call_async(GetState.Request())
-            elif fut.done():
-                res = fut.result()
+            done, res = _answer(entry, GetState)
+            if done:
                 self._states[name] = res.current_state.label if res is not None else 'no answer'
-                entry[1] = None
-        entry = self._recorder_client
-        if entry is not None:
-            cli, fut = entry
-            if fut is None:
-                if cli.service_is_ready():
-                    entry[1] = cli.call_async(Trigger.Request())
-            elif fut.done():
-                res = fut.result()
+        if self._recorder_client is not None:
+            done, res = _answer(self._recorder_client, Trigger)
+            if done:
                 self._recorder_says = ((bool(res.success), res.message) if res is not None
                                        else (False, 'no answer'))
-                entry[1] = None
 
     def _sample(self) -> None:
         now = self._now()
