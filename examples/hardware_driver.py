@@ -342,6 +342,7 @@ class HardwareDriver(Node):
         self._state_clients = {name: [self.create_client(GetState, f'/{name}/get_state'),
                                       None] for name in active}
         self._recorder_says: Optional[Tuple[bool, str]] = None
+        self._next_poll = 0.0
         self._recorder_client = ([self.create_client(Trigger, f'/{recorder[0]}/is_ready'),
                                   None] if recorder else None)
         self.gate = CommandGate(v_limit, max_age_s=timeout)
@@ -391,7 +392,9 @@ class HardwareDriver(Node):
         if self.t0 is None:
             # start once the graph listens and its nodes are active (StartRule), then
             # settle_s more: DDS matching between the other nodes can lag what we see
-            self._poll_states()
+            if now >= self._next_poll:      # ask the graph ten times a second
+                self._next_poll = now + 0.1
+                self._poll_states()
             count = self.pub.get_subscription_count()
             if not self.start.ready(now, count, self._states, self._recorder_says):
                 missing = self.start.missing(count, self._states, self._recorder_says)
