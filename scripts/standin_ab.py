@@ -12,6 +12,13 @@ machine. The figures of docs/method.md ("Estimated uncertainty and its derivativ
     python scripts/standin_ab.py --runs 8 --param neural_observer:ghat_ddot_max:=0.0
     python scripts/standin_ab.py --runs 6 --busy 0.9,0.5 --param neural_observer:ghat_ddot_max:=0.0
 
+and the real-graph spot checks of docs/latency.md (the start = measured design, each
+command applied 5-20 ms after its arrival, without and with the echo)::
+
+    D="neural_observer:start:=measured neural_observer:eta:=15.0 neural_observer:rho:=10.0"
+    python scripts/standin_ab.py --runs 5 --param "$D" --standin-args "--latency-ms 5,20"
+    python scripts/standin_ab.py --runs 5 --param "$D" --standin-args "--latency-ms 5,20 --echo"
+
 Each --param is one setting (NODE:NAME:=VALUE, as run_loop.sh takes it); the defaults
 are always the other. Needs the built workspace (source scripts/env.sh). About 25 s a run.
 """
@@ -43,16 +50,17 @@ def _busy(fraction: float) -> None:
         time.sleep(0.01 * (1.0 - fraction))
 
 
-def one_run(out: pathlib.Path, param, seed: int) -> dict:
+def one_run(out: pathlib.Path, param, seed: int, standin_args=()) -> dict:
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                '--duration', '0', '--timing', 'real_time', '--domain-id', str(did),
                '--bags-dir', str(out), '--bag', 'hw']
-        if param:
-            cmd += ['--param', param]
+        for one in (param or '').split():
+            cmd += ['--param', one]
         standin = ['python', str(ROOT / 'tests' / 'hardware_standin.py'), '--duration', '10',
-                   '--jitter-ms', '3', '--subscribers', '3', '--seed', str(seed)]
+                   '--jitter-ms', '3', '--subscribers', '3', '--seed', str(seed)
+                   ] + list(standin_args)
         with graph_util.Spawned(cmd, env, out / 'logs', 'run_loop') as loop, \
                 graph_util.Spawned(standin, env, out / 'logs', 'standin') as sc:
             sc.wait(120)
@@ -74,7 +82,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--runs', type=int, default=4, help='runs per setting')
     ap.add_argument('--param', action='append', default=[],
-                    help='a setting to compare with the defaults (NODE:NAME:=VALUE)')
+                    help='a setting to compare with the defaults (NODE:NAME:=VALUE; several '
+                         'separated by spaces in one argument make one setting)')
+    ap.add_argument('--standin-args', default='',
+                    help='extra arguments of tests/hardware_standin.py, e.g. '
+                         '"--latency-ms 5,20 --echo"')
     ap.add_argument('--busy', default='', help='comma-separated busy fractions in (0, 1)')
     ap.add_argument('--out', type=pathlib.Path, default=None,
                     help='where the bags go (default: a temporary directory)')
@@ -94,7 +106,8 @@ def main(argv=None) -> int:
     try:
         for i in range(args.runs):
             for s in settings:
-                r = one_run(out / f'{i}_{settings.index(s)}', s, 100 + i)
+                r = one_run(out / f'{i}_{settings.index(s)}', s, 100 + i,
+                            args.standin_args.split())
                 held[s] += r['median'] <= 0.01 and r['peak'] <= 0.1
                 print(f'run {i} {s or "defaults"}: median |y| {r["median"]:.4g}, peak '
                       f'{r["peak"]:.4g}, deadline misses {r["deadline_misses"]}, loop '

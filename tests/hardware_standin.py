@@ -17,6 +17,10 @@ into the run, as a driver that was restarted does; the physics goes on.
 ``--stall-at S --stall-for D`` publishes no sample from S to S + D seconds into the run
 (a driver process descheduled or blocked), while the physics goes on under the held
 input; sampling then resumes on the same clock.
+``--latency-ms LO,HI`` applies each command a further U(LO, HI) ms after it arrives (in
+order: a rig with a slow actuator path or link), and ``--echo`` publishes
+/plant/timing with ``applied_from`` as examples/hardware_driver.py does (its
+``AppliedEcho``), with the times at which the rig applied each command.
 """
 
 from __future__ import annotations
@@ -60,6 +64,28 @@ class Rig:
             self.t = t + h
 
 
+TIMING_LABEL = 't,state_pub_wall,command_arrival_wall,command_stamp,applied_from'
+
+
+def _array(label, data):
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
+    msg.data = [float(x) for x in data]
+    return msg
+
+
+def _applied_echo():
+    """The example driver's AppliedEcho (safe output 0: the stand-in starts at v = 0)."""
+    import importlib.util
+    import pathlib
+    path = pathlib.Path(__file__).resolve().parent.parent / 'examples' / 'hardware_driver.py'
+    spec = importlib.util.spec_from_file_location('hardware_driver', path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.TIMING_LABEL == TIMING_LABEL, mod.TIMING_LABEL
+    return mod.AppliedEcho(safe_output=0.0)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=10.0)
@@ -77,25 +103,51 @@ def main(argv=None):
     ap.add_argument('--stall-at', type=float, default=None, metavar='S',
                     help='S seconds into the run, publish nothing for --stall-for seconds')
     ap.add_argument('--stall-for', type=float, default=0.3, metavar='D')
+    ap.add_argument('--latency-ms', default='0,0', metavar='LO,HI',
+                    help='apply each command U(LO, HI) ms after its arrival (default 0,0)')
+    ap.add_argument('--echo', action='store_true',
+                    help='publish /plant/timing with applied_from (the applied-command echo)')
     args = ap.parse_args(argv)
+    try:
+        lat_lo, lat_hi = (float(v) * 1e-3 for v in args.latency_ms.split(','))
+    except ValueError:
+        ap.error(f'--latency-ms {args.latency_ms!r}: expected LO,HI in ms')
+    if not 0.0 <= lat_lo <= lat_hi:
+        ap.error(f'--latency-ms {args.latency_ms!r}: expected 0 <= LO <= HI')
+    if args.echo and args.restart_clock_at is not None:
+        ap.error('--echo with --restart-clock-at: the echo names stamps of one clock')
     rng = random.Random(args.seed)
+    lat_rng = random.Random(args.seed + 1)
 
     rclpy.init()
     node = Node('hardware_standin')
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64MultiArray, '/plant/state', qos)
+    pub_timing = node.create_publisher(Float64MultiArray, '/plant/timing', qos)
     rig = Rig((-1.0, 3.0))
-    state = {'v': 0.0, 't0': None, 'commands': 0}
+    state = {'v': 0.0, 't0': None, 'wall0': None, 'commands': 0}
+    queue = []                  # (time to apply, stamp, v), in order
+    echo = _applied_echo() if args.echo else None
 
     def now():
         return time.monotonic() - state['t0']
 
+    def apply_due(t):
+        while queue and queue[0][0] <= t:
+            t_apply, stamp, v = queue.pop(0)
+            rig.advance_to(max(t_apply, rig.t), state['v'])  # the old input up to then
+            state['v'] = v
+            if echo is not None:
+                echo.command(stamp, state['wall0'] + rig.t)
+
     def on_command(msg):
         if state['t0'] is None or len(msg.data) != 2 or not all(map(math.isfinite, msg.data)):
             return
-        rig.advance_to(now(), state['v'])    # the old input up to the arrival
-        state['v'] = float(msg.data[1])
+        t_apply = now() + lat_rng.uniform(lat_lo, lat_hi)
+        queue.append((max(t_apply, queue[-1][0] if queue else 0.0), float(msg.data[0]),
+                      float(msg.data[1])))
         state['commands'] += 1
+        apply_due(now())
 
     node.create_subscription(Float64MultiArray, '/controller/command', on_command, qos)
 
@@ -112,6 +164,7 @@ def main(argv=None):
 
     label = 't,x1,x2'
     state['t0'] = time.monotonic()
+    state['wall0'] = time.time()
     k = 0
     n = int(round(args.duration / args.period))
     offset = 0.0     # stamp = rig time - offset; a clock restart sets it to the rig time
@@ -120,6 +173,8 @@ def main(argv=None):
         due = max(due, rig.t)
         while now() < due:
             rclpy.spin_once(node, timeout_sec=max(0.0, min(0.002, due - now())))
+            apply_due(min(now(), due))
+        apply_due(due)
         if (args.stall_at is not None
                 and args.stall_at <= k * args.period < args.stall_at + args.stall_for):
             if k * args.period < args.stall_at + args.period:
@@ -133,10 +188,11 @@ def main(argv=None):
             offset = rig.t - args.period
             print(f'hardware_standin: clock restarted at 0 at t={rig.t:.3f}', file=sys.stderr,
                   flush=True)
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label=label, size=3, stride=3)]
-        msg.data = [rig.t - offset, rig.x1, rig.x2]
-        pub.publish(msg)
+        if echo is not None:
+            row = echo.sampled(rig.t, state['wall0'] + rig.t)
+            if row is not None:
+                pub_timing.publish(_array(TIMING_LABEL, row))
+        pub.publish(_array(label, [rig.t - offset, rig.x1, rig.x2]))
         k += 1
     # Let the last command come back (and be recorded) before leaving.
     end = time.monotonic() + 0.3
