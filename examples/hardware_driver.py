@@ -143,8 +143,9 @@ class StartRule:
     The run starts once ``/plant/state`` has at least ``subscribers`` subscribers,
     every managed node named in ``active`` reports the lifecycle state ``active``
     (``/<name>/get_state``), the ``recorder`` (if one is named) answers its
-    ``~/is_ready`` with success (it is DDS-matched with every publisher), and all of it
-    has held for ``settle_s``. A node's subscription exists from its configure on, so a
+    ``~/is_ready`` with success (it is DDS-matched with every publisher it knows) and
+    subscribes every topic the driver sees published, and all of it has held for
+    ``settle_s``. A node's subscription exists from its configure on, so a
     count alone lets the rig start while the observer and the controller are still
     waiting for each other (the plant then runs unforced until they join), or before
     the recorder has matched their publishers (their first messages are not recorded).
@@ -170,11 +171,14 @@ class StartRule:
         self._ready_at: Optional[float] = None
 
     def missing(self, subscription_count: int, states: dict,
-                recorder_says: Optional[Tuple[bool, str]] = None) -> list:
+                recorder_says: Optional[Tuple[bool, str]] = None,
+                unrecorded: Sequence[str] = ()) -> list:
         """What the run still waits for (empty: nothing).
 
         ``states``: node -> lifecycle label; ``recorder_says``: the recorder's last
-        ``~/is_ready`` answer (success, message), None before the first.
+        ``~/is_ready`` answer (success, message), None before the first;
+        ``unrecorded``: published topics the recorder does not subscribe yet (its
+        ``~/is_ready`` speaks only of the topics it has discovered).
         """
         out = []
         if subscription_count < self.subscribers:
@@ -185,12 +189,15 @@ class StartRule:
         if self.recorder and not (recorder_says and recorder_says[0]):
             why = recorder_says[1] if recorder_says else 'no answer yet'
             out.append(f'{self.recorder} ({why})')
+        if self.recorder and unrecorded:
+            out.append(f'{self.recorder} on {", ".join(sorted(unrecorded))}')
         return out
 
     def ready(self, now: float, subscription_count: int, states: dict,
-              recorder_says: Optional[Tuple[bool, str]] = None) -> bool:
+              recorder_says: Optional[Tuple[bool, str]] = None,
+              unrecorded: Sequence[str] = ()) -> bool:
         """True once nothing is missing and has not been for ``settle_s`` (steady ``now``)."""
-        if self.missing(subscription_count, states, recorder_says):
+        if self.missing(subscription_count, states, recorder_says, unrecorded):
             self._ready_at = None
             return False
         if self._ready_at is None:
@@ -343,6 +350,7 @@ class HardwareDriver(Node):
                                       None] for name in active}
         self._recorder_says: Optional[Tuple[bool, str]] = None
         self._next_poll = 0.0
+        self._unrecorded: list = []
         self._recorder_client = ([self.create_client(Trigger, f'/{recorder[0]}/is_ready'),
                                   None] if recorder else None)
         self.gate = CommandGate(v_limit, max_age_s=timeout)
@@ -386,6 +394,12 @@ class HardwareDriver(Node):
             if done:
                 self._recorder_says = ((bool(res.success), res.message) if res is not None
                                        else (False, 'no answer'))
+            self._unrecorded = [
+                topic for topic, _types in self.get_topic_names_and_types()
+                if topic not in ('/rosout', '/parameter_events')
+                and self.get_publishers_info_by_topic(topic)
+                and self.start.recorder not in {i.node_name for i in
+                                                self.get_subscriptions_info_by_topic(topic)}]
 
     def _sample(self) -> None:
         now = self._now()
@@ -396,8 +410,9 @@ class HardwareDriver(Node):
                 self._next_poll = now + 0.1
                 self._poll_states()
             count = self.pub.get_subscription_count()
-            if not self.start.ready(now, count, self._states, self._recorder_says):
-                missing = self.start.missing(count, self._states, self._recorder_says)
+            said = (count, self._states, self._recorder_says, self._unrecorded)
+            if not self.start.ready(now, *said):
+                missing = self.start.missing(*said)
                 if missing:
                     self.get_logger().info(f'waiting for {", ".join(missing)}',
                                            throttle_duration_sec=2.0)

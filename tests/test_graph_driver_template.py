@@ -123,6 +123,24 @@ def test_start_waits_for_the_recorder_to_match_every_publisher():
     assert rule.missing(3, active, (True, 'every publisher matched')) == []
 
 
+def test_start_waits_for_the_recorder_to_subscribe_what_is_published():
+    # A third trace (a CI rehearsal): the recorder answered ~/is_ready with success
+    # before it had discovered the controller's topics (it speaks of what it knows), and
+    # subscribed /controller/command 1.2 s after the driver began: 122 steps unrecorded.
+    hd = _template()
+    active = {'neural_observer': 'active', 'controller': 'active'}
+    rule = hd.StartRule(3, list(active), 1.0, recorder='recorder')
+
+    def timeline(now):
+        late = [] if now >= 2.2 else ['/controller/command', '/controller/internals']
+        return 3, active, (True, 'every publisher matched'), late
+
+    assert 3.2 <= _first_sample(rule, timeline) <= 3.21 + 1e-9
+    assert rule.missing(*timeline(0.0)) == [
+        'recorder on /controller/command, /controller/internals']
+    assert hd.StartRule(3, [], 1.0).missing(3, {}, None, ['/x']) == []   # no recorder
+
+
 def test_start_rule_over_seeded_discovery_delays():
     # Random discovery, activation and recorder-match times, and a node that drops
     # back to inactive once before settling (an operator's deactivate): the first
