@@ -579,59 +579,15 @@ def test_command_pairing_never_sticks(seq):
 # ------------------------------------------- the pipeline around the real core loop
 
 def _loop_with_junk(junk, mode='dsmc', steps=500):
-    """The closed loop of design.md through the nodes' pipeline (ROS-free): plant ->
-    state check + stamp gate -> CommandPairing -> observer -> StatePairing ->
-    controller, with ``junk`` {step: [(data, label), ...]} injected on /plant/state
-    before the real state of that step. Returns the published states, estimates and
-    commands; junk messages only count when they pass (they must not)."""
-    from ndsmc_core import controllers, observer, plant
-    common = params.CommonParams()
-    st = params.node_settings('controller')
-    dh = plant.DuffingHolmes(params.PlantParams())
-    obs = observer.NeuralObserver(params.ObserverParams(), common)
-    ctrl = controllers.make_controller(params.ControllerParams(mode=mode), common)
-    chk_o, chk_c = _state_check(), _state_check()
-    gate_o = inputs.StampGate(st.max_stamp_gap, st.resync_after_s)
-    gate_c = inputs.StampGate(st.max_stamp_gap, st.resync_after_s)
-    cp = inputs.CommandPairing('lockstep')
-    sp = inputs.StatePairing()
-    x, out = np.array([-1.0, 3.0]), {'est': [], 'cmd': [], 'x': []}
-    for k in range(steps):
-        t, now = k * DT, k * DT
-        for data, label in junk.get(k, []) + [([t, x[0], x[1]], topics.STATE.label)]:
-            for chk, gate, who in ((chk_o, gate_o, 'obs'), (chk_c, gate_c, 'ctrl')):
-                try:
-                    arr = chk.check(data, label)
-                except inputs.InputRejected:
-                    continue
-                if gate.offer(arr[0], now) in (inputs.OLD, inputs.JUMP):
-                    continue
-                if who == 'obs':
-                    cp.add_state(arr[0], arr[1:])
-                    while (r := cp.pop_ready()) is not None:
-                        est = obs.step(*r)
-                        cp.commit(r[0], r[2])
-                        out['est'].append(est.to_message(r[0]))
-                        pair = sp.add_estimate(r[0], est.to_message(r[0]))
-                        if pair is not None:
-                            out['cmd'].append(_ctrl_step(ctrl, sp, cp, pair))
-                else:
-                    pair = sp.add_state(arr[0], arr[1:])
-                    if pair is not None:
-                        out['cmd'].append(_ctrl_step(ctrl, sp, cp, pair))
-        v = out['cmd'][-1][1]
-        out['x'].append([t, *x])
-        x = dh.step(t, x, v, DT)
-    return {k: np.array(v) for k, v in out.items()}
-
-
-def _ctrl_step(ctrl, sp, cp, pair):
-    from ndsmc_core import observer
-    t, x, est = pair
-    res = ctrl.step(t, x, observer.Estimate.from_message(est))
-    sp.consume(t)
-    cp.add_command(t, res.v)
-    return res.command_message(t)
+    """The closed loop of design.md on the simulated graph (ndsmc_core.simgraph: the
+    nodes' own runners, ROS-free), with ``junk`` {step: [(data, label), ...]} published
+    on /plant/state before the real state of that step. Returns the plant's states and
+    every estimate and command the nodes published."""
+    from ndsmc_core import simgraph
+    inject = {k: [(topics.STATE.topic, d, label) for d, label in msgs]
+              for k, msgs in junk.items()}
+    out = simgraph.Graph(controller=params.ControllerParams(mode=mode)).run(steps, inject)
+    return {'x': out['x'], 'est': out['estimate'], 'cmd': out['command']}
 
 
 _JUNK = st.lists(st.tuples(

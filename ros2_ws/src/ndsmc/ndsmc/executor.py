@@ -17,7 +17,7 @@ one) and subscription callbacks that take the message info as a second argument
 (``SystemError: null argument to internal routine`` at the first message): the nodes
 subscribe through :func:`subscription_callback`, which passes ``info=None`` there, so
 that the input gates time a message by when its callback runs rather than by when DDS
-received it (``input_adapter._arrival``).
+received it (``input_adapter.received_steady``).
 
 ``NDSMC_EXECUTOR=rclpy`` chooses rclpy's SingleThreadedExecutor instead (a way back, and
 the comparison of bench/bench_loop.py); its waits are bounded by the node's steady poll

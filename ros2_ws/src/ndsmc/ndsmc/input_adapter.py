@@ -1,118 +1,81 @@
-"""ROS adapters of the ROS-free input pipeline (``ndsmc_core.inputs``) shared by the nodes.
+"""ROS adapters of the ROS-free runners (``ndsmc_core.runners``) shared by the loop nodes.
 
-:class:`StreamInput` runs one input topic through the layout/magnitude check and the
-stamp gate, warns (throttled) about each drop and once per re-synchronisation, and
-gives the counters for /diagnostics. :class:`SecondPublisherCheck` asks the graph who
-publishes the input topics and warns about a second publisher. No decision is taken
-here: the classes of ``ndsmc_core.inputs`` decide.
+:class:`RunnerAdapter` unpacks a message, hands it to a runner with its receive time
+and carries out the runner's actions (publish, throttled warnings, log lines, the
+change log). :class:`SecondPublisherCheck` asks the graph who publishes the input
+topics and warns about a second publisher. No decision is taken here: the runners and
+the classes of ``ndsmc_core.inputs`` decide.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Dict, Iterable, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable
 
 from ndsmc import messages
-from ndsmc_core import inputs
-import numpy as np
+from ndsmc_core import inputs, runners
 
-__all__ = ['StreamInput', 'SecondPublisherCheck']
+__all__ = ['RunnerAdapter', 'SecondPublisherCheck', 'received_steady']
 
 
-class StreamInput:
-    """One input topic: message check, magnitude gate, stamp gate.
+class RunnerAdapter:
+    """Feed messages to a runner of ``ndsmc_core.runners`` and carry out its actions.
 
     Parameters
     ----------
-    name : str
-        Short name for messages and diagnostics keys (``state``, ``estimate``, ...).
-    layouts : topics.Layout or sequence of them
-    logger
-    throttle : messages.WarnThrottle
-    limits : sequence of float, optional
-        Magnitude limit per field after t.
-    max_gap, resync_after, max_skip : float, optional
-        The stamp gate (``inputs.StampGate``); max_gap None: no stamp gate (the caller
-        judges stamps itself).
+    node
+        The ROS node (its logger).
+    publishers : dict
+        Topic name -> publisher, for the runner's ``Publish`` actions.
+    on_changed : callable
+        Called for a ``Changed`` action (publish the core's new change-log events).
     """
 
-    def __init__(self, name: str, layouts, logger, throttle: messages.WarnThrottle,
-                 limits: Optional[Sequence[float]] = None, max_gap: Optional[float] = None,
-                 resync_after: float = 0.0, max_skip: float = 0.0):
-        self.name = name
-        self.gate = messages.InputGate(layouts, logger, throttle, limits)
-        self.stamps = (None if max_gap is None
-                       else inputs.StampGate(max_gap, resync_after, max_skip))
-        self._logger = logger
-        self._throttle = throttle
-        self.topic = self.gate.topic
+    def __init__(self, node, publishers: Dict[str, object], on_changed: Callable[[], None]):
+        self._logger = node.get_logger()
+        self.throttle = messages.WarnThrottle(self._logger)
+        self.publishers = publishers
+        self._on_changed = on_changed
 
-    def accept(self, msg, info=None,
-               ceiling: Optional[float] = None) -> Tuple[Optional[np.ndarray], str]:
-        """Check one message; return ``(data, verdict)``.
+    def callback(self, method) -> Callable:
+        """Return ``fn(msg, info)`` feeding ``method`` (for ``executor.subscription_callback``)."""
+        return lambda msg, info: self.feed(method, msg, info)
 
-        ``ceiling``: the newest stamp of the stream this one answers (``StampGate.offer``).
+    def feed(self, method, msg, info=None) -> None:
+        """Unpack ``msg`` (and rclpy's message ``info``), call ``method``, carry it out."""
+        dims = msg.layout.dim
+        self.carry_out(method(msg.data, dims[0].label if dims else None,
+                              msg.layout.data_offset, received_steady(info),
+                              time.monotonic()))
 
-        data is None if dropped; verdict is that of the stamp gate (``inputs.FIRST``,
-        ``ACCEPT``, ``RESYNC``) or ``'drop'``.
-
-        ``info`` is rclpy's message info (a subscription callback with two arguments):
-        its ``received_timestamp`` (when DDS received the message, system clock) is the
-        gate's time, so a node that was descheduled and then works off its queue does
-        not see the queued stamps as a jump.
-        """
-        data = self.gate.accept(msg)
-        if data is None:
-            return None, 'drop'
-        if self.stamps is None:
-            return data, inputs.ACCEPT
-        ref, ref_at = self.stamps.reference, self.stamps.reference_time
-        now = _arrival(info)
-        verdict = self.stamps.offer(float(data[0]), now, ceiling)
-        if verdict in (inputs.OLD, inputs.JUMP):
-            why = ('does not advance' if verdict == inputs.OLD
-                   else f'jumps forward by more than max_stamp_gap {self.stamps.max_gap} s '
-                        'plus the time elapsed')
-            n = self.stamps.counts[verdict]
-            self._throttle.warn(f'stamp {self.topic} {verdict}',
-                                f'dropped a message on {self.topic}: stamp {float(data[0])!r} '
-                                f'{why} (reference {ref!r}, received '
-                                f'{now - ref_at:.3f} s before) [{n} so far]')
-            return None, 'drop'
-        if verdict == inputs.RESYNC:
-            self._logger.warning(
-                f're-synchronised to {self.topic}: stamps rejected for more than '
-                f'{self.stamps.resync_after} s formed one consistent stream; new reference '
-                f'{float(data[0])!r} (was {ref!r}); integrators reset '
-                f'[{self.stamps.resyncs} re-synchronisations so far]')
-        return data, verdict
-
-    @property
-    def dropped(self) -> int:
-        """Every message dropped on this topic (layout, magnitude and stamp)."""
-        extra = 0 if self.stamps is None else sum(self.stamps.counts.values())
-        return self.gate.dropped + extra
-
-    @property
-    def resyncs(self) -> int:
-        return 0 if self.stamps is None else self.stamps.resyncs
-
-    def counters(self) -> Dict[str, int]:
-        """``<name>_<reason>`` -> count, for /diagnostics (every reason, zeros too)."""
-        out = {f'{self.name}_{r}': n for r, n in self.gate.counts.items()}
-        if self.stamps is not None:
-            for r, n in self.stamps.counts.items():
-                out[f'{self.name}_{r}'] = n
-        return out
+    def carry_out(self, actions: Iterable) -> None:
+        for a in actions:
+            if isinstance(a, runners.Publish):
+                self.publishers[a.layout.topic].publish(messages.to_msg(a.layout, a.data))
+            elif isinstance(a, runners.Warn):
+                self.throttle.warn(a.key, a.text)
+            elif isinstance(a, runners.Log):
+                getattr(self._logger, a.level)(a.text)
+            elif isinstance(a, runners.Changed):
+                self._on_changed()
+            else:   # a runner's action this adapter does not know: a programming error
+                raise TypeError(f'unknown runner action {a!r}')
 
 
-def _arrival(info) -> float:
-    """Seconds (system clock) the message was received by DDS, else now."""
+def received_steady(info) -> float:
+    """When DDS received the message (rclpy's ``info``), in steady seconds, else now.
+
+    ``info['received_timestamp']`` is on the system clock; the runners' times are
+    steady, so the message's age is taken off the steady now. A node that was
+    descheduled and then works off its queue thus gives each message its arrival, and
+    the queued stamps are no jump.
+    """
     try:
         ns = info['received_timestamp']
     except (TypeError, KeyError):
         ns = 0
-    return ns * 1e-9 if ns else time.time()
+    now = time.monotonic()
+    return now - max(0.0, time.time() - ns * 1e-9) if ns else now
 
 
 class SecondPublisherCheck:
@@ -137,6 +100,11 @@ class SecondPublisherCheck:
             text = watch.update(names)
             if text:
                 self._node.get_logger().warning(text)
+
+    @property
+    def second_publisher(self) -> bool:
+        """More than one publisher on an input topic at the last poll."""
+        return any(len(w.current) > 1 for w in self.watches.values())
 
     @property
     def events(self) -> int:

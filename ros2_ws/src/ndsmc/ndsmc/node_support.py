@@ -414,6 +414,8 @@ def _fmt(v) -> str:
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
+#: A runner's health level (``ndsmc_core.runners``) -> DiagnosticStatus level.
+LEVELS = {'ok': OK, 'warn': WARN, 'error': ERROR}
 
 
 def wall_now() -> float:

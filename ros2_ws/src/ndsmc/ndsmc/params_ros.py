@@ -403,3 +403,23 @@ def build(builder, values: Dict[str, object], source: Optional[str] = None):
         return builder(values, source)
     except ParameterError as exc:
         raise ConfigError(str(exc)) from exc
+
+
+def echo_scheduled(node, events: Iterable[dict]) -> None:
+    """Show the ``schedule`` parameter's applied changes as the parameters' values.
+
+    ``events`` are the core's new change-log events; those whose source is the
+    schedule are set on ``node`` with ``node._echo`` True, so that the node's own
+    on-set callback lets them through without queueing them a second time.
+    """
+    from rclpy.parameter import Parameter
+    for ev in events:
+        if not str(ev.get('source', '')).startswith("parameter 'schedule'"):
+            continue
+        node._echo = True
+        try:
+            node.set_parameters([Parameter(n, value=(
+                [float(x) for x in v] if isinstance(v, list) else v))
+                for n, v in ev['changes'].items()])
+        finally:
+            node._echo = False

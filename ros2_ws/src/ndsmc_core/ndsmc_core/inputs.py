@@ -134,6 +134,7 @@ class MessageCheck:
         self.layouts = tuple(layouts)
         self.topic = self.layouts[0].topic
         self.limits = None if limits is None else np.asarray(limits, dtype=float)
+        self._limits = None if limits is None else [float(v) for v in self.limits]
         if self.limits is not None and self.limits.shape != (self.layouts[0].size - 1,):
             raise ValueError(f'{self.topic}: {self.layouts[0].size - 1} limits expected')
         self.counts: Dict[str, int] = {r: 0 for r in REASONS}
@@ -150,10 +151,11 @@ class MessageCheck:
         try:
             layout = check_layout(data, label, data_offset, self.layouts)
             arr = np.array(data, dtype=float)
-            if self.limits is not None and layout is self.layouts[0]:
-                over = np.abs(arr[1:]) > self.limits
-                if over.any():
-                    i = int(np.flatnonzero(over)[0])
+            if self._limits is not None and layout is self.layouts[0]:
+                over = [i for i, (v, lim) in enumerate(zip(data[1:], self._limits))
+                        if abs(v) > lim]
+                if over:
+                    i = over[0]
                     field, value = layout.fields[i + 1], float(arr[i + 1])
                     raise InputRejected(
                         'magnitude', f'{self.topic}: {field} = {value!r} is beyond its '

@@ -19,6 +19,7 @@ Conventions
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Dict, Mapping, Sequence, Tuple
 
 import numpy as np
@@ -90,8 +91,12 @@ class Layout:
         if len(data) != self.size:
             raise LayoutError(
                 f'{self.topic}: expected {self.size} values ({self.label}), got {len(data)}')
-        arr = np.asarray(data, dtype=float)
-        if not np.all(np.isfinite(arr)):
+        try:       # a plain loop: a message has a handful of values (numpy costs 10x)
+            finite = all(map(math.isfinite, data))
+        except TypeError:
+            finite = bool(np.all(np.isfinite(np.asarray(data, dtype=float))))
+        if not finite:
+            arr = np.asarray(data, dtype=float)
             bad = [self.fields[i] for i in np.flatnonzero(~np.isfinite(arr))]
             raise LayoutError(f'{self.topic}: non-finite value in {bad}')
 
