@@ -11,13 +11,13 @@ class                 message (state; the estimate likewise)  dropped as
 ====================  =====================================  =============
 empty                 ``[]``                                  size
 short                 ``[t, 1.0]``                            size
-too long              ``[t, 1, 2, 3]``                        size
-wrong label           ``t,a,b`` labelled, 3 values            label
-NaN                   ``[t, nan, 0]``                         non_finite
-Inf                   ``[t, 0, inf]``                         non_finite
-finite absurd         ``[1.0, 1e300, -1e300]``                magnitude
-stamp backwards       ``[t - 1, 0, 0]``                       old
-stamp far future      ``[1e12, 0, 0]``                        jump
+too_long              ``[t, 1, 2, 3]``                        size
+wrong_label           ``t,a,b`` labelled, 3 values            label
+nan                   ``[t, nan, 0]``                         non_finite
+inf                   ``[t, 0, inf]``                         non_finite
+absurd                ``[1.0, 1e300, -1e300]``                magnitude
+stamp_backwards       ``[t - 1, 0, 0]``                       old
+stamp_far_future      ``[1e12, 0, 0]``                        jump
 ====================  =====================================  =============
 
 t is the newest real stamp seen. Every message except the wrong-label one carries no
@@ -28,7 +28,6 @@ is still in the graph) and exits 0.
 """
 
 import argparse
-import math
 import sys
 import time
 
@@ -37,21 +36,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ndsmc_core import topics
+from ndsmc_core.scenario import JUNK_KINDS
 
-#: class -> (reason it is dropped for, builder(t, n) -> (data, label or None)), n the
-#: number of fields after t.
-CLASSES = {
-    'empty': ('size', lambda t, n: ([], None)),
-    'short': ('size', lambda t, n: ([t, 1.0], None)),
-    'too_long': ('size', lambda t, n: ([t] + [1.0] * (n + 1), None)),
-    'wrong_label': ('label', lambda t, n: ([t] + [0.0] * n,
-                                           ','.join(['t'] + [f'f{i}' for i in range(n)]))),
-    'nan': ('non_finite', lambda t, n: ([t, math.nan] + [0.0] * (n - 1), None)),
-    'inf': ('non_finite', lambda t, n: ([t] + [0.0] * (n - 1) + [math.inf], None)),
-    'absurd': ('magnitude', lambda t, n: ([1.0, 1e300] + [-1e300] * (n - 1), None)),
-    'backwards': ('old', lambda t, n: ([t - 1.0] + [0.0] * n, None)),
-    'far_future': ('jump', lambda t, n: ([1e12] + [0.0] * n, None)),
-}
+#: class -> (reason it is dropped for, builder(t, n) -> (data, label or None)): the one
+#: list of bad-input classes, shared with the simulated graph's junk faults.
+CLASSES = JUNK_KINDS
 LAYOUTS = (topics.STATE, topics.ESTIMATE)
 
 

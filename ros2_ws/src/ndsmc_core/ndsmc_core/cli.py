@@ -2,6 +2,7 @@
 
     ndsmc-sim --mode {smc,dsmc,dsmc_ltro,all} [--params FILE ...] [--duration 10] [--out DIR]
               [--schedule 'T: name=value' ...]
+    ndsmc-sim --scenario FILE [--seed N] [--mode M] [--params FILE ...] [--out DIR]
 
 Without --params the paper defaults are used (== config/). With --params the files are
 merged in order like ROS does (each file: the ``/**`` section, then the node's own).
@@ -12,6 +13,13 @@ for a switch the command jump) and ``metrics.json`` gets a ``segments`` entry (m
 per segment between changes, ``metrics.segments``). Exit status: 0 ok, 2 bad
 parameter or usage (nothing written), 1 the run went non-finite (nothing written).
 Files are written to temporary names and renamed, so a reader never sees half a file.
+
+``--scenario`` runs the nodes' own code (``ndsmc_core.runners``) on the simulated graph
+(``ndsmc_core.simgraph``) under the file's timing and faults (docs/scenarios.md):
+``samples.csv`` has one row per sample, published or not (t, stamp, x1, x2, the command
+v the plant held, the stamp of that command, stale, published), ``metrics.json`` the
+run's figures and each fault's recovery (``simgraph.summarise``), ``events.json`` the
+faults and every warning the nodes logged. ``--seed`` replaces the file's seed.
 """
 
 from __future__ import annotations
@@ -52,6 +60,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--schedule', metavar='ENTRY', nargs='+', default=None,
                    help="timed live changes, e.g. '5.0: mode=dsmc_ltro' '12.0: h1=3.0' "
                         '(replaces the schedule parameter of the files)')
+    p.add_argument('--scenario', metavar='FILE', default=None,
+                   help='run a scenario file (timing and faults, docs/scenarios.md) on the '
+                        'simulated graph')
+    p.add_argument('--seed', type=int, default=None,
+                   help="with --scenario: the seed (default: the file's)")
     return p
 
 
@@ -141,6 +154,42 @@ def table(results: Dict[str, dict]) -> str:
     return '\n'.join(lines)
 
 
+def run_scenario_cli(args, common, plant, obs, ctrl) -> int:
+    """``--scenario``: run it, write samples.csv, metrics.json and events.json."""
+    from . import scenario as _scenario, simgraph
+    try:
+        sc = _scenario.load(args.scenario, args.seed, common.dt)
+        if args.mode == 'all':
+            raise params.ParameterError('--mode all: a scenario runs one mode (its own, '
+                                        'or one --mode)')
+        if args.mode is not None:
+            sc = dataclasses.replace(sc, mode=args.mode)
+    except params.ParameterError as exc:
+        print(f'ndsmc-sim: {exc}', file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    res = simgraph.run_scenario(sc, common, plant, obs, ctrl)
+    elapsed = time.perf_counter() - t0
+    m = dict(simgraph.summarise(res, sc, ctrl.v_max), mode=sc.mode, seed=sc.seed,
+             duration=sc.duration, scenario=str(args.scenario))
+    out = pathlib.Path(args.out)
+    write_csv(out / 'samples.csv', res['samples'])
+    _atomic_write(out / 'metrics.json', json.dumps(m, indent=2) + '\n')
+    events = {'faults': [{'kind': f.kind, 'target': f.target, 'at': f.at, 'end': f.end,
+                          'options': dict(f.options)} for f in sc.faults],
+              'log': [{'t': t, 'node': n, 'text': x} for t, n, x in res['log']]}
+    _atomic_write(out / 'events.json', json.dumps(events, indent=2) + '\n')
+    print(f'ndsmc-sim scenario {args.scenario} (seed {sc.seed}, {sc.mode}): '
+          f'y_tail_max={_fmt(m["y_tail_max"])} converged={m["converged"]} '
+          f'({elapsed * 1e3:.0f} ms) -> {out}')
+    for f in m['faults']:
+        rec = ('none before the next fault or the end' if f['recovery_s'] is None
+               else f'{_fmt(f["recovery_s"])} s')
+        print(f'  {f["kind"]} {f["target"]} at {f["at"]:g} s: peak |y| {_fmt(f["peak_y"])}, '
+              f'outage {_fmt(f["outage_s"])} s, recovery {rec}')
+    return 0
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     args = _parser().parse_args(argv)
     if argv is None:
@@ -158,6 +207,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     except params.ParameterError as exc:
         print(f'ndsmc-sim: {exc}', file=sys.stderr)
         return 2
+    if args.scenario is not None:
+        return run_scenario_cli(args, common, plant, obs, ctrl)
     modes = params.MODES if args.mode == 'all' else (args.mode or ctrl.mode,)
     out = pathlib.Path(args.out)
     results = {}

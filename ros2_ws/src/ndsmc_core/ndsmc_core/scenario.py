@@ -166,8 +166,8 @@ def _timing(source, raw, dt) -> Timing:
 def _fault(source, i, raw, duration) -> Fault:
     where = f'faults[{i}]'
     if not isinstance(raw, Mapping):
-        raise _fail(source, where, raw, "a mapping such as {at: 5.0, stall: controller, "
-                    "for_s: 1.0}")
+        raise _fail(source, where, raw, 'a mapping such as {at: 5.0, stall: controller, '
+                    'for_s: 1.0}')
     kinds = [k for k in _FAULT_KEYS if k in raw]
     if len(kinds) != 1:
         raise ParameterError(f'{source}: {where} names {len(kinds)} fault kinds '
@@ -260,6 +260,6 @@ def load(path, seed: Optional[int] = None, dt: float = 0.01) -> Scenario:
 
 
 def seeds(sc: Scenario, n: int) -> List[Scenario]:
-    """The scenario with ``n`` consecutive seeds from its own (a sweep)."""
+    """Return the scenario with ``n`` consecutive seeds from its own (a sweep)."""
     return [Scenario(sc.mode, sc.duration, sc.seed + i, sc.timing, sc.faults, sc.source)
             for i in range(n)]

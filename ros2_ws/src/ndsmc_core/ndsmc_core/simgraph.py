@@ -28,8 +28,8 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from . import inputs, runners, schedule as _schedule, topics
-from .params import (CommonParams, ControllerParams, ObserverParams, PlantParams,
-                     node_settings)
+from .params import (CommonParams, ControllerParams, node_settings, ObserverParams,
+                     PlantParams)
 from .plant import DuffingHolmes
 from .scenario import Fault, JUNK_KINDS, Scenario
 
@@ -40,9 +40,10 @@ class Bus:
     """In-memory topics on a discrete-event clock.
 
     ``subscribe(topic, fn, latency=0.0)``: ``fn(data, label)`` is called for every
-    message on ``topic``, at its delivery time (:attr:`now` then). ``publish(topic, data, label)`` at the bus time
-    :attr:`now` schedules the deliveries; :meth:`run_until` carries out every event up
-    to a time, in time order (publication order for equal times).
+    message on ``topic``, at its delivery time (:attr:`now` then).
+    ``publish(topic, data, label)`` at the bus time :attr:`now` schedules the
+    deliveries; :meth:`run_until` carries out every event up to a time, in time order
+    (publication order for equal times).
     """
 
     def __init__(self):
@@ -86,6 +87,11 @@ def _deliver(fn, data, label):
     fn(data, label)
 
 
+#: A repeated warning is logged at most once per this period [s] (per node and key), as
+#: the nodes' ``messages.WarnThrottle`` does.
+WARN_PERIOD_S = 2.0
+
+
 class _RunnerNode:
     """A runner on the bus: feeds it its inputs and carries out its actions.
 
@@ -103,6 +109,8 @@ class _RunnerNode:
         self.dead = False
         self.stalled_until = -math.inf
         self._backlog: List[tuple] = []
+        self.warnings: Dict[str, int] = {}       # key -> every Warn, logged or not
+        self._last_warn: Dict[str, float] = {}
         self.runner = make()
         self.runner.activate()
         for topic, method in inputs_.items():
@@ -123,11 +131,21 @@ class _RunnerNode:
         for a in actions:
             if isinstance(a, runners.Publish):
                 self.bus.publish(a.layout.topic, a.data, a.layout.label)
-            elif isinstance(a, (runners.Warn, runners.Log)):
+            elif isinstance(a, runners.Warn):
+                self._warn(a)
+            elif isinstance(a, runners.Log):
                 self.log.append((self.bus.now, self.name, a.text))
 
+    def _warn(self, a) -> None:
+        # As the nodes' WarnThrottle, on simulated time: once per key and period.
+        self.warnings[a.key] = self.warnings.get(a.key, 0) + 1
+        last = self._last_warn.get(a.key)
+        if last is None or self.bus.now - last >= WARN_PERIOD_S:
+            self._last_warn[a.key] = self.bus.now
+            self.log.append((self.bus.now, self.name, a.text))
+
     def tick(self) -> None:
-        """The node's steady timer (the controller's watchdog)."""
+        """Fire the node's steady timer (the controller's watchdog)."""
         if not self.dead and self.bus.now >= self.stalled_until:
             self.carry_out(self.runner.on_tick(self.bus.now))
 
@@ -268,13 +286,17 @@ class RealTimeGraph:
         The parameters (defaults: the paper's); ``scenario.mode`` sets the controller's.
     settings : dict, optional
         Node name (``plant_sim`` too) -> graph settings values.
+    substep_s : float
+        The plant's integration sub-step (dt: one RK4 step per period, as ``ndsmc-sim``,
+        when commands are applied at the samples).
     """
 
     def __init__(self, scenario: Scenario, common: CommonParams = CommonParams(),
                  plant: PlantParams = PlantParams(),
                  observer: ObserverParams = ObserverParams(),
                  controller: Optional[ControllerParams] = None,
-                 settings: Optional[Mapping[str, Mapping]] = None):
+                 settings: Optional[Mapping[str, Mapping]] = None,
+                 substep_s: float = SUBSTEP_S):
         if scenario.timing is None:
             raise ValueError('RealTimeGraph needs a scenario with timing (else use Graph)')
         controller = dataclasses.replace(controller or ControllerParams(), mode=scenario.mode)
@@ -283,6 +305,7 @@ class RealTimeGraph:
         self.common = common
         self.controller_params = controller
         self.plant = DuffingHolmes(plant)
+        self.substep = float(substep_s)
         self.bus = Bus()
         self.log: List[Tuple[float, str, str]] = []
         self.rng = random.Random(scenario.seed)
@@ -317,10 +340,10 @@ class RealTimeGraph:
     # ----------------------------------------------------------------- the plant
     def _advance(self, t_end: float) -> None:
         while self.t_pl < t_end - 1e-12 and not self.diverged:
-            h = min(SUBSTEP_S, t_end - self.t_pl)
+            h = min(self.substep, t_end - self.t_pl)
             self.x1, self.x2 = self.plant.step_floats(self.t_pl, self.x1, self.x2,
                                                       self.held, h)
-            self.t_pl += h
+            self.t_pl = t_end if h == t_end - self.t_pl else self.t_pl + h
             if not (abs(self.x1) < 1e6 and abs(self.x2) < 1e6):   # NaN too
                 self.diverged = True
 
@@ -385,8 +408,8 @@ class RealTimeGraph:
         self.rows.append((ts, stamp, self.x1, self.x2, self.held,
                           self.commands.held_stamp if self.commands.held_v is not None
                           else math.nan, float(stale), float(published)))
-        nxt = (k + 1) * dt + self.rng.uniform(-self.timing.sample_jitter_s,
-                                             self.timing.sample_jitter_s)
+        j = self.timing.sample_jitter_s
+        nxt = (k + 1) * dt + self.rng.uniform(-j, j)
         if not self.diverged:
             self.bus.at(max(nxt, ts + 1e-6), self._sample, k + 1)
 
@@ -464,3 +487,110 @@ def _rows(messages, size: int) -> np.ndarray:
 def _timed_rows(messages, size: int) -> np.ndarray:
     good = [[t] + d for t, d in messages if len(d) == size]
     return np.array(good, dtype=float).reshape(-1, size + 1)
+
+
+# ----------------------------------------------------------------- scenarios
+
+#: A run has converged when max |y| over its last :data:`TAIL_S` s is at most this, and a
+#: fault is recovered from once |y| stays at most this (the latency study's criterion).
+CONVERGED_Y = 0.02
+#: The tail over which convergence is judged [s] (at most half the run).
+TAIL_S = 5.0
+
+
+def run_scenario(sc: Scenario, common: CommonParams = CommonParams(),
+                 plant: PlantParams = PlantParams(),
+                 observer: ObserverParams = ObserverParams(),
+                 controller: ControllerParams = ControllerParams(),
+                 settings: Optional[Mapping[str, Mapping]] = None) -> Dict[str, object]:
+    """Run a scenario on the simulated graph.
+
+    On :class:`RealTimeGraph`, or with no timing the lockstep :class:`Graph` (junk
+    faults only). Returns as ``RealTimeGraph.run``.
+    """
+    if sc.timing is not None:
+        return RealTimeGraph(sc, common, plant, observer, controller, settings).run()
+    g = Graph(common, plant, observer, dataclasses.replace(controller, mode=sc.mode),
+              settings)
+    inject: Dict[int, list] = {}
+    for f in sc.faults:
+        layout = topics.LAYOUTS[f.target]
+        k = int(math.ceil(f.at / common.dt - 1e-9))
+        _reason, build = JUNK_KINDS[f.options['kind']]
+        t = max(0.0, (k - 1) * common.dt)
+        inject.setdefault(k, []).extend(
+            (f.target, *build(t, layout.size - 1)) for _ in range(f.options['count']))
+    out = g.run(int(round(sc.duration / common.dt)), inject)
+    x, v = out['x'], out['v']
+    held = np.copy(v)
+    for i in range(len(held)):            # the plant holds the last command
+        if math.isnan(held[i]):
+            held[i] = held[i - 1] if i else 0.0
+    got = ~np.isnan(v)
+    stamp_held = np.where(got, x[:, 0], np.nan)
+    cols = (x[:, 0], x[:, 0], x[:, 1], x[:, 2], held, stamp_held,
+            (~got).astype(float), np.ones(len(v)))
+    return {'samples': dict(zip(SAMPLE_COLUMNS, cols)),
+            'command': np.column_stack([out['command'][:, :1], out['command']]),
+            'estimate': np.column_stack([out['estimate'][:, :1], out['estimate']]),
+            'log': list(g.log), 'faults': sc.faults, 'diverged': False}
+
+
+def summarise(result: Mapping, sc: Scenario, v_max: float = math.inf) -> Dict[str, object]:
+    """Return the scenario's figures: convergence, invariants and each fault's recovery.
+
+    Returns
+    -------
+    dict
+        ``y_tail_max`` (max |y| over the last :data:`TAIL_S` s), ``converged``,
+        ``finite``, ``v_max_abs``, ``v_within_limit`` (|v| <= ``v_max``), ``diverged``,
+        and per fault ``peak_y`` (max |y| from the fault to the next one or the end),
+        ``outage_s`` (the longest time the plant went without a new command there),
+        ``recovery_s`` (from the fault's end until |y| stays within
+        :data:`CONVERGED_Y` up to the next fault or the end; None if it never does).
+    """
+    s = result['samples']
+    t, y, v = s['t'], np.abs(s['x1']), s['v']
+    tail = t >= sc.duration - min(TAIL_S, sc.duration / 2)
+    finite = bool(np.all(np.isfinite(s['x1'])) and np.all(np.isfinite(v)))
+    y_tail = float(y[tail].max()) if tail.any() and finite else math.inf
+    out: Dict[str, object] = {
+        'y_tail_max': y_tail, 'converged': bool(y_tail <= CONVERGED_Y and not
+                                                result['diverged']),
+        'finite': finite, 'v_max_abs': float(np.abs(v).max()) if v.size else 0.0,
+        'diverged': bool(result['diverged']), 'samples': int(t.size)}
+    out['v_within_limit'] = bool(out['v_max_abs'] <= v_max)
+    faults = list(sc.faults)
+    rows = []
+    age = _command_age(s)
+    for i, f in enumerate(faults):
+        stop = faults[i + 1].at if i + 1 < len(faults) else math.inf
+        win = (t >= f.at) & (t < stop)
+        after = (t >= f.end) & (t < stop)
+        bad = np.flatnonzero(after & (y > CONVERGED_Y))
+        if not after.any():
+            rec = None
+        elif bad.size == 0:
+            rec = 0.0
+        elif bad[-1] + 1 < t.size and t[bad[-1] + 1] < stop:
+            rec = float(t[bad[-1] + 1] - f.end)
+        else:
+            rec = None
+        rows.append({'kind': f.kind, 'target': f.target, 'at': f.at, 'end': f.end,
+                     'peak_y': float(y[win].max()) if win.any() else None,
+                     'outage_s': float(age[win].max()) if win.any() else None,
+                     'recovery_s': rec})
+    out['faults'] = rows
+    return out
+
+
+def _command_age(s: Mapping) -> np.ndarray:
+    """Per sample: the time since the plant last got a new command [s]."""
+    t, cs = s['t'], s['command_stamp']
+    age = np.zeros(t.size)
+    last = 0.0
+    for i in range(t.size):
+        if i and cs[i] != cs[i - 1] and math.isfinite(cs[i]):
+            last = t[i]
+        age[i] = t[i] - last
+    return age
