@@ -1,6 +1,11 @@
 """The recovery rules of the nodes, offline (ndsmc_core.faults): a driver stall, a
 respawned observer, and jittered samples with late commands. Each case is shown to lose
-the loop without the rule (or the bound), so the test can fail."""
+the loop without the rule (or the bound), so the test can fail.
+
+``faults.run`` is the nodes' own runners on the simulated graph (ndsmc_core.simgraph).
+A lost loop stays bounded there (the observer's ``estimate_limit`` restart), far off:
+LOST is a tail max |y| a hundred times the bound of a converged run.
+"""
 
 import math
 
@@ -8,6 +13,7 @@ import pytest
 from ndsmc_core import faults, inputs, params
 
 DSMC = params.controller_params({'mode': 'dsmc'})
+LOST = 1.0
 
 
 def _tail(duration, tail, **kw):
@@ -16,13 +22,19 @@ def _tail(duration, tail, **kw):
 
 
 def test_no_fault_is_the_closed_loop():
-    """Without faults the emulation is ClosedLoop step for step (same y to 1e-12)."""
+    """Without faults the emulation is ClosedLoop step for step, to 1e-9.
+
+    The emulation is the nodes' runners on the simulated graph, whose plant integrates
+    each measured interval t_k - t_{k-1} (one RK4 step), which differs from ClosedLoop's
+    dt in the last bit; the chaotic plant takes that to 1e-11 in 5 s. (The lockstep
+    simulated graph, whose plant steps by dt, is bit-identical: test_core_runners.)
+    """
     from ndsmc_core import loop
     import numpy as np
     ref = loop.build(controller=DSMC).run(5.0)
     got = faults.run(5.0, controller=DSMC)
-    np.testing.assert_allclose(got['x1'], ref['x1'], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got['v'], ref['v'], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got['x1'], ref['x1'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got['v'], ref['v'], rtol=0, atol=1e-9)
 
 
 NO_BOUND = params.ObserverParams(ghat_ddot_max=0.0)
@@ -34,7 +46,7 @@ def test_a_driver_stall_is_a_restart_and_the_loop_converges(t_stall):
     loses the loop (seen at these three times), the max_interval_s restart keeps it
     (|y| < 0.01 at the end)."""
     assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)], recover=False,
-                 observer=NO_BOUND) == math.inf
+                 observer=NO_BOUND) > LOST
     assert _tail(12.0, 3.0, stalls=[(t_stall, 0.3)], observer=NO_BOUND) < 0.01
 
 
@@ -42,7 +54,7 @@ def test_a_driver_stall_is_a_restart_and_the_loop_converges(t_stall):
 def test_a_long_stall_needs_the_restart_with_the_default_bound(t_stall):
     """With the defaults (the ghat'' bound on) a 0.3 s stall is survived even without the
     restart, a 0.5 s one is not (seen at these three times): the restart keeps it."""
-    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)], recover=False) == math.inf
+    assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)], recover=False) > LOST
     assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)]) < 0.01
 
 
@@ -52,7 +64,7 @@ def test_a_respawned_observer_starts_at_the_measurement():
     loses the loop (one of the 4 such cases of 60 in scripts/recovery_study.py), from
     the measured state it converges; so it does with the defaults."""
     outage = [('controller', 4.0, 2.0), ('neural_observer', 9.0, 2.0)]
-    assert _tail(30.0, 4.0, outages=outage, recover=False, observer=NO_BOUND) == math.inf
+    assert _tail(30.0, 4.0, outages=outage, recover=False, observer=NO_BOUND) > LOST
     assert _tail(30.0, 4.0, outages=outage, observer=NO_BOUND) < 0.01
     assert _tail(30.0, 4.0, outages=outage) < 0.01
 

@@ -1,33 +1,34 @@
 """Offline fault emulation: the closed loop with driver stalls and node outages.
 
-The loop of ``loop.ClosedLoop`` (plant, neural observer, controller at dt), with the
-faults the graph meets next to hardware, and the graph's recovery rules applied as the
-nodes apply them (docs/nodes.md, "Input gates"):
+:func:`run` is the nodes' own decision code (``ndsmc_core.runners``) on the simulated
+graph (``ndsmc_core.simgraph.RealTimeGraph``, samples on the dt grid, commands applied
+at once, one RK4 step per period), with the faults the graph meets next to hardware:
 
 - a **stall** ``(t, duration)``: the driver publishes no state for ``duration`` s from
   t, while the plant goes on under the held command (a DAC holds its value);
 - an **outage** ``(node, t, duration)``: the controller or the neural observer is dead
   for ``duration`` s from t and then comes back as a new process (its states as at
   start-up). While the controller is dead the plant holds its last command
-  (plant_sim's ``stale_command: hold``); while the observer is dead the controller
-  publishes nothing for ``input_timeout_s``, then ``safe_command`` with its states
-  frozen, and re-initialises bumplessly when estimates return.
+  (plant_sim's ``stale_command: hold``); while the observer is dead the controller's
+  watchdog publishes ``safe_command`` after ``input_timeout_s`` and re-initialises
+  bumplessly when estimates return.
 
-Recovery rules (``inputs.IntervalRule``): a gap longer than ``max_interval_s`` restarts
-the observer at the measurement (W kept) and the controller bumplessly; an observer
-whose first step is later than ``max_interval_s`` after t = 0 starts at the measurement
-(``joins_late``). ``recover=False`` leaves both out (one long Euler step over a gap, a
-restarted observer from xhat0), to measure what the rules buy.
+``recover=False`` sets ``max_interval_s`` out of reach, which leaves the recovery rules
+of ``inputs.IntervalRule`` out (one long Euler step over a gap, a restarted observer
+from xhat0), to measure what they buy. For any other fault, timing and output, use a
+scenario (``ndsmc_core.scenario``, ``ndsmc-sim --scenario``, docs/scenarios.md).
 
 Used by ``scripts/recovery_study.py`` (the figures of docs/nodes.md) and
-tests/test_core_faults.py. Stamps are on the dt grid, as plant_sim's are.
+tests/test_core_faults.py.
 
 :func:`jittered` is the other case of hardware: a driver whose sampling instants jitter
 and whose commands arrive late. The plant runs in continuous time (RK4 sub-steps of at
 most 1 ms), the state is sampled every dt +- a uniform jitter and stamped with its
 sampling time, and each command reaches the plant a random latency after the sample it
 answers; the plant holds the input from each command's arrival, as a DAC does (the model
-of tests/hardware_standin.py). The observer and the controller step on the stamps.
+of tests/hardware_standin.py). The observer and the controller cores step on the
+stamps, called directly (no input pipeline: a study of the method under timing, fast;
+a scenario with ``timing`` runs the same model through the nodes' runners).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from typing import Dict, Sequence, Tuple
 
 import numpy as np
 
-from . import inputs
+from . import scenario as _scenario, simgraph
 from .controllers import SwitchingController
 from .errors import NonFiniteError
 from .observer import NeuralObserver
@@ -92,75 +93,24 @@ def run(duration: float, stalls: Sequence[Tuple[float, float]] = (),
     for _t, d in stalls:
         if not d >= 0:
             raise ValueError(f'stall of {d!r} s: expected a duration >= 0')
-    dt = common.dt
-    pl = DuffingHolmes(plant)
-    new_obs = (lambda: NeuralObserver(observer, common))
-    new_ctrl = (lambda: SwitchingController(controller, common))
-    obs, ctrl = new_obs(), new_ctrl()
-    rule = inputs.IntervalRule(max_interval_s)
-    x1, x2 = (float(v) for v in plant.x0)
-    v = 0.0                    # the command the plant holds
-    v_prev = None              # the command of the observer's previous step
-    obs_t = ctrl_t = None      # last step stamps
-    obs_first = True
-    frozen = False
-    last_est_t = None
-    alive = {n: True for n in NODES}
-    rows = []
-
-    def down(node, t):
-        return any(n == node and t0 <= t < t0 + d for n, t0, d in outages)
-
-    diverged = False
-    try:
-        for k in range(int(round(duration / dt))):
-            t = k * dt
-            for node in NODES:   # a node that comes back is a new process
-                dead = down(node, t)
-                if alive[node] and dead:
-                    alive[node] = False
-                elif not alive[node] and not dead:
-                    alive[node] = True
-                    if node == 'controller':
-                        ctrl, ctrl_t = new_ctrl(), None
-                    else:
-                        obs, obs_t, obs_first, v_prev = new_obs(), None, True, None
-            if not any(t0 <= t < t0 + d for t0, d in stalls):
-                x = (x1, x2)
-                est = None
-                if alive['neural_observer']:
-                    vp = v_prev
-                    if recover and obs_first and rule.joins_late(t):
-                        obs.reinitialize(x)
-                    if recover and rule.needs_reset(obs_t, t):
-                        obs.reinitialize(x, keep_weights=True)
-                        vp = None
-                    obs_first = False
-                    est = obs.step(t, x, vp)
-                    obs_t = last_est_t = t
-                if alive['controller']:
-                    if est is not None:
-                        if frozen or (recover and rule.needs_reset(ctrl_t, t)):
-                            ctrl.reinitialize(v, x)
-                            frozen = False
-                        v = ctrl.step(t, x, est).v
-                        ctrl_t = t
-                    elif last_est_t is None or t - last_est_t > input_timeout_s:
-                        frozen = True
-                        v = float(safe_command)
-                v_prev = v
-            elif (alive['controller'] and ctrl_t is not None
-                  and t - ctrl_t > input_timeout_s):
-                frozen = True   # the watchdog: no state for the timeout
-                v = float(safe_command)
-            rows.append((t, x1, x2, v))
-            x1, x2 = pl.step_floats(t, x1, x2, v, dt)
-            if not (math.isfinite(x1) and math.isfinite(x2)) or max(abs(x1), abs(x2)) > 1e6:
-                diverged = True
-                break
-    except NonFiniteError:
-        diverged = True
-    return _result(rows, diverged)
+    entries = [{'at': t0, 'stall': 'plant', 'for_s': d} for t0, d in stalls
+               if d > 0 and t0 < duration]
+    entries += [{'at': t0, 'kill': node, 'restart_after_s': d, 'startup_s': 0.0}
+                for node, t0, d in outages if d > 0 and t0 < duration]
+    sc = _scenario.parse({'mode': controller.mode, 'duration': duration, 'seed': 0,
+                          'timing': {}, 'faults': entries}, '<faults.run>', common.dt)
+    mi = max_interval_s if recover else 1e6
+    settings = {'neural_observer': {'max_interval_s': mi},
+                'controller': {'max_interval_s': mi, 'input_timeout_s': input_timeout_s,
+                               'safe_command': safe_command}}
+    g = simgraph.RealTimeGraph(sc, common, plant, observer, controller, settings,
+                               substep_s=common.dt)
+    res = g.run()
+    s = res['samples']
+    # v of a row: the command applied from that sample on (held at the next one)
+    v = list(s['v'][1:]) + [g.held]
+    rows = list(zip(s['t'], s['x1'], s['x2'], v))
+    return _result(rows, bool(res['diverged']))
 
 
 def _result(rows, diverged: bool) -> Dict[str, np.ndarray]:
