@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""The settings of ``scripts/standin_ab.py`` on the simulated graph, for comparison.
+
+``standin_ab.py`` runs the real graph against the hardware stand-in
+(tests/hardware_standin.py: samples every 10 ms +- 3 ms, each command applied a further
+LO-HI ms after it arrives, with or without its echo). This runs the same timing as a
+scenario (``ndsmc_core.simgraph``; the DDS hop itself is not modelled) over many seeds
+and judges each run by the same rule: converged when the median |y| over the second
+half is at most 0.01 and its peak at most 0.1.
+
+    python scripts/standin_sim.py --latency-ms 5,20 [--echo] [--param neural_observer:eta:=15.0 ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import statistics
+import sys
+
+import numpy as np
+import yaml
+
+from ndsmc_core import params, scenario, simgraph
+
+
+def _run(job):
+    seed, duration, lo, hi, echo, obs = job
+    sc = scenario.parse({'mode': 'dsmc', 'duration': duration, 'seed': seed,
+                         'timing': {'sample_jitter_s': 0.003,
+                                    'command_latency_s': [lo, hi], 'echo': echo}})
+    s = simgraph.run_scenario(sc, observer=obs)['samples']
+    y = np.abs(s['x1'][s['t'] >= duration / 2])
+    med, peak = float(np.median(y)), float(y.max())
+    return med <= 0.01 and peak <= 0.1, med
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--runs', type=int, default=50)
+    ap.add_argument('--duration', type=float, default=10.0)
+    ap.add_argument('--latency-ms', default='5,20')
+    ap.add_argument('--echo', action='store_true')
+    ap.add_argument('--param', nargs='+', default=[], metavar='neural_observer:NAME:=VALUE')
+    a = ap.parse_args(argv)
+    lo, hi = (float(v) * 1e-3 for v in a.latency_ms.split(','))
+    changes = {}
+    for p in a.param:
+        node, _, rest = p.partition(':')
+        name, _, value = rest.partition(':=')
+        if node != 'neural_observer':
+            ap.error(f'--param {p}: only neural_observer parameters here')
+        changes[name] = yaml.safe_load(value)
+    obs = params.observer_params(changes, '--param')
+    jobs = [(seed, a.duration, lo, hi, a.echo, obs) for seed in range(a.runs)]
+    with multiprocessing.Pool(os.cpu_count() or 1) as pool:
+        res = pool.map(_run, jobs)
+    ok = [m for c, m in res if c]
+    print(f'{sum(c for c, _ in res)} of {len(res)} converged (latency {a.latency_ms} ms, echo '
+          f'{"on" if a.echo else "off"}{", " + " ".join(a.param) if a.param else ""}); '
+          f'median |y| of those: {statistics.median(ok) if ok else float("nan"):.2g} '
+          f'({min(ok, default=float("nan")):.2g}-{max(ok, default=float("nan")):.2g})')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
