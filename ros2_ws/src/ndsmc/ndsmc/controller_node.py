@@ -36,6 +36,10 @@ publishes ``safe_command`` on a steady timer, stamped with the newest state stam
 freezes the controller; when inputs return it re-initialises bumplessly (the first
 command equals the last one published). A second publisher on an input topic is
 warned about and reported on /diagnostics.
+
+Every decision above is taken by ``ndsmc_core.runners.ControllerRunner`` (ROS-free, tested
+directly and on the simulated graph, docs/scenarios.md); this node unpacks each
+message, hands it to the runner with its receive time and carries out what it returns.
 """
 
 from __future__ import annotations

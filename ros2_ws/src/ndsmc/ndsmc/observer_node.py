@@ -32,6 +32,10 @@ state/command pairing is ``inputs.CommandPairing``. An interval longer than
 (a stalled driver), never one long Euler step; a first state stamped more than
 ``max_interval_s`` after t = 0 (a respawned observer joining a running loop) starts the
 estimate at the measured state instead of xhat0.
+
+Every decision above is taken by ``ndsmc_core.runners.ObserverRunner`` (ROS-free, tested
+directly and on the simulated graph, docs/scenarios.md); this node unpacks each
+message, hands it to the runner with its receive time and carries out what it returns.
 """
 
 from __future__ import annotations
