@@ -14,6 +14,12 @@ waits for the command stamped t_k). With zero latency this is the lockstep graph
 it equals ``ndsmc-sim`` (``loop.ClosedLoop``) step for step. Messages may be injected
 on any topic before a step (:meth:`Graph.run`'s ``inject``), as a bad publisher
 would, to test what the nodes make of them.
+
+:class:`RealTimeGraph` runs a scenario (``ndsmc_core.scenario``, docs/scenarios.md):
+jittered samples, command latency and faults (a node killed and respawned or
+descheduled, a driver that stalls or restarts its clock, junk, a second publisher);
+:func:`run_scenario` and :func:`summarise` are what ``ndsmc-sim --scenario`` and
+``scripts/scenario_study.py`` use.
 """
 
 from __future__ import annotations
