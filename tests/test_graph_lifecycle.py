@@ -48,8 +48,25 @@ class _Manager:
         self.get_cli = lst.node.create_client(GetState, f'/{node}/get_state')
 
     def ready(self):
-        return self.lst.spin_for(60, lambda: self.change.service_is_ready()
-                                 and self.get_cli.service_is_ready())
+        """Wait until both services answer, not only until their requests are matched.
+
+        rmw_fastrtps sends a reply only if the service's reply writer has matched this
+        client's reader within 100 ms of the request ("failed to send response
+        (timeout)" otherwise, the reply lost for good); service_is_ready() tells only
+        that the request path is matched. A GetState answered (read-only, so asking
+        again is harmless) shows that the node has matched this client's reply
+        readers, announced together with the change_state one.
+        """
+        from lifecycle_msgs.srv import GetState
+        deadline = time.monotonic() + 60
+        if not self.lst.spin_for(60, lambda: self.change.service_is_ready()
+                                 and self.get_cli.service_is_ready()):
+            return False
+        while time.monotonic() < deadline:
+            fut = self.get_cli.call_async(GetState.Request())
+            if self.lst.spin_for(2, fut.done):
+                return True
+        return False
 
     def set(self, name):
         from lifecycle_msgs.msg import Transition
