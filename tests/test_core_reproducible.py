@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ndsmc_core import (controllers, inputs, linalg, loop, observer, params, plant)
+from ndsmc_core import (controllers, inputs, kernels, linalg, loop, observer, params, plant)
 
 COMMON = params.CommonParams()
 RNG_SEEDS = range(40)
@@ -177,7 +177,7 @@ def test_a_short_run_of_each_mode_equals_the_golden_bits(mode):
 # ------------------------------------------------------------ no BLAS, no LAPACK
 
 #: Modules whose code runs at every step (and at configure) of the loop.
-STEP_MODULES = (plant, observer, controllers, loop, inputs, linalg)
+STEP_MODULES = (plant, observer, controllers, kernels, loop, inputs, linalg)
 
 
 class _Forbidden(AssertionError):

@@ -26,11 +26,11 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 import functools
-import math
 from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import kernels
 from .controllers import ltro_gains
 from .loop import columns_for
 from .metrics import KEYS, REACH_BAND, true_surfaces
@@ -179,29 +179,22 @@ def _opt(o, name, default=0.0):
 
 # ------------------------------------------------------------------------------ plant
 
-def _tanh(a: np.ndarray) -> np.ndarray:
-    """Compute tanh element-wise by ``math.tanh`` (libm), bit-equal to the scalar classes.
-
-    numpy's own SIMD tanh differs from libm in the last bit for ~30 % of arguments
-    (measured), and one ulp flips sign(s) where the SMC surface s2 sits exactly on 0:
-    the runs then part by h2 dt per step. sin, cos and sqrt are bit-equal in both.
-    """
-    return np.fromiter(map(math.tanh, a.tolist()), float, count=a.size)
+OPS = kernels.ARRAY
 
 
 def _g(t, x1, x2, p: Members):
+    """Return the true (g1, g2) of each member: Eq. 79 with its switches and scales."""
+    r1, r2 = kernels.duffing_holmes_g(t, x1, x2, OPS)
     # the common cases (a switch on or off for every member) without np.where
     on1, on2 = p.g1_on_all, p.g2_on_all
     if on1 is None:
-        g1 = np.where(p.g1_on, p.g1_amp * (x1 * np.sin(x2)), 0.0)
+        g1 = np.where(p.g1_on, p.g1_amp * r1, 0.0)
     else:
-        g1 = p.g1_amp * (x1 * np.sin(x2)) if on1 else np.zeros_like(x1)
+        g1 = p.g1_amp * r1 if on1 else np.zeros_like(x1)
     if on2 is None:
-        g2 = np.where(p.g2_on, p.g2_amp * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)),
-                      0.0)
+        g2 = np.where(p.g2_on, p.g2_amp * r2, 0.0)
     else:
-        g2 = (p.g2_amp * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if on2
-              else np.zeros_like(x1))
+        g2 = p.g2_amp * r2 if on2 else np.zeros_like(x1)
     return g1, g2
 
 
@@ -214,15 +207,7 @@ def plant_rhs(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, p: Member
 def plant_step(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, dt: float,
                p: Members):
     """One classical RK4 step with v held (as ``DuffingHolmes.step_floats``)."""
-    f = plant_rhs
-    h2 = 0.5 * dt
-    k1a, k1b = f(t, x1, x2, v, p)
-    k2a, k2b = f(t + h2, x1 + h2 * k1a, x2 + h2 * k1b, v, p)
-    k3a, k3b = f(t + h2, x1 + h2 * k2a, x2 + h2 * k2b, v, p)
-    k4a, k4b = f(t + dt, x1 + dt * k3a, x2 + dt * k3b, v, p)
-    w = dt / 6.0
-    return (x1 + w * (k1a + 2.0 * k2a + 2.0 * k3a + k4a),
-            x2 + w * (k1b + 2.0 * k2b + 2.0 * k3b + k4b))
+    return kernels.rk4(lambda *a: plant_rhs(*a, p), t, x1, x2, v, dt)
 
 
 # --------------------------------------------------------------------------- observer
@@ -232,13 +217,18 @@ def observer_init(p: Members) -> Dict[str, np.ndarray]:
     n = p.n
     z = np.zeros(n)
     return {'xh1': p.xhat0[:, 0].copy(), 'xh2': p.xhat0[:, 1].copy(),
-            'W': np.zeros((6, n)), 'Wd': np.zeros((6, n)), 's0': z, 's1': z, 's2': z,
+            'W': [z] * 6, 'Wd': [z] * 6, 's0': z, 's1': z, 's2': z,
             'xp1': z, 'xp2': z, 'vprev': z, 'hprev': z}
+
+
+def _on(a: np.ndarray):
+    """Return ``a`` if any member has the option on (a > 0), else None (off for all)."""
+    return a if a.any() else None
 
 
 def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarray],
                     x1: np.ndarray, x2: np.ndarray, vp: np.ndarray, p: Members):
-    """One step of the neural observer (Eq. 13-17, semi-implicit; see observer.py).
+    """One step of the neural observer (``NeuralObserver.step``, the kernels of observer.py).
 
     Parameters
     ----------
@@ -254,7 +244,8 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     Returns
     -------
     (dict, dict)
-        New state and the estimate: ``xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd, W``.
+        New state and the estimate: ``xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd, W``
+        (W a list of the six weights, row-major).
     """
     a1, a2 = p.a1, p.a2
     W = z['W']
@@ -265,65 +256,30 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
         xh2 = np.where(p.init_meas, x2, xh2)
     if h is not None:
         u = vp + a1 * z['xp1'] + a2 * z['xp2']
-        s = (z['s0'], z['s1'], z['s2'])
-        g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
-        g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
-        if p.inj.any():
-            li = p.inj
-            xh1, xh2 = (xh1 + h * (xh2 + g1 + li * (z['xp1'] - xh1)),
-                        xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + li * (z['xp2'] - xh2)))
+        sig = (z['s0'], z['s1'], z['s2'])
+        inj = _on(p.inj)
+        if inj is None:
+            xh1, xh2 = kernels.observer_predict(xh1, xh2, W, sig, u, h, a1, a2)
         else:
-            xh1, xh2 = xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)
+            xh1, xh2 = kernels.observer_predict(xh1, xh2, W, sig, u, h, a1, a2, inj,
+                                                z['xp1'], z['xp2'])
         if k >= 2:
             vdot = (vp - z['vprev']) / z['hprev']
-    s0, s1, s2 = _tanh(x1), _tanh(x2), np.full(p.n, math.tanh(t))
-    e1, e2 = x1 - xh1, x2 - xh2
-    nrm = np.sqrt(e1 * e1 + e2 * e2)
-    K = p.K
-    rho = p.rho
-    m1, m2 = K[:, 0] * e1 + K[:, 1] * e2, K[:, 2] * e1 + K[:, 3] * e2
-    rn = rho * nrm
-    S = np.stack([s0, s1, s2])
-    Wd = np.empty_like(W)
-    # row by row the scalar's m_i sigma_j - rho |xtil| W_ij, in two (3, N) blocks
-    np.subtract(m1 * S, rn * W[:3], out=Wd[:3])
-    np.subtract(m2 * S, rn * W[3:], out=Wd[3:])
+    sig = kernels.sigma(x1, x2, t, OPS)
+    K = tuple(p.K[:, i] for i in range(4))
+    Wd = kernels.weight_rate(x1 - xh1, x2 - xh2, sig, W, K, p.rho, OPS)
     if h is not None:
-        W = W + h * Wd
-        if p.w_max.any():
-            wn = np.sqrt((W * W).sum(axis=0))
-            on = (p.w_max > 0.0) & (wn > p.w_max)
-            W = np.where(on, W * (p.w_max / np.where(on, wn, 1.0)), W)
-        Wdd = (Wd - z['Wd']) / h
+        W = kernels.weight_step(W, Wd, h, _on(p.w_max), OPS)
+        Wdd = kernels.weight_rate_diff(Wd, z['Wd'], h)
     else:
-        Wdd = np.zeros_like(Wd)
-    g1 = W[0] * s0 + W[1] * s1 + W[2] * s2
-    g2 = W[3] * s0 + W[4] * s1 + W[5] * s2
-    z0, z1 = x2 + g1, vp + g2
-    c0, c1, c2 = 1.0 - s0 * s0, 1.0 - s1 * s1, 1.0 - s2 * s2
-    sd0, sd1, sd2 = c0 * z0, c1 * z1, c2
-    g1d = (Wd[0] * s0 + Wd[1] * s1 + Wd[2] * s2) + (W[0] * sd0 + W[1] * sd1 + W[2] * sd2)
-    g2d = (Wd[3] * s0 + Wd[4] * s1 + Wd[5] * s2) + (W[3] * sd0 + W[4] * sd1 + W[5] * sd2)
-    zz0, zz1 = z1 + g1d, vdot + g2d
-    sdd0 = -2.0 * s0 * sd0 * z0 + c0 * zz0
-    sdd1 = -2.0 * s1 * sd1 * z1 + c1 * zz1
-    sdd2 = -2.0 * s2 * sd2
-    g1dd = (Wdd[0] * s0 + Wdd[1] * s1 + Wdd[2] * s2
-            + 2.0 * (Wd[0] * sd0 + Wd[1] * sd1 + Wd[2] * sd2)
-            + W[0] * sdd0 + W[1] * sdd1 + W[2] * sdd2)
-    g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
-            + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
-            + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+        Wdd = [np.zeros(p.n)] * 6
+    g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
     if p.gd_max.any():
-        on = p.gd_max > 0.0
-        g1d = np.where(on, np.clip(g1d, -p.gd_max, p.gd_max), g1d)
-        g2d = np.where(on, np.clip(g2d, -p.gd_max, p.gd_max), g2d)
+        g1d, g2d = kernels.bound(g1d, p.gd_max, OPS), kernels.bound(g2d, p.gd_max, OPS)
     if p.gdd_max.any():
-        on = p.gdd_max > 0.0
-        g1dd = np.where(on, np.clip(g1dd, -p.gdd_max, p.gdd_max), g1dd)
-        g2dd = np.where(on, np.clip(g2dd, -p.gdd_max, p.gdd_max), g2dd)
-    new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': s0, 's1': s1, 's2': s2,
-           'xp1': x1, 'xp2': x2,
+        g1dd, g2dd = kernels.bound(g1dd, p.gdd_max, OPS), kernels.bound(g2dd, p.gdd_max, OPS)
+    new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': sig[0], 's1': sig[1],
+           's2': np.full(p.n, sig[2]), 'xp1': x1, 'xp2': x2,
            'vprev': vp if h is not None else z['vprev'],
            'hprev': np.full(p.n, h) if h is not None else z['hprev']}
     est = {'xh1': xh1, 'xh2': xh2, 'g1': g1, 'g2': g2, 'g1d': g1d, 'g2d': g2d,
@@ -333,28 +289,20 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
 
 # -------------------------------------------------------------------------- controller
 
-def _sw(kind: str, s: np.ndarray, width: np.ndarray) -> np.ndarray:
-    if kind == 'sign':
-        return np.sign(s)
-    if kind == 'sat':
-        return np.clip(s / width, -1.0, 1.0)
-    return _tanh(s / width)
-
-
 def controller_init(p: Members) -> Dict[str, np.ndarray]:
     """Return the controller states after ``reset`` (all zero): x_d2, x_d2', u, LTRO estimates."""
     n = p.n
     z = {name: np.zeros(n) for name in ('xd2', 'xd2d', 'u', 'xd2dd', 'udot')}
     if p.mode == 'dsmc_ltro':
-        z.update({'X1': np.zeros((3, n)), 'X2': np.zeros((2, n)),
-                  'X1d': np.zeros((3, n)), 'X2d': np.zeros((2, n))})
+        z.update({'X1': [np.zeros(n)] * 3, 'X2': [np.zeros(n)] * 2,
+                  'X1d': [np.zeros(n)] * 3, 'X2d': [np.zeros(n)] * 2})
     return z
 
 
 def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
                       x1: np.ndarray, x2: np.ndarray, est: Optional[Dict[str, np.ndarray]],
                       p: Members):
-    """One controller step of ``p.mode`` (SMC Eq. 31-39, DSMC Eq. 45-55, LTRO Eq. 61-77).
+    """One controller step of ``p.mode`` (``Controller.step``, the kernels of the laws).
 
     Returns
     -------
@@ -363,19 +311,13 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
         (``u, udot, xd2, xd2_dot, xd2_ddot, s1, s2`` and in dsmc_ltro the X-hats).
     """
     a1, a2, h1, h2 = p.a1, p.a2, p.h1, p.h2
-    kind, width = p.switching, p.width
+    sw = kernels.switch_function(p.switching, p.width, OPS)
     new = dict(z)
     if p.mode == 'smc':
         xd2 = z['xd2'] + h * z['xd2d'] if h is not None else z['xd2']
-        k1, k2 = p.k[:, 0], p.k[:, 1]
-        lam1 = p.lam[:, 0]
-        xh1, xh2, g1, g2, g1d = est['xh1'], est['xh2'], est['g1'], est['g2'], est['g1d']
-        s1 = k1 * xh1 + k2 * (xd2 + g1)
-        xd2_dot = (-g1d - (k1 / k2) * (xd2 + g1) - (h1 / k2) * s1
-                   - (h2 / k2) * _sw(kind, s1, width))
-        s2 = lam1 * (xh2 - xd2)
-        u = (-(g2 - a1 * xh1 - a2 * xh2 - xd2_dot) - (h1 / lam1) * s2
-             - (h2 / lam1) * _sw(kind, s2, width))
+        s1, xd2_dot, s2, u = kernels.smc_law(
+            est['xh1'], est['xh2'], est['g1'], est['g2'], est['g1d'], xd2, p.k[:, 0],
+            p.k[:, 1], p.lam[:, 0], h1, h2, a1, a2, sw)
         if h is None:
             udot = xd2_ddot = np.zeros(p.n)
         else:
@@ -391,66 +333,39 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
             u = z['u'] + h * z['udot']
         else:
             xd2, xd2d, u = z['xd2'], z['xd2d'], z['u']
-        # anti-windup under v_max (Controller._clamp_u): u within the band where
-        # v = -a1 x1 - a2 x2 + u is within +-v_max
         aw = p.v_max > 0.0
         if aw.any():
-            base = a1 * x1 + a2 * x2
-            u_hi, u_lo = base + p.v_max, base - p.v_max
-            u = np.where(aw & (u > u_hi), u_hi, np.where(aw & (u < u_lo), u_lo, u))
+            u, u_hi, u_lo = kernels.clamp_u(u, x1, x2, a1, a2, p.v_max, aw, OPS)
         k1, k2, k3 = p.k[:, 0], p.k[:, 1], p.k[:, 2]
         lam1, lam2 = p.lam[:, 0], p.lam[:, 1]
         if p.mode == 'dsmc':
-            xh1, xh2, g1, g2 = est['xh1'], est['xh2'], est['g1'], est['g2']
-            g1d, g2d, g1dd = est['g1d'], est['g2d'], est['g1dd']
-            xh2d = u + g2 - a1 * xh1 - a2 * xh2
-            s1 = k1 * xh1 + k2 * (xd2 + g1) + k3 * (xd2d + g1d)
-            xd2dd = (-g1dd - (k1 / k3) * (xd2 + g1) - (k2 / k3) * (xd2d + g1d)
-                     - (h1 / k3) * s1 - (h2 / k3) * _sw(kind, s1, width))
-            s2 = lam1 * (xh2 - xd2) + lam2 * (xh2d - xd2d)
-            udot = (-(lam1 / lam2) * (xh2d - xd2d)
-                    - (g2d - a1 * (xd2 + g1) - a2 * xh2d - xd2dd)
-                    - (h1 / lam2) * s2 - (h2 / lam2) * _sw(kind, s2, width))
+            _, s1, xd2dd, s2, udot = kernels.dsmc_law(
+                est['xh1'], est['xh2'], est['g1'], est['g2'], est['g1d'], est['g2d'],
+                est['g1dd'], xd2, xd2d, u, k1, k2, k3, lam1, lam2, h1, h2, a1, a2, sw)
             out = {}
         else:
             X1, X2 = z['X1'], z['X2']
             if h is not None:
-                X1 = X1 + h * z['X1d']
-                X2 = X2 + h * z['X2d']
-            L1, L2 = p.L1, p.L2
-            X10, X11, X12 = X1[0], X1[1], X1[2]
-            X20, X21 = X2[0], X2[1]
-            known = a1 * a2 * x1 - a1 * x2 + a2 * a2 * x2 - a2 * u
-            r1 = x1 - X10
-            r2 = x2 - X20
-            s1 = k1 * X10 + k2 * X11 + k3 * X12
-            kE1X = k1 * X11 + k2 * X12
-            kL1 = k1 * L1[:, 0] + k2 * L1[:, 1] + k3 * L1[:, 2]
-            xd2dd = -(kE1X + kL1 * r1 + h1 * s1 + h2 * _sw(kind, s1, width)) / k3
-            s2 = lam1 * (X20 - xd2) + lam2 * (X21 - xd2d)
-            lamE2X = lam1 * X21
-            lamL2 = lam1 * L2[:, 0] + lam2 * L2[:, 1]
-            udot = -known - (lamE2X + lamL2 * r2 - (lam1 * xd2d + lam2 * xd2dd)
-                             + h1 * s2 + h2 * _sw(kind, s2, width)) / lam2
-            new.update(X1=X1, X2=X2,
-                       X1d=np.stack([X11 + L1[:, 0] * r1, X12 + L1[:, 1] * r1,
-                                     xd2dd + L1[:, 2] * r1]),
-                       X2d=np.stack([X21 + L2[:, 0] * r2, known + udot + L2[:, 1] * r2]))
-            out = {'X1hat0': X10, 'X1hat1': X11, 'X1hat2': X12, 'X2hat0': X20,
-                   'X2hat1': X21}
+                X1 = [X1[i] + h * z['X1d'][i] for i in range(3)]
+                X2 = [X2[i] + h * z['X2d'][i] for i in range(2)]
+            s1, xd2dd, s2, udot, X1d, X2d = kernels.ltro_law(
+                x1, x2, X1, X2, xd2, xd2d, u, k1, k2, k3, lam1, lam2,
+                tuple(p.L1[:, i] for i in range(3)), tuple(p.L2[:, i] for i in range(2)),
+                h1, h2, a1, a2, sw)
+            new.update(X1=X1, X2=X2, X1d=list(X1d), X2d=list(X2d))
+            out = {'X1hat0': X1[0], 'X1hat1': X1[1], 'X1hat2': X1[2], 'X2hat0': X2[0],
+                   'X2hat1': X2[1]}
         udot_state = udot
         if aw.any():
-            # Controller._freeze_udot: at the band's edge u' stops integrating outwards
-            stop = aw & (((u >= u_hi) & (udot > 0.0)) | ((u <= u_lo) & (udot < 0.0)))
-            udot_state = np.where(stop, 0.0, udot)
+            udot_state = kernels.freeze_udot(u, udot, u_hi, u_lo, aw, OPS)
         new.update(xd2=xd2, xd2d=xd2d, u=u, xd2dd=xd2dd, udot=udot_state)
         out = dict({'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
                     's1': s1, 's2': s2}, **out)
-    v = -a1 * x1 - a2 * x2 + u
+    v = kernels.plant_input(x1, x2, u, a1, a2)
     # finiteness is judged before the saturation (Controller._output): v_max must not
     # turn an inf into a command
     out['v_unsaturated'] = v
-    out['v'] = np.where(p.v_max > 0.0, np.clip(v, -p.v_max, p.v_max), v)
+    out['v'] = kernels.bound(v, p.v_max, OPS)
     return new, out
 
 
@@ -608,8 +523,12 @@ class BatchResult:
 
 
 def _where_tree(mask, a, b):
-    """Element-wise select mask ? a : b over dicts of arrays (batch axis last)."""
-    return {key: np.where(mask, a[key], b[key]) for key in a}
+    """Element-wise select mask ? a : b over dicts of arrays and lists of arrays."""
+    def pick(x, y):
+        if isinstance(x, list):
+            return [np.where(mask, xi, yi) for xi, yi in zip(x, y)]
+        return np.where(mask, x, y)
+    return {key: pick(a[key], b[key]) for key in a}
 
 
 def simulate(p: Members, duration: float, *, record: bool = False,

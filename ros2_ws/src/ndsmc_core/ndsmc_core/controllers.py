@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from . import topics
+from . import kernels, topics
 from .errors import atomic_step, check_finite, NonFiniteError
 from .ltro import ltro_gains, LTRO_MATRICES
 from .params import CommonParams, ControllerParams
@@ -53,18 +53,9 @@ class Output:
         return topics.internals_layout(self.mode).pack(dict(self.internals, t=t))
 
 
-def _switch(kind: str, width: float):
-    if kind == 'sign':
-        def sw(s: float) -> float:
-            return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-    elif kind == 'sat':
-        def sw(s: float) -> float:
-            r = s / width
-            return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
-    else:
-        def sw(s: float) -> float:
-            return math.tanh(s / width)
-    return sw
+def _no_switching(s: float) -> float:
+    """Return 0 for every s: the laws without their switching terms (SMC.continuous_u)."""
+    return 0.0
 
 
 class Controller:
@@ -86,7 +77,7 @@ class Controller:
     def _set_params(self, p: ControllerParams) -> None:
         self.params = p
         self._h1, self._h2 = p.h1, p.h2
-        self._sw = _switch(p.switching, p.boundary_layer)
+        self._sw = kernels.switch_function(p.switching, p.boundary_layer, kernels.SCALAR)
         self._vmax = p.v_max
 
     def retune(self, controller_params: ControllerParams) -> None:
@@ -191,22 +182,18 @@ class Controller:
         """
         if self._vmax <= 0.0:
             return
-        base = self._a1 * float(x[0]) + self._a2 * float(x[1])
-        if not math.isfinite(base):
+        x1, x2 = float(x[0]), float(x[1])
+        if not (math.isfinite(x1) and math.isfinite(x2)):
             return   # the finiteness check of the step reports it
-        self._u_hi, self._u_lo = base + self._vmax, base - self._vmax
-        if self.u > self._u_hi:
-            self.u = self._u_hi
-        elif self.u < self._u_lo:
-            self.u = self._u_lo
+        self.u, self._u_hi, self._u_lo = kernels.clamp_u(
+            self.u, x1, x2, self._a1, self._a2, self._vmax, True, kernels.SCALAR)
 
     def _freeze_udot(self) -> None:
         """Anti-windup, part 2: at the band's edge, stop integrating u' outwards."""
         if self._vmax <= 0.0 or not hasattr(self, '_u_hi'):
             return
-        if ((self.u >= self._u_hi and self._udot > 0.0)
-                or (self.u <= self._u_lo and self._udot < 0.0)):
-            self._udot = 0.0
+        self._udot = kernels.freeze_udot(self.u, self._udot, self._u_hi, self._u_lo, True,
+                                         kernels.SCALAR)
 
     def _interval(self, t: float) -> Optional[float]:
         if self._t is None:
@@ -221,14 +208,14 @@ class Controller:
 
     def _output(self, t: float, x1: float, x2: float, u: float, internals: Dict[str, float],
                 extra_names=(), extra=()) -> Output:
-        v = -self._a1 * x1 - self._a2 * x2 + u
+        v = kernels.plant_input(x1, x2, u, self._a1, self._a2)
         vals = tuple(internals.values())
         # Checked before the saturation: v_max must never turn an inf into a command.
         if not math.isfinite(v) or not all(map(math.isfinite, vals)):
             check_finite(f'{self.mode} controller at t={t!r}', ('v',) + tuple(internals),
                          (v,) + vals)
         if self._vmax > 0.0:
-            v = min(max(v, -self._vmax), self._vmax)
+            v = kernels.bound(v, self._vmax, kernels.SCALAR)
         return Output(v, internals, self.mode)
 
     @atomic_step
@@ -288,10 +275,8 @@ class SMC(Controller):
         xh1, xh2 = float(est.xhat[0]), float(est.xhat[1])
         g1, g2 = float(est.ghat[0]), float(est.ghat[1])
         g1d = float(est.ghat_dot[0])
-        s1 = k1 * xh1 + k2 * (xd2 + g1)
-        xd2_dot = -g1d - (k1 / k2) * (xd2 + g1) - (h1 / k2) * s1
-        s2 = lam1 * (xh2 - xd2)
-        return -(g2 - a1 * xh1 - a2 * xh2 - xd2_dot) - (h1 / lam1) * s2
+        return kernels.smc_law(xh1, xh2, g1, g2, g1d, xd2, k1, k2, lam1, h1, 0.0, a1, a2,
+                               _no_switching)[3]
 
     @atomic_step
     def step(self, t: float, x: Sequence[float], est) -> Output:
@@ -306,10 +291,8 @@ class SMC(Controller):
         g1, g2 = float(est.ghat[0]), float(est.ghat[1])
         g1d = float(est.ghat_dot[0])
         xd2 = self.xd2
-        s1 = k1 * xh1 + k2 * (xd2 + g1)
-        xd2_dot = -g1d - (k1 / k2) * (xd2 + g1) - (h1 / k2) * s1 - (h2 / k2) * sw(s1)
-        s2 = lam1 * (xh2 - xd2)
-        u = -(g2 - a1 * xh1 - a2 * xh2 - xd2_dot) - (h1 / lam1) * s2 - (h2 / lam1) * sw(s2)
+        s1, xd2_dot, s2, u = kernels.smc_law(xh1, xh2, g1, g2, g1d, xd2, k1, k2, lam1, h1, h2,
+                                             a1, a2, sw)
         if h is None:
             udot = xd2_ddot = 0.0
         else:
@@ -363,13 +346,9 @@ class DSMC(Controller):
         g1d, g2d = float(est.ghat_dot[0]), float(est.ghat_dot[1])
         g1dd = float(est.ghat_ddot[0])
         xd2, xd2d, u = self.xd2, self.xd2_dot, self.u
-        xh2d = u + g2 - a1 * xh1 - a2 * xh2
-        s1 = k1 * xh1 + k2 * (xd2 + g1) + k3 * (xd2d + g1d)
-        xd2dd = (-g1dd - (k1 / k3) * (xd2 + g1) - (k2 / k3) * (xd2d + g1d)
-                 - (h1 / k3) * s1 - (h2 / k3) * sw(s1))
-        s2 = lam1 * (xh2 - xd2) + lam2 * (xh2d - xd2d)
-        udot = (-(lam1 / lam2) * (xh2d - xd2d) - (g2d - a1 * (xd2 + g1) - a2 * xh2d - xd2dd)
-                - (h1 / lam2) * s2 - (h2 / lam2) * sw(s2))
+        _, s1, xd2dd, s2, udot = kernels.dsmc_law(xh1, xh2, g1, g2, g1d, g2d, g1dd, xd2, xd2d,
+                                                  u, k1, k2, k3, lam1, lam2, h1, h2, a1, a2,
+                                                  sw)
         self._xd2_ddot, self._udot = xd2dd, udot
         self._freeze_udot()
         x1, x2 = float(x[0]), float(x[1])
@@ -438,29 +417,15 @@ class DSMCLTRO(Controller):
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
-        L10, L11, L12 = self._L1
-        L20, L21 = self._L2
         x1, x2 = float(x[0]), float(x[1])
         if not (math.isfinite(x1) and math.isfinite(x2)):
             check_finite(f'dsmc_ltro controller at t={t!r}', ('x1', 'x2'), (x1, x2))
         X10, X11, X12 = self.X1hat
         X20, X21 = self.X2hat
         xd2, xd2d, u = self.xd2, self.xd2_dot, self.u
-        known = a1 * a2 * x1 - a1 * x2 + a2 * a2 * x2 - a2 * u
-        r1 = x1 - X10
-        r2 = x2 - X20
-        s1 = k1 * X10 + k2 * X11 + k3 * X12
-        # k E1 X1hat = k1 X11 + k2 X12; k L1 r1
-        kE1X = k1 * X11 + k2 * X12
-        kL1 = k1 * L10 + k2 * L11 + k3 * L12
-        xd2dd = -(kE1X + kL1 * r1 + h1 * s1 + h2 * sw(s1)) / k3
-        s2 = lam1 * (X20 - xd2) + lam2 * (X21 - xd2d)
-        lamE2X = lam1 * X21
-        lamL2 = lam1 * L20 + lam2 * L21
-        udot = -known - (lamE2X + lamL2 * r2 - (lam1 * xd2d + lam2 * xd2dd)
-                         + h1 * s2 + h2 * sw(s2)) / lam2
-        self._X1d = (X11 + L10 * r1, X12 + L11 * r1, xd2dd + L12 * r1)
-        self._X2d = (X21 + L20 * r2, known + udot + L21 * r2)
+        s1, xd2dd, s2, udot, self._X1d, self._X2d = kernels.ltro_law(
+            x1, x2, self.X1hat, self.X2hat, xd2, xd2d, u, k1, k2, k3, lam1, lam2, self._L1,
+            self._L2, h1, h2, a1, a2, sw)
         self._xd2_ddot, self._udot = xd2dd, udot
         self._freeze_udot()
         return self._output(t, x1, x2, u, {

@@ -53,7 +53,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import linalg, topics
+from . import kernels, linalg, topics
 from .errors import atomic_step, check_finite, NonFiniteError
 from .params import CommonParams, ObserverParams
 
@@ -62,8 +62,12 @@ __all__ = ['Estimate', 'NeuralObserver', 'OracleObserver', 'NonFiniteError', 'si
 
 
 def sigma(xbar: Sequence[float]) -> np.ndarray:
-    """Eq. 10: sigma_i = 2 / (1 + exp(-2 xbar_i)) - 1, evaluated as tanh(xbar_i)."""
-    return np.tanh(np.asarray(xbar, dtype=float))
+    """Eq. 10: sigma_i = 2 / (1 + exp(-2 xbar_i)) - 1, evaluated as tanh(xbar_i).
+
+    ``xbar`` = [x1, x2, t] (:func:`ndsmc_core.kernels.sigma`, what the observer steps with).
+    """
+    x1, x2, t = (float(v) for v in xbar)
+    return np.array(kernels.sigma(x1, x2, t, kernels.SCALAR))
 
 
 def lyapunov_P(common: CommonParams, Q_diag: Sequence[float],
@@ -352,16 +356,13 @@ class NeuralObserver:
             if not (math.isfinite(vp) and math.isfinite(vm)):
                 check_finite(where, ('v_prev', 'v_mean'), (vp, vm))
             u = vm + a1 * self._xprev[0] + a2 * self._xprev[1]
-            s = self._sig
-            g1 = W[0] * s[0] + W[1] * s[1] + W[2] * s[2]
-            g2 = W[3] * s[0] + W[4] * s[1] + W[5] * s[2]
             xh1, xh2 = self._xh
             if self._inj > 0.0:
-                li, xp1, xp2 = self._inj, self._xprev[0], self._xprev[1]
-                self._xh = [xh1 + h * (xh2 + g1 + li * (xp1 - xh1)),
-                            xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + li * (xp2 - xh2))]
+                self._xh = list(kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1, a2,
+                                                         self._inj, *self._xprev))
             else:
-                self._xh = [xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)]
+                self._xh = list(kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1,
+                                                         a2))
             if self._vprev is not None and self._hprev is not None:
                 vdot = (vp - self._vprev) / self._hprev
             self._vprev = vp
@@ -374,57 +375,25 @@ class NeuralObserver:
         self._xprev = (x1, x2)
 
         # correct at t with the measured x
-        s0, s1, s2 = math.tanh(x1), math.tanh(x2), math.tanh(t)
-        self._sig = (s0, s1, s2)
+        ops = kernels.SCALAR
+        sig = self._sig = kernels.sigma(x1, x2, t, ops)
         xh1, xh2 = self._xh
-        e1, e2 = x1 - xh1, x2 - xh2
-        n = math.sqrt(e1 * e1 + e2 * e2)
-        K0, K1, K2, K3 = self._K
-        rho = self._rho
-        m1, m2 = K0 * e1 + K1 * e2, K2 * e1 + K3 * e2
-        Wd = [m1 * s0 - rho * n * W[0], m1 * s1 - rho * n * W[1], m1 * s2 - rho * n * W[2],
-              m2 * s0 - rho * n * W[3], m2 * s1 - rho * n * W[4], m2 * s2 - rho * n * W[5]]
+        Wd = kernels.weight_rate(x1 - xh1, x2 - xh2, sig, W, self._K, self._rho, ops)
         if h is not None:
-            W = [W[i] + h * Wd[i] for i in range(6)]
-            if self._wmax > 0.0:
-                # projection onto ||W||_F <= w_max (sum in the batch engine's order)
-                wn = math.sqrt(((((W[0] * W[0] + W[1] * W[1]) + W[2] * W[2]) + W[3] * W[3])
-                                + W[4] * W[4]) + W[5] * W[5])
-                if wn > self._wmax:
-                    c = self._wmax / wn
-                    W = [w * c for w in W]
+            W = kernels.weight_step(W, Wd, h, self._wmax if self._wmax > 0.0 else None, ops)
             self._W = W
-            Wdd = [(Wd[i] - self._Wd[i]) / h for i in range(6)]
+            # W'' is the one-step difference of W' (see module doc)
+            Wdd = kernels.weight_rate_diff(Wd, self._Wd, h)
         else:
             Wdd = [0.0] * 6
         self._Wd = Wd
-        g1 = W[0] * s0 + W[1] * s1 + W[2] * s2
-        g2 = W[3] * s0 + W[4] * s1 + W[5] * s2
-
-        # first derivatives, x' from the model with the measured state
-        z0, z1 = x2 + g1, vp + g2
-        c0, c1, c2 = 1.0 - s0 * s0, 1.0 - s1 * s1, 1.0 - s2 * s2
-        sd0, sd1, sd2 = c0 * z0, c1 * z1, c2
-        g1d = (Wd[0] * s0 + Wd[1] * s1 + Wd[2] * s2) + (W[0] * sd0 + W[1] * sd1 + W[2] * sd2)
-        g2d = (Wd[3] * s0 + Wd[4] * s1 + Wd[5] * s2) + (W[3] * sd0 + W[4] * sd1 + W[5] * sd2)
-
-        # second derivatives: W'' is the one-step difference of W' (see module doc)
-        zz0, zz1 = z1 + g1d, vdot + g2d
-        sdd0 = -2.0 * s0 * sd0 * z0 + c0 * zz0
-        sdd1 = -2.0 * s1 * sd1 * z1 + c1 * zz1
-        sdd2 = -2.0 * s2 * sd2  # xbar3'' = 0
-        g1dd = (Wdd[0] * s0 + Wdd[1] * s1 + Wdd[2] * s2
-                + 2.0 * (Wd[0] * sd0 + Wd[1] * sd1 + Wd[2] * sd2)
-                + W[0] * sdd0 + W[1] * sdd1 + W[2] * sdd2)
-        g2dd = (Wdd[3] * s0 + Wdd[4] * s1 + Wdd[5] * s2
-                + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
-                + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
+        g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
         if self._gdmax > 0.0:
             m = self._gdmax
-            g1d, g2d = min(max(g1d, -m), m), min(max(g2d, -m), m)
+            g1d, g2d = kernels.bound(g1d, m, ops), kernels.bound(g2d, m, ops)
         if self._gddmax > 0.0:
             m = self._gddmax
-            g1dd, g2dd = min(max(g1dd, -m), m), min(max(g2dd, -m), m)
+            g1dd, g2dd = kernels.bound(g1dd, m, ops), kernels.bound(g2dd, m, ops)
         vals = (xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd)
         if not all(map(math.isfinite, vals)) or not all(map(math.isfinite, W)):
             check_finite(where, ('x1hat', 'x2hat', 'g1hat', 'g2hat', 'g1hat_dot', 'g2hat_dot',

@@ -22,6 +22,7 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from .errors import check_finite, NonFiniteError
+from .kernels import duffing_holmes_g, rk4, SCALAR
 from .params import PlantParams
 
 __all__ = ['DuffingHolmes', 'NonFiniteError']
@@ -51,10 +52,9 @@ class DuffingHolmes:
         return np.array(self.params.x0, dtype=float)
 
     def _g(self, t: float, x1: float, x2: float) -> Tuple[float, float]:
-        g1 = self._amp1 * (x1 * math.sin(x2)) if self._g1_on else 0.0
-        g2 = self._amp2 * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * math.cos(t)) if self._g2_on \
-            else 0.0
-        return g1, g2
+        r1, r2 = duffing_holmes_g(t, x1, x2, SCALAR)
+        return (self._amp1 * r1 if self._g1_on else 0.0,
+                self._amp2 * r2 if self._g2_on else 0.0)
 
     def uncertainty(self, t: float, x: Sequence[float]) -> np.ndarray:
         """Return the true g = [g1, g2] at (t, x) (Eq. 79)."""
@@ -98,19 +98,10 @@ class DuffingHolmes:
     def step_floats(self, t: float, x1: float, x2: float, v: float,
                     dt: float) -> Tuple[float, float]:
         """One RK4 step on plain floats (the fast path used by the closed loop)."""
-        f = self._f
-        h2 = 0.5 * dt
         try:
-            k1a, k1b = f(t, x1, x2, v)
-            k2a, k2b = f(t + h2, x1 + h2 * k1a, x2 + h2 * k1b, v)
-            k3a, k3b = f(t + h2, x1 + h2 * k2a, x2 + h2 * k2b, v)
-            k4a, k4b = f(t + dt, x1 + dt * k3a, x2 + dt * k3b, v)
+            n1, n2 = rk4(self._f, t, x1, x2, v, dt)
         except (ValueError, OverflowError):  # sin/cos of inf inside a diverging step
             n1 = n2 = math.nan
-        else:
-            w = dt / 6.0
-            n1 = x1 + w * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-            n2 = x2 + w * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
         if not (math.isfinite(n1) and math.isfinite(n2)):
             check_finite(f'plant at t={t!r}', ('x1', 'x2', 'v', 'x1(t+dt)', 'x2(t+dt)'),
                          (x1, x2, v, n1, n2))
