@@ -126,3 +126,25 @@ def test_switching_functions_match():
         res = batch.simulate(batch.members([plant], [obs], [ctrl]), 2.0, record=True)
         ref = _scalar(plant, obs, ctrl, 2.0)
         np.testing.assert_allclose(res.signals['v'][0], ref['v'], rtol=1e-9, atol=1e-9)
+
+
+def test_chunks_of_members_give_the_same_results(monkeypatch):
+    """A batch larger than CHUNK_BYTES runs in chunks: same metrics, flags and signals."""
+    mem = [_member('dsmc', i) for i in range(7)]
+    p = batch.members(*zip(*mem))
+    whole = batch.simulate(p, 1.0, record=True)
+    steps = int(round(1.0 / p.dt))
+    # room for 3 members' metric columns (14 columns of 8-byte samples)
+    monkeypatch.setattr(batch, 'CHUNK_BYTES', 3 * steps * 14 * 8)
+    seen = []
+    parts = batch.simulate(p, 1.0, progress=lambda done, total: seen.append((done, total)))
+    assert seen[-1][0] == seen[-1][1] == 3 * steps      # three chunks: 3 + 3 + 1 members
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    np.testing.assert_array_equal(parts.diverged, whole.diverged)
+    np.testing.assert_array_equal(parts.diverged_step, whole.diverged_step)
+    for k in batch.METRIC_KEYS:
+        np.testing.assert_array_equal(parts.metrics[k], whole.metrics[k], err_msg=k)
+    monkeypatch.setattr(batch, 'CHUNK_BYTES', 3 * steps * len(loop.columns_for('dsmc')) * 8)
+    rec = batch.simulate(p, 1.0, record=True)
+    for c in whole.signals:
+        np.testing.assert_array_equal(rec.signals[c], whole.signals[c], err_msg=c)

@@ -74,7 +74,7 @@ def test_anti_windup_keeps_u_in_the_band_and_the_loop_converges(mode):
 def test_without_anti_windup_u_winds_up(mode, monkeypatch):
     # The same run with the anti-windup switched off: u leaves the band by far (and
     # dsmc_ltro loses the loop), so the test above can fail.
-    monkeypatch.setattr(controllers.Controller, '_clamp_u', lambda self, x: None)
+    monkeypatch.setattr(controllers.Controller, '_clamp_u', lambda self, x1, x2: None)
     monkeypatch.setattr(controllers.Controller, '_freeze_udot', lambda self: None)
     run = _run(mode, 20.0)
     assert _band_excess(run, 20.0) > 20.0

@@ -160,3 +160,37 @@ def test_true_surfaces_follow_the_definition():
     no_truth = {k: v for k, v in sig.items() if k != 'g1'}
     assert metrics.compute_metrics(no_truth, 'dsmc', gains={'k': (10, 1, .1), 'lam': (10, 1)}
                                    )['s2_true_tail_max'] is None
+
+
+@pytest.mark.parametrize('mode', ['smc', 'dsmc_ltro'])
+def test_runs_along_the_last_axis_equal_one_run_at_a_time(mode):
+    """(N, samples) columns: each row's metrics are those of the row alone, to the bit."""
+    rng = np.random.default_rng(7)
+    base = signals(n=400)
+    n_runs = 5
+    runs = []
+    for i in range(n_runs):
+        sig = {k: (v if k == 't' else
+                   v + (0.005 if k in ('s1', 's2') else 0.05) * rng.standard_normal(v.size))
+               for k, v in base.items()}
+        sig.update({'xd2': rng.standard_normal(400), 'xd2_dot': rng.standard_normal(400),
+                    'X1hat0': sig['x1hat'], 'X2hat0': sig['x2hat'],
+                    'X1hat1': sig['x2'] + sig['g1hat'], 'X2hat1': sig['v'] + sig['g2hat']})
+        if i == 3:      # a row whose s1 is out at the end: reach_time NaN there only
+            sig['s1'][-1] = 1.0
+        runs.append(sig)
+    k = rng.uniform(1.0, 3.0, (n_runs, 3 if mode != 'smc' else 2))
+    lam = rng.uniform(1.0, 3.0, (n_runs, 2 if mode != 'smc' else 1))
+    stacked = {c: (base['t'] if c == 't' else np.stack([r[c] for r in runs]))
+               for c in runs[0]}
+    many = metrics.compute_metrics(stacked, mode, duration=4.0,
+                                   gains={'k': k, 'lam': lam})
+    assert many['mode'] == mode and many['loop_latency_ms_p50'] is None
+    for i, sig in enumerate(runs):
+        one = metrics.compute_metrics(sig, mode, duration=4.0,
+                                      gains={'k': k[i], 'lam': lam[i]})
+        for key in metrics.OFFLINE_KEYS:
+            want = math.nan if one[key] is None else one[key]
+            np.testing.assert_array_equal(many[key][i], want, err_msg=f'run {i} {key}')
+    reach = many['reach_time_s1']
+    assert np.isnan(reach[3]) and np.isfinite(np.delete(reach, 3)).all()

@@ -3,22 +3,23 @@
 The update functions are pure, in the manner of python-control's ``nlsys``
 ``updfcn(t, x, u, params)``: they take the time, a state (a dict of arrays of shape
 (N, ...)), the inputs and the per-member parameters (a :class:`Members`) and return
-the next state and the outputs, without touching their arguments. They perform the
-same floating point operations in the same order as the scalar classes
-(:mod:`.plant`, :mod:`.observer`, :mod:`.controllers`), so member i of a batch equals
+the next state and the outputs, without touching their arguments. The equations are
+those of :mod:`.kernels`, the same functions the scalar classes (:mod:`.plant`,
+:mod:`.observer`, :mod:`.controllers`) call with floats; here they get arrays and this
+module keeps only the members' bookkeeping. Member i of a batch equals
 ``loop.ClosedLoop`` run with member i's parameters to rounding (tests/test_core_batch.py
-pins it to 1e-9 for every mode). The scalar classes stay the nodes' implementation:
-they cost ~14 us per step against ~160 us for a batch of one (numpy's per-call overhead
-on length-1 arrays; bench/bench_core.py, docs/sweep.md), so the equality test is what
-keeps the two one.
+pins it to 1e-9 for every mode). The scalar classes stay the nodes' implementation: they
+cost ~14 us per step against ~160 us for a batch of one (numpy's per-call overhead on
+length-1 arrays; bench/bench_core.py, docs/sweep.md).
 
 Divergence: a member whose step gives a non-finite value (where the scalar loop raises
 NonFiniteError) is marked diverged at that step and frozen at its last finite state; the
 other members are not affected (every operation is element-wise).
 
-Metrics are accumulated while stepping (:class:`MetricsAccumulator`) so a batch of
-10,000 runs of 1000 steps needs O(N) memory; ``record=True`` also returns every
-samples.csv column as an (N, steps) array.
+Metrics are :func:`metrics.compute_metrics` along the members' axis of the recorded
+columns; the members run in chunks whose columns fit :data:`CHUNK_BYTES`, so a batch of
+any size needs bounded memory. ``record=True`` also returns every samples.csv column as
+an (N, steps) array.
 """
 
 from __future__ import annotations
@@ -33,17 +34,17 @@ import numpy as np
 from . import kernels
 from .controllers import ltro_gains
 from .loop import columns_for
-from .metrics import KEYS, REACH_BAND, true_surfaces
+from .metrics import compute_metrics, OFFLINE_KEYS
 from .observer import law_gain
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 
 __all__ = ['Members', 'members', 'plant_rhs', 'plant_step', 'observer_init',
            'observer_update', 'controller_init', 'controller_update', 'simulate',
-           'BatchResult', 'MetricsAccumulator', 'METRIC_KEYS']
+           'BatchResult', 'METRIC_KEYS']
 
-#: The metrics the engine computes (the offline subset of metrics.KEYS, same definitions).
-METRIC_KEYS = tuple(k for k in KEYS if not k.startswith(('loop_latency', 'period_jitter',
-                                                         'deadline', 'messages', 'mode')))
+#: The metrics the engine computes: the offline keys of docs/metrics.md
+#: (``metrics.compute_metrics`` along the runs' axis).
+METRIC_KEYS = OFFLINE_KEYS
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,25 @@ class Members:
     gd_max: np.ndarray = None   # (N,) bound on |ghat'| fed to the controller, 0 = off
     gdd_max: np.ndarray = None  # (N,) bound on |ghat''|, 0 = off
     init_meas: np.ndarray = None  # (N,) bool: xhat starts at the first measured x
+
+    def take(self, sl: slice) -> 'Members':
+        """Return the members of the slice ``sl`` (same mode, switching and dt)."""
+        arrays = {f.name: getattr(self, f.name)[sl] for f in dataclasses.fields(self)
+                  if isinstance(getattr(self, f.name), np.ndarray)}
+        return dataclasses.replace(self, n=len(range(*sl.indices(self.n))), **arrays)
+
+    @functools.cached_property
+    def amplitudes(self):
+        """Return the amplitudes of g1, g2 for :func:`kernels.duffing_holmes_g`.
+
+        None where a switch is off for every member; a member whose switch is off has
+        amplitude 0 (its g is then masked to an exact 0 by :func:`_g`).
+        """
+        on1, on2 = self.g1_on_all, self.g2_on_all
+        return (None if on1 is False else
+                (self.g1_amp if on1 else np.where(self.g1_on, self.g1_amp, 0.0)),
+                None if on2 is False else
+                (self.g2_amp if on2 else np.where(self.g2_on, self.g2_amp, 0.0)))
 
     @functools.cached_property
     def g1_on_all(self):
@@ -184,30 +204,24 @@ OPS = kernels.ARRAY
 
 def _g(t, x1, x2, p: Members):
     """Return the true (g1, g2) of each member: Eq. 79 with its switches and scales."""
-    r1, r2 = kernels.duffing_holmes_g(t, x1, x2, OPS)
-    # the common cases (a switch on or off for every member) without np.where
+    g1, g2 = kernels.duffing_holmes_g(t, x1, x2, OPS, *p.amplitudes)
     on1, on2 = p.g1_on_all, p.g2_on_all
-    if on1 is None:
-        g1 = np.where(p.g1_on, p.g1_amp * r1, 0.0)
-    else:
-        g1 = p.g1_amp * r1 if on1 else np.zeros_like(x1)
-    if on2 is None:
-        g2 = np.where(p.g2_on, p.g2_amp * r2, 0.0)
-    else:
-        g2 = p.g2_amp * r2 if on2 else np.zeros_like(x1)
+    # arrays, and an exact 0 where a switch is off
+    g1 = np.zeros_like(x1) if on1 is False else (g1 if on1 else np.where(p.g1_on, g1, 0.0))
+    g2 = np.zeros_like(x1) if on2 is False else (g2 if on2 else np.where(p.g2_on, g2, 0.0))
     return g1, g2
 
 
 def plant_rhs(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, p: Members):
     """Evaluate x' = f(t, x, v) of Eq. 1 with Eq. 79 (g1 per member on or off): (x1', x2')."""
-    g1, g2 = _g(t, x1, x2, p)
-    return x2 + g1, v + g2
+    return kernels.normal_form(kernels.duffing_holmes_g, OPS, *p.amplitudes)(t, x1, x2, v)
 
 
 def plant_step(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, dt: float,
                p: Members):
     """One classical RK4 step with v held (as ``DuffingHolmes.step_floats``)."""
-    return kernels.rk4(lambda *a: plant_rhs(*a, p), t, x1, x2, v, dt)
+    return kernels.rk4(kernels.normal_form(kernels.duffing_holmes_g, OPS, *p.amplitudes),
+                       t, x1, x2, v, dt)
 
 
 # --------------------------------------------------------------------------- observer
@@ -274,10 +288,14 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     else:
         Wdd = [np.zeros(p.n)] * 6
     g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
-    if p.gd_max.any():
-        g1d, g2d = kernels.bound(g1d, p.gd_max, OPS), kernels.bound(g2d, p.gd_max, OPS)
+    if p.gd_max.any():      # the bounds where they are on (> 0)
+        on = p.gd_max > 0.0
+        g1d = np.where(on, OPS.clip(g1d, -p.gd_max, p.gd_max), g1d)
+        g2d = np.where(on, OPS.clip(g2d, -p.gd_max, p.gd_max), g2d)
     if p.gdd_max.any():
-        g1dd, g2dd = kernels.bound(g1dd, p.gdd_max, OPS), kernels.bound(g2dd, p.gdd_max, OPS)
+        on = p.gdd_max > 0.0
+        g1dd = np.where(on, OPS.clip(g1dd, -p.gdd_max, p.gdd_max), g1dd)
+        g2dd = np.where(on, OPS.clip(g2dd, -p.gdd_max, p.gdd_max), g2dd)
     new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': sig[0], 's1': sig[1],
            's2': np.full(p.n, sig[2]), 'xp1': x1, 'xp2': x2,
            'vprev': vp if h is not None else z['vprev'],
@@ -335,7 +353,8 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
             xd2, xd2d, u = z['xd2'], z['xd2d'], z['u']
         aw = p.v_max > 0.0
         if aw.any():
-            u, u_hi, u_lo = kernels.clamp_u(u, x1, x2, a1, a2, p.v_max, aw, OPS)
+            clamped, u_hi, u_lo = kernels.clamp_u(u, x1, x2, a1, a2, p.v_max, OPS)
+            u = np.where(aw, clamped, u)
         k1, k2, k3 = p.k[:, 0], p.k[:, 1], p.k[:, 2]
         lam1, lam2 = p.lam[:, 0], p.lam[:, 1]
         if p.mode == 'dsmc':
@@ -357,7 +376,7 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
                    'X2hat1': X2[1]}
         udot_state = udot
         if aw.any():
-            udot_state = kernels.freeze_udot(u, udot, u_hi, u_lo, aw, OPS)
+            udot_state = np.where(aw, kernels.freeze_udot(u, udot, u_hi, u_lo, OPS), udot)
         new.update(xd2=xd2, xd2d=xd2d, u=u, xd2dd=xd2dd, udot=udot_state)
         out = dict({'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
                     's1': s1, 's2': s2}, **out)
@@ -365,137 +384,9 @@ def controller_update(t: float, h: Optional[float], z: Dict[str, np.ndarray],
     # finiteness is judged before the saturation (Controller._output): v_max must not
     # turn an inf into a command
     out['v_unsaturated'] = v
-    out['v'] = kernels.bound(v, p.v_max, OPS)
+    sat = p.v_max > 0.0
+    out['v'] = np.where(sat, OPS.clip(v, -p.v_max, p.v_max), v) if sat.any() else v
     return new, out
-
-
-# ----------------------------------------------------------------------------- metrics
-
-class MetricsAccumulator:
-    """The offline metrics of metrics.md (:data:`METRIC_KEYS`), accumulated per step.
-
-    Same definitions as :func:`metrics.compute_metrics` on the full columns (the tail is
-    t >= t0 + T/2, reach times use the band |s| <= REACH_BAND); sums are accumulated in
-    step order, so they differ from compute_metrics' pairwise sums by rounding only.
-    The true surfaces (``s1_true_tail_max``, ``s2_true_tail_max``) need g1' at a sample,
-    a central difference of the recorded g1 (one-sided at the ends, as numpy.gradient),
-    so they are evaluated one step late.
-    """
-
-    def __init__(self, p: Members, t: np.ndarray, duration: float):
-        n = p.n
-        self.p = p
-        self.t = t
-        self.steps = t.size
-        self.duration = duration
-        self.t_tail = float(t[0]) + 0.5 * duration
-        self.ltro = p.mode == 'dsmc_ltro'
-        self.edges = np.append(t, t[0] + duration)
-        z = np.zeros(n)
-        self.y_tail_max = np.full(n, -np.inf)
-        self.y_iae = z.copy()
-        self.s1_tail = np.full(n, -np.inf)
-        self.s2_tail = np.full(n, -np.inf)
-        self.s1_out = np.full(n, -1)
-        self.s2_out = np.full(n, -1)
-        self.v_tv = z.copy()
-        self.u_tv = z.copy()
-        self.v_max = np.full(n, -np.inf)
-        self.obs_err = np.full(n, -np.inf)
-        self.gsq = z.copy()
-        self.ntail = 0
-        self.s1t = np.full(n, -np.inf)
-        self.s2t = np.full(n, -np.inf)
-        self._prev = None       # previous sample's v, u (tail total variation)
-        self._hist = []         # the last two samples for the true surfaces
-
-    def add(self, k: int, row: Dict[str, np.ndarray]) -> None:
-        """Account for sample k (``row``: the samples.csv columns at t_k)."""
-        t = self.t[k]
-        x1, x2, v, u = row['x1'], row['x2'], row['v'], row['u']
-        a1 = np.abs(x1)
-        self.y_iae += a1 * (self.edges[k + 1] - self.edges[k])
-        self.v_max = np.maximum(self.v_max, np.abs(v))
-        for name, acc in (('s1', self.s1_out), ('s2', self.s2_out)):
-            out = ~(np.abs(row[name]) <= REACH_BAND)
-            acc[out] = k
-        tail = t >= self.t_tail
-        if tail:
-            self.y_tail_max = np.maximum(self.y_tail_max, a1)
-            self.s1_tail = np.maximum(self.s1_tail, np.abs(row['s1']))
-            self.s2_tail = np.maximum(self.s2_tail, np.abs(row['s2']))
-            if self._prev is not None:
-                self.v_tv += np.abs(v - self._prev[0])
-                self.u_tv += np.abs(u - self._prev[1])
-            self._prev = (v, u)
-            if self.ltro:
-                xh1, xh2 = row['X1hat0'], row['X2hat0']
-                gh1, gh2 = row['X1hat1'] - x2, row['X2hat1'] - v
-            else:
-                xh1, xh2, gh1, gh2 = row['x1hat'], row['x2hat'], row['g1hat'], row['g2hat']
-            err = np.maximum(np.abs(x1 - xh1), np.abs(x2 - xh2))
-            self.obs_err = np.maximum(self.obs_err, err)
-            e1, e2 = row['g1'] - gh1, row['g2'] - gh2
-            self.gsq += e1 * e1 + e2 * e2
-            self.ntail += 1
-        keep = {c: row[c] for c in ('x1', 'x2', 'g1', 'g2', 'v', 'xd2', 'xd2_dot')}
-        self._hist.append((k, keep))
-        if len(self._hist) == 3:
-            self._true(1)
-            self._hist.pop(0)
-        elif k == 1:
-            self._true(0)
-
-    def _true(self, i: int) -> None:
-        """Compute true surfaces at the sample self._hist[i] (g1' by numpy.gradient's formula)."""
-        k, r = self._hist[i]
-        t = self.t
-        g1 = r['g1']
-        if i == 0 and k == 0:
-            g1d = (self._hist[1][1]['g1'] - g1) / (t[1] - t[0])
-        elif i == len(self._hist) - 1:
-            g1d = (g1 - self._hist[i - 1][1]['g1']) / (t[k] - t[k - 1])
-        else:
-            d1, d2 = t[k] - t[k - 1], t[k + 1] - t[k]
-            a = -d2 / (d1 * (d1 + d2))
-            b = (d2 - d1) / (d1 * d2)
-            c = d1 / (d2 * (d1 + d2))
-            g1d = a * self._hist[i - 1][1]['g1'] + b * g1 + c * self._hist[i + 1][1]['g1']
-        s1, s2 = true_surfaces(self.p.mode, self.p.k, self.p.lam, r['x1'], r['x2'], g1,
-                               r['g2'], g1d, r['v'], r['xd2'], r['xd2_dot'])
-        if t[k] >= self.t_tail:
-            self.s1t = np.maximum(self.s1t, np.abs(s1))
-            self.s2t = np.maximum(self.s2t, np.abs(s2))
-
-    def result(self, freeze: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
-        """Metric arrays (N,) keyed as :data:`METRIC_KEYS` (NaN where undefined)."""
-        if len(self._hist) >= 2:
-            self._true(len(self._hist) - 1)
-            self._hist = []
-        n, t = self.p.n, self.t
-
-        def fin(a):
-            return np.where(np.isfinite(a), a, np.nan)
-
-        def reach(last):
-            idx = np.minimum(last + 1, self.steps - 1)
-            r = np.where(last < 0, t[0], t[idx])
-            return np.where(last + 1 < self.steps, r, np.nan)
-
-        m = {
-            'duration_s': np.full(n, float(self.duration)),
-            'samples': np.full(n, float(self.steps)),
-            'y_tail_max': fin(self.y_tail_max), 'y_iae': self.y_iae,
-            's1_tail_max': fin(self.s1_tail), 's2_tail_max': fin(self.s2_tail),
-            'reach_time_s1': reach(self.s1_out), 'reach_time_s2': reach(self.s2_out),
-            'v_tail_tv': self.v_tv if self.ntail >= 2 else np.full(n, np.nan),
-            'u_tail_tv': self.u_tv if self.ntail >= 2 else np.full(n, np.nan),
-            'v_max_abs': fin(self.v_max), 'obs_err_tail_max': fin(self.obs_err),
-            'ghat_err_tail_rms': (np.sqrt(self.gsq / (2 * self.ntail)) if self.ntail
-                                  else np.full(n, np.nan)),
-            's1_true_tail_max': fin(self.s1t), 's2_true_tail_max': fin(self.s2t),
-        }
-        return {k: m[k] for k in METRIC_KEYS}
 
 
 # --------------------------------------------------------------------------- the loop
@@ -531,9 +422,21 @@ def _where_tree(mask, a, b):
     return {key: pick(a[key], b[key]) for key in a}
 
 
+#: The samples.csv columns :func:`compute_metrics` reads, per mode.
+_METRIC_COLUMNS = ('x1', 'x2', 's1', 's2', 'u', 'v', 'g1', 'g2', 'xd2', 'xd2_dot')
+_ESTIMATE_COLUMNS = {False: ('x1hat', 'x2hat', 'g1hat', 'g2hat'),
+                     True: ('X1hat0', 'X2hat0', 'X1hat1', 'X2hat1')}
+
+#: Memory for the recorded columns of one chunk of members (:func:`simulate`).
+CHUNK_BYTES = 256 * 2 ** 20
+
+
 def simulate(p: Members, duration: float, *, record: bool = False,
              progress=None) -> BatchResult:
     """Run the batch for round(duration / dt) steps: ``loop.ClosedLoop.run`` per member.
+
+    The members advance in chunks whose recorded columns fit :data:`CHUNK_BYTES` (the
+    metrics need every sample), so a batch of any size runs in bounded memory.
 
     Parameters
     ----------
@@ -543,19 +446,40 @@ def simulate(p: Members, duration: float, *, record: bool = False,
     record : bool
         Also return every samples.csv column (memory N x steps x 27 floats).
     progress : callable, optional
-        Called as ``progress(steps_done, steps)`` every 50 steps.
+        Called as ``progress(member_steps_done, member_steps)`` every 50 steps
+        (steps x chunks in all).
     """
+    n_steps = int(round(duration / p.dt))
+    cols = (columns_for(p.mode) if record else
+            _METRIC_COLUMNS + _ESTIMATE_COLUMNS[p.mode == 'dsmc_ltro'])
+    size = max(1, min(p.n, CHUNK_BYTES // max(1, n_steps * len(cols) * 8)))
+    starts = range(0, p.n, size)
+    parts = []
+    for i, start in enumerate(starts):
+        def step_progress(k, steps, i=i):
+            progress(i * steps + k, len(starts) * steps)
+        parts.append(_simulate_chunk(p.take(slice(start, start + size)), duration, n_steps,
+                                     cols, step_progress if progress else None))
+    signals = None
+    if record:
+        signals = ({c: np.concatenate([r.signals[c] for r in parts]) for c in cols}
+                   if len(parts) > 1 else parts[0].signals)
+    return BatchResult(
+        {k: np.concatenate([r.metrics[k] for r in parts]) for k in METRIC_KEYS},
+        np.concatenate([r.diverged for r in parts]),
+        np.concatenate([r.diverged_step for r in parts]), signals)
+
+
+def _simulate_chunk(p: Members, duration: float, n_steps: int, cols, progress):
     dt = p.dt
-    n_steps = int(round(duration / dt))
     t_arr = np.array([k * dt for k in range(n_steps)])
-    acc = MetricsAccumulator(p, t_arr, duration)
     x1, x2 = p.x0[:, 0].copy(), p.x0[:, 1].copy()
     zo, zc = observer_init(p), controller_init(p)
     vp = np.zeros(p.n)
     alive = np.ones(p.n, dtype=bool)
     dstep = np.full(p.n, -1)
-    cols = columns_for(p.mode)
-    rec = {c: np.empty((p.n, n_steps)) for c in cols} if record else None
+    # (steps, N): a step writes one contiguous row per column
+    rec = {c: np.empty((n_steps, p.n)) for c in cols}
     with np.errstate(all='ignore'):
         for k in range(n_steps):
             t = t_arr[k]
@@ -574,17 +498,15 @@ def simulate(p: Members, duration: float, *, record: bool = False,
             fresh = alive & ~ok
             dstep[fresh] = k
             alive &= ok
-            row = {'t': np.full(p.n, t), 'x1': x1, 'x2': x2, 'x1hat': est['xh1'],
+            row = {'t': t, 'x1': x1, 'x2': x2, 'x1hat': est['xh1'],
                    'x2hat': est['xh2'], 'g1': g1, 'g2': g2, 'g1hat': est['g1'],
                    'g2hat': est['g2'], 'g1hat_dot': est['g1d'], 'g2hat_dot': est['g2d'],
                    'g1hat_ddot': est['g1dd'], 'g2hat_ddot': est['g2dd']}
             for i, c in enumerate(('W11', 'W12', 'W13', 'W21', 'W22', 'W23')):
                 row[c] = est['W'][i]
             row.update(out)
-            acc.add(k, row)
-            if rec is not None:
-                for c in cols:
-                    rec[c][:, k] = row[c]
+            for c in cols:
+                rec[c][k] = row[c]
             if alive.all():
                 zo, zc, x1, x2, vp = zo_new, zc_new, n1, n2, v
             else:
@@ -595,11 +517,15 @@ def simulate(p: Members, duration: float, *, record: bool = False,
                 vp = np.where(alive, v, vp)
             if progress is not None and (k % 50 == 49 or k == n_steps - 1):
                 progress(k + 1, n_steps)
-        m = acc.result()
+        # (N, steps) in C order, one column at a time: a member's samples contiguous, so
+        # that the sums of compute_metrics do not depend on the neighbours
+        for c in cols:
+            rec[c] = np.ascontiguousarray(rec[c].T)
+        m = compute_metrics(dict(rec, t=t_arr), p.mode, duration=duration,
+                            gains={'k': p.k, 'lam': p.lam})
     diverged = dstep >= 0
-    for key in m:
-        m[key] = np.where(diverged, np.nan, m[key])
-    return BatchResult(m, diverged, dstep, rec)
+    metrics = {key: np.where(diverged, np.nan, m[key]) for key in METRIC_KEYS}
+    return BatchResult(metrics, diverged, dstep, rec)
 
 
 def replace_all(seq, **changes):

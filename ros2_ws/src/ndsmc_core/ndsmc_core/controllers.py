@@ -172,7 +172,7 @@ class Controller:
             if math.isfinite(u0):
                 self.u = u0
 
-    def _clamp_u(self, x: Sequence[float]) -> None:
+    def _clamp_u(self, x1: float, x2: float) -> None:
         """Anti-windup of the integrated u (dsmc, dsmc_ltro) under v_max, part 1.
 
         Right after u is integrated, clamp it to the band where v = -a1 x1 - a2 x2 + u
@@ -182,17 +182,16 @@ class Controller:
         """
         if self._vmax <= 0.0:
             return
-        x1, x2 = float(x[0]), float(x[1])
         if not (math.isfinite(x1) and math.isfinite(x2)):
             return   # the finiteness check of the step reports it
         self.u, self._u_hi, self._u_lo = kernels.clamp_u(
-            self.u, x1, x2, self._a1, self._a2, self._vmax, True, kernels.SCALAR)
+            self.u, x1, x2, self._a1, self._a2, self._vmax, kernels.SCALAR)
 
     def _freeze_udot(self) -> None:
         """Anti-windup, part 2: at the band's edge, stop integrating u' outwards."""
         if self._vmax <= 0.0 or not hasattr(self, '_u_hi'):
             return
-        self._udot = kernels.freeze_udot(self.u, self._udot, self._u_hi, self._u_lo, True,
+        self._udot = kernels.freeze_udot(self.u, self._udot, self._u_hi, self._u_lo,
                                          kernels.SCALAR)
 
     def _interval(self, t: float) -> Optional[float]:
@@ -215,7 +214,7 @@ class Controller:
             check_finite(f'{self.mode} controller at t={t!r}', ('v',) + tuple(internals),
                          (v,) + vals)
         if self._vmax > 0.0:
-            v = kernels.bound(v, self._vmax, kernels.SCALAR)
+            v = kernels.SCALAR.clip(v, -self._vmax, self._vmax)
         return Output(v, internals, self.mode)
 
     @atomic_step
@@ -337,7 +336,8 @@ class DSMC(Controller):
             self.xd2 += h * self.xd2_dot
             self.xd2_dot += h * self._xd2_ddot
             self.u += h * self._udot
-        self._clamp_u(x)
+        x1, x2 = float(x[0]), float(x[1])
+        self._clamp_u(x1, x2)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
@@ -351,7 +351,6 @@ class DSMC(Controller):
                                                   sw)
         self._xd2_ddot, self._udot = xd2dd, udot
         self._freeze_udot()
-        x1, x2 = float(x[0]), float(x[1])
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2d, 'xd2_ddot': xd2dd,
             's1': s1, 's2': s2})
@@ -413,11 +412,11 @@ class DSMCLTRO(Controller):
             X1, X2, d1, d2 = self.X1hat, self.X2hat, self._X1d, self._X2d
             self.X1hat = [X1[0] + h * d1[0], X1[1] + h * d1[1], X1[2] + h * d1[2]]
             self.X2hat = [X2[0] + h * d2[0], X2[1] + h * d2[1]]
-        self._clamp_u(x)
+        x1, x2 = float(x[0]), float(x[1])
+        self._clamp_u(x1, x2)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
-        x1, x2 = float(x[0]), float(x[1])
         if not (math.isfinite(x1) and math.isfinite(x2)):
             check_finite(f'dsmc_ltro controller at t={t!r}', ('x1', 'x2'), (x1, x2))
         X10, X11, X12 = self.X1hat

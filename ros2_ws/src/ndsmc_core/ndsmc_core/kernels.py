@@ -26,10 +26,10 @@ import math
 
 import numpy as np
 
-__all__ = ['SCALAR', 'ARRAY', 'duffing_holmes_g', 'rk4', 'sigma', 'ghat', 'observer_predict',
-           'weight_rate', 'weight_step', 'weight_rate_diff', 'ghat_derivatives', 'bound',
-           'switch_function', 'smc_law', 'dsmc_law', 'ltro_law', 'clamp_u', 'freeze_udot',
-           'plant_input']
+__all__ = ['SCALAR', 'ARRAY', 'duffing_holmes_g', 'normal_form', 'rk4', 'sigma', 'ghat',
+           'observer_predict', 'weight_rate', 'weight_step', 'weight_rate_diff',
+           'ghat_derivatives', 'switch_function', 'smc_law', 'dsmc_law', 'ltro_law',
+           'clamp_u', 'freeze_udot', 'plant_input']
 
 
 # ------------------------------------------------------------------------------- ops
@@ -89,12 +89,28 @@ ARRAY = _ArrayOps
 
 # ----------------------------------------------------------------------------- plant
 
-def duffing_holmes_g(t, x1, x2, ops):
-    """Return the uncertainties of Eq. 79 before their switches and scales: (g1, g2).
+def duffing_holmes_g(t, x1, x2, ops, amp1=1.0, amp2=1.0):
+    """Return the uncertainties of Eq. 79 with their amplitudes: (g1, g2).
 
-    g1 = x1 sin(x2) (mismatched), g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos(t) (matched).
+    g1 = amp1 x1 sin(x2) (mismatched), g2 = amp2 (x1 - x1^3 - 0.5 x2 + 1.3 cos(t))
+    (matched); an amplitude None switches its term off (0). The amplitudes are 1 in
+    Eq. 79 (1.0 * g is exact: the paper's plant to the bit).
     """
-    return x1 * ops.sin(x2), x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * ops.cos(t)
+    g1 = 0.0 if amp1 is None else amp1 * (x1 * ops.sin(x2))
+    g2 = 0.0 if amp2 is None else amp2 * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * ops.cos(t))
+    return g1, g2
+
+
+def normal_form(g, ops, amp1, amp2):
+    """Return the plant's f(t, x1, x2, v) of the normal form (Eq. 1): (x2 + g1, v + g2).
+
+    (g1, g2) = g(t, x1, x2, ops, amp1, amp2), the signature of :func:`duffing_holmes_g`.
+    A closure, because :func:`rk4` calls f four times per step on the nodes' path.
+    """
+    def f(t, x1, x2, v):
+        g1, g2 = g(t, x1, x2, ops, amp1, amp2)
+        return x2 + g1, v + g2
+    return f
 
 
 def rk4(f, t, x1, x2, v, dt):
@@ -145,10 +161,10 @@ def weight_rate(e1, e2, sig, W, K, rho, ops):
     K is the law's 2x2 gain row-major (``observer.law_gain``).
     """
     s0, s1, s2 = sig
-    n = ops.sqrt(e1 * e1 + e2 * e2)
+    rn = rho * ops.sqrt(e1 * e1 + e2 * e2)
     m1, m2 = K[0] * e1 + K[1] * e2, K[2] * e1 + K[3] * e2
-    return [m1 * s0 - rho * n * W[0], m1 * s1 - rho * n * W[1], m1 * s2 - rho * n * W[2],
-            m2 * s0 - rho * n * W[3], m2 * s1 - rho * n * W[4], m2 * s2 - rho * n * W[5]]
+    return [m1 * s0 - rn * W[0], m1 * s1 - rn * W[1], m1 * s2 - rn * W[2],
+            m2 * s0 - rn * W[3], m2 * s1 - rn * W[4], m2 * s2 - rn * W[5]]
 
 
 def weight_step(W, Wd, h, w_max, ops):
@@ -198,11 +214,6 @@ def ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot):
             + 2.0 * (Wd[3] * sd0 + Wd[4] * sd1 + Wd[5] * sd2)
             + W[3] * sdd0 + W[4] * sdd1 + W[5] * sdd2)
     return g1, g2, g1d, g2d, g1dd, g2dd
-
-
-def bound(x, m, ops):
-    """Return x clipped to [-m, m] where m > 0, x where m <= 0 (0 = off)."""
-    return ops.where(m > 0.0, ops.clip(x, -m, m), x)
 
 
 # ------------------------------------------------------------------------ controllers
@@ -304,19 +315,18 @@ def ltro_law(x1, x2, X1, X2, xd2, xd2d, u, k1, k2, k3, lam1, lam2, L1, L2, h1, h
     return s1, xd2dd, s2, udot, X1d, X2d
 
 
-def clamp_u(u, x1, x2, a1, a2, v_max, active, ops):
+def clamp_u(u, x1, x2, a1, a2, v_max, ops):
     """Anti-windup, part 1: u clamped to the band where |v| <= v_max: (u, u_hi, u_lo).
 
     Right after u is integrated (dsmc, dsmc_ltro), beyond the band u only winds up: the
-    saturated v = -a1 x1 - a2 x2 + u does not change. ``active``: v_max in force.
+    saturated v = -a1 x1 - a2 x2 + u does not change. For v_max > 0 (callers skip it
+    where the saturation is off).
     """
     base = a1 * x1 + a2 * x2
     u_hi, u_lo = base + v_max, base - v_max
-    u = ops.where(active & (u > u_hi), u_hi, ops.where(active & (u < u_lo), u_lo, u))
-    return u, u_hi, u_lo
+    return ops.clip(u, u_lo, u_hi), u_hi, u_lo
 
 
-def freeze_udot(u, udot, u_hi, u_lo, active, ops):
+def freeze_udot(u, udot, u_hi, u_lo, ops):
     """Anti-windup, part 2: at the band's edge u' stops integrating outwards."""
-    stop = active & (((u >= u_hi) & (udot > 0.0)) | ((u <= u_lo) & (udot < 0.0)))
-    return ops.where(stop, 0.0, udot)
+    return ops.where(((u >= u_hi) & (udot > 0.0)) | ((u <= u_lo) & (udot < 0.0)), 0.0, udot)

@@ -12,7 +12,7 @@ from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
 
-__all__ = ['KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'true_surfaces',
+__all__ = ['KEYS', 'OFFLINE_KEYS', 'REACH_BAND', 'compute_metrics', 'reach_time', 'true_surfaces',
            'surface_gains', 'segments', 'loop_latency_ms']
 
 KEYS = (
@@ -22,6 +22,14 @@ KEYS = (
     'loop_latency_ms_p99', 'loop_latency_ms_max', 'period_jitter_ms_p99', 'deadline_misses',
     'messages_expected', 'messages_recorded',
 )
+
+#: The keys of a ROS run only: timing and message counts (None offline).
+_RUN_KEYS = ('loop_latency_ms_p50', 'loop_latency_ms_p99', 'loop_latency_ms_max',
+             'period_jitter_ms_p99', 'deadline_misses', 'messages_expected',
+             'messages_recorded')
+
+#: The offline keys: what a simulated run (the batch engine's) has.
+OFFLINE_KEYS = tuple(k for k in KEYS if k not in _RUN_KEYS and k != 'mode')
 
 #: |s| band of reach_time_s1/s2.
 REACH_BAND = 0.05
@@ -38,13 +46,22 @@ def _int(x) -> Optional[int]:
     return None if x is None else int(x)
 
 
+def _reach(t: np.ndarray, s: np.ndarray, band: float) -> np.ndarray:
+    """Return reach times along the last axis of s (NaN where the last sample is out)."""
+    out = ~(np.abs(s) <= band)
+    n = t.size
+    last = n - 1 - np.argmax(out[..., ::-1], axis=-1)     # the last sample out
+    any_out = out.any(axis=-1)
+    r = np.where(any_out, t[np.minimum(last + 1, n - 1)], t[0])
+    return np.where(any_out & (last + 1 >= n), np.nan, r)
+
+
 def reach_time(t: np.ndarray, s: np.ndarray, band: float = REACH_BAND) -> Optional[float]:
     """First t after which |s| <= band holds to the end; None if the last sample is out."""
-    out = np.flatnonzero(~(np.abs(s) <= band))
-    if out.size == 0:
-        return float(t[0]) if t.size else None
-    last = int(out[-1])
-    return float(t[last + 1]) if last + 1 < t.size else None
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if not t.size:
+        return None
+    return _num(_reach(t, np.asarray(s, dtype=float).reshape(-1), band))
 
 
 def surface_gains(controller_params) -> Dict[str, tuple]:
@@ -90,15 +107,18 @@ def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional
                     messages_expected: Optional[int] = None,
                     messages_recorded: Optional[int] = None,
                     gains: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
-    """Every key of metrics.md from the sampled signals of one run.
+    """Every key of metrics.md from the sampled signals of one run, or of N runs at once.
 
     Parameters
     ----------
-    signals : mapping of column name -> 1-D array
+    signals : mapping of column name -> array
         The samples.csv columns: needs ``t, x1, s1, s2, u, v``; ``x1hat, x2hat`` (or in
         dsmc_ltro ``X1hat0, X2hat0``) for the observer error, ``g1, g2`` and
         ``g1hat, g2hat`` (dsmc_ltro: ``X1hat1, X2hat1``) for the ghat error. A key whose
-        inputs are missing is None.
+        inputs are missing is None. One run: 1-D columns. N runs on the same stamps
+        (the batch engine): ``t`` 1-D and the other columns (N, samples); the metrics
+        are then computed along the last axis, every numeric key is an array (N,) with
+        NaN where a number cannot be computed, and the timing keys are None.
     mode : str
         ``smc``, ``dsmc`` or ``dsmc_ltro``. In dsmc_ltro the observer the controller used
         is the LTRO: obs error from X1hat0, X2hat0 and ghat from it as
@@ -125,81 +145,119 @@ def compute_metrics(signals: Mapping[str, Any], mode: str, *, duration: Optional
     dict
         Exactly :data:`KEYS`.
     """
-    def col(name):
-        v = signals.get(name) if hasattr(signals, 'get') else None
-        return None if v is None else np.asarray(v, dtype=float).reshape(-1)
-
-    t = col('t')
+    t = signals.get('t') if hasattr(signals, 'get') else None
     if t is None:
         raise KeyError('compute_metrics: signals need a "t" column')
+    t = np.asarray(t, dtype=float).reshape(-1)
     n = int(t.size)
+    rows = ()       # the batch shape: () for one run, (N,) for N runs
+
+    def col(name):
+        nonlocal rows
+        v = signals.get(name)
+        if v is None:
+            return None
+        a = np.asarray(v, dtype=float)
+        if a.ndim == 2 and a.shape[1] == n:     # N runs
+            rows = a.shape[:1]
+            return a
+        return a.reshape(n)
+
+    cols = {name: col(name) for name in (
+        'x1', 'x2', 's1', 's2', 'u', 'v', 'x1hat', 'x2hat', 'X1hat0', 'X2hat0', 'X1hat1',
+        'X2hat1', 'g1', 'g2', 'g1hat', 'g2hat', 'xd2', 'xd2_dot')}
+    batch = bool(rows)
+    if batch and timing is not None:
+        raise ValueError('compute_metrics: timing metrics are per run (1-D columns)')
     dt = _nominal_dt(t)
     if duration is None:
         duration = (float(t[-1] - t[0]) + dt) if dt is not None else (0.0 if n else None)
     if t_tail is None:
         t_tail = (float(t[0]) + 0.5 * duration) if n else 0.0
     tail = t >= t_tail
+    in_tail = bool(np.any(tail))
+    nan = np.full(rows, np.nan)
+
+    def in_tail_of(a):
+        # C order: a boolean index on the last axis may return another memory layout,
+        # and a sum's rounding depends on the layout (a run's metrics must not depend
+        # on the runs beside it)
+        return np.ascontiguousarray(a[..., tail])
 
     def tail_max_abs(a):
-        if a is None or not np.any(tail):
-            return None
-        return float(np.max(np.abs(a[tail])))
+        if a is None or not in_tail:
+            return nan
+        return np.max(np.abs(in_tail_of(a)), axis=-1)
 
     def tail_tv(a):
         if a is None or np.count_nonzero(tail) < 2:
-            return None
-        return float(np.sum(np.abs(np.diff(a[tail]))))
+            return nan
+        return np.sum(np.abs(np.diff(in_tail_of(a), axis=-1)), axis=-1)
 
-    x1, s1, s2, u, v = col('x1'), col('s1'), col('s2'), col('u'), col('v')
-    m: Dict[str, Any] = {k: None for k in KEYS}
-    m['mode'] = mode
-    m['duration_s'] = _num(duration)
-    m['samples'] = n
+    x1, x2, s1, s2, u, v = (cols[c] for c in ('x1', 'x2', 's1', 's2', 'u', 'v'))
+    m: Dict[str, Any] = {k: nan for k in KEYS}
     m['y_tail_max'] = tail_max_abs(x1)
     if x1 is not None and n:
         # left Riemann sum of the held samples: interval k is t_{k+1} - t_k, the last
         # one reaches t[0] + T
         edges = np.append(t, t[0] + duration)
-        m['y_iae'] = float(np.sum(np.abs(x1) * np.diff(edges)))
+        m['y_iae'] = np.sum(np.abs(x1) * np.diff(edges), axis=-1)
     m['s1_tail_max'] = tail_max_abs(s1)
     m['s2_tail_max'] = tail_max_abs(s2)
-    m['reach_time_s1'] = reach_time(t, s1) if s1 is not None else None
-    m['reach_time_s2'] = reach_time(t, s2) if s2 is not None else None
+    if n:
+        m['reach_time_s1'] = _reach(t, s1, REACH_BAND) if s1 is not None else nan
+        m['reach_time_s2'] = _reach(t, s2, REACH_BAND) if s2 is not None else nan
     m['v_tail_tv'] = tail_tv(v)
     m['u_tail_tv'] = tail_tv(u)
-    m['v_max_abs'] = float(np.max(np.abs(v))) if v is not None and n else None
+    if v is not None and n:
+        m['v_max_abs'] = np.max(np.abs(v), axis=-1)
 
     ltro = mode == 'dsmc_ltro'
-    x2 = col('x2')
-    xh1, xh2 = (col('X1hat0'), col('X2hat0')) if ltro else (col('x1hat'), col('x2hat'))
+    xh1, xh2 = ((cols['X1hat0'], cols['X2hat0']) if ltro
+                else (cols['x1hat'], cols['x2hat']))
     if x1 is not None and x2 is not None and xh1 is not None and xh2 is not None:
-        err = np.maximum(np.abs(x1 - xh1), np.abs(x2 - xh2))
-        m['obs_err_tail_max'] = tail_max_abs(err)
-    g1, g2 = col('g1'), col('g2')
+        m['obs_err_tail_max'] = tail_max_abs(np.maximum(np.abs(x1 - xh1), np.abs(x2 - xh2)))
+    g1, g2 = cols['g1'], cols['g2']
     if ltro:
-        X11, X21 = col('X1hat1'), col('X2hat1')
+        X11, X21 = cols['X1hat1'], cols['X2hat1']
         gh1 = X11 - x2 if X11 is not None and x2 is not None else None
         gh2 = X21 - v if X21 is not None and v is not None else None
     else:
-        gh1, gh2 = col('g1hat'), col('g2hat')
-    if (g1 is not None and g2 is not None and gh1 is not None and gh2 is not None
-            and np.any(tail)):
-        e = np.concatenate([(g1 - gh1)[tail], (g2 - gh2)[tail]])
-        m['ghat_err_tail_rms'] = float(np.sqrt(np.mean(e * e)))
+        gh1, gh2 = cols['g1hat'], cols['g2hat']
+    if g1 is not None and g2 is not None and gh1 is not None and gh2 is not None and in_tail:
+        e = np.concatenate([in_tail_of(g1 - gh1), in_tail_of(g2 - gh2)], axis=-1)
+        m['ghat_err_tail_rms'] = np.sqrt(np.mean(e * e, axis=-1))
 
-    xd2, xd2d = col('xd2'), col('xd2_dot')
+    xd2, xd2d = cols['xd2'], cols['xd2_dot']
     if (gains is not None and n >= 2 and all(a is not None for a in (x2, g1, g2, v, xd2, xd2d))
-            and np.any(tail)):
-        st1, st2 = true_surfaces(mode, gains['k'], gains['lam'], x1, x2, g1, g2,
-                                 np.gradient(g1, t), v, xd2, xd2d)
+            and in_tail):
+        k = np.asarray(gains['k'], dtype=float)
+        lam = np.asarray(gains['lam'], dtype=float)
+        if batch:   # per-run gains (N, n_k) against (N, samples) columns
+            k = k.reshape(rows + (1, -1)) if k.ndim == 2 else k
+            lam = lam.reshape(rows + (1, -1)) if lam.ndim == 2 else lam
+        st1, st2 = true_surfaces(mode, k, lam, x1, x2, g1, g2, np.gradient(g1, t, axis=-1),
+                                 v, xd2, xd2d)
         m['s1_true_tail_max'] = tail_max_abs(st1)
         m['s2_true_tail_max'] = tail_max_abs(st2)
 
+    m['mode'] = mode
+    for key in _RUN_KEYS:
+        m[key] = None
+    if batch:
+        # arrays (N,), NaN where a number cannot be computed
+        m['duration_s'] = np.full(rows, np.nan if duration is None else float(duration))
+        m['samples'] = np.full(rows, float(n))
+        return m
+    out = {key: (_num(val) if isinstance(val, (np.ndarray, np.generic)) else val)
+           for key, val in m.items()}
+    out['duration_s'] = _num(duration)
+    out['samples'] = n
     if timing is not None:
-        m.update(_timing_metrics(timing))
-    m['messages_expected'] = _int(messages_expected)
-    m['messages_recorded'] = _int(messages_recorded)
-    return {k: (_num(val) if isinstance(val, float) else val) for k, val in m.items()}
+        out.update(_timing_metrics(timing))
+    out['messages_expected'] = _int(messages_expected)
+    out['messages_recorded'] = _int(messages_recorded)
+    return out
 
 
 def loop_latency_ms(state_pub_wall, command_arrival_wall) -> np.ndarray:

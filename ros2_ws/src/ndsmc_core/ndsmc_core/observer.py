@@ -358,11 +358,10 @@ class NeuralObserver:
             u = vm + a1 * self._xprev[0] + a2 * self._xprev[1]
             xh1, xh2 = self._xh
             if self._inj > 0.0:
-                self._xh = list(kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1, a2,
-                                                         self._inj, *self._xprev))
+                self._xh = kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1, a2,
+                                                    self._inj, *self._xprev)
             else:
-                self._xh = list(kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1,
-                                                         a2))
+                self._xh = kernels.observer_predict(xh1, xh2, W, self._sig, u, h, a1, a2)
             if self._vprev is not None and self._hprev is not None:
                 vdot = (vp - self._vprev) / self._hprev
             self._vprev = vp
@@ -390,10 +389,10 @@ class NeuralObserver:
         g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
         if self._gdmax > 0.0:
             m = self._gdmax
-            g1d, g2d = kernels.bound(g1d, m, ops), kernels.bound(g2d, m, ops)
+            g1d, g2d = ops.clip(g1d, -m, m), ops.clip(g2d, -m, m)
         if self._gddmax > 0.0:
             m = self._gddmax
-            g1dd, g2dd = kernels.bound(g1dd, m, ops), kernels.bound(g2dd, m, ops)
+            g1dd, g2dd = ops.clip(g1dd, -m, m), ops.clip(g2dd, -m, m)
         vals = (xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd)
         if not all(map(math.isfinite, vals)) or not all(map(math.isfinite, W)):
             check_finite(where, ('x1hat', 'x2hat', 'g1hat', 'g2hat', 'g1hat_dot', 'g2hat_dot',

@@ -22,7 +22,7 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from .errors import check_finite, NonFiniteError
-from .kernels import duffing_holmes_g, rk4, SCALAR
+from .kernels import duffing_holmes_g, normal_form, rk4, SCALAR
 from .params import PlantParams
 
 __all__ = ['DuffingHolmes', 'NonFiniteError']
@@ -45,16 +45,21 @@ class DuffingHolmes:
         # unchanged to the bit)
         self._amp1 = plant_params.mismatched_scale
         self._amp2 = plant_params.matched_scale
+        self._g, self._f = self._functions()
 
     @property
     def x0(self) -> np.ndarray:
         """Return the initial state x(0)."""
         return np.array(self.params.x0, dtype=float)
 
-    def _g(self, t: float, x1: float, x2: float) -> Tuple[float, float]:
-        r1, r2 = duffing_holmes_g(t, x1, x2, SCALAR)
-        return (self._amp1 * r1 if self._g1_on else 0.0,
-                self._amp2 * r2 if self._g2_on else 0.0)
+    def _functions(self):
+        """Return g(t, x1, x2) with the switches and scales, and f(t, x1, x2, v) (Eq. 1)."""
+        amp1 = self._amp1 if self._g1_on else None
+        amp2 = self._amp2 if self._g2_on else None
+
+        def g(t: float, x1: float, x2: float) -> Tuple[float, float]:
+            return duffing_holmes_g(t, x1, x2, SCALAR, amp1, amp2)
+        return g, normal_form(duffing_holmes_g, SCALAR, amp1, amp2)
 
     def uncertainty(self, t: float, x: Sequence[float]) -> np.ndarray:
         """Return the true g = [g1, g2] at (t, x) (Eq. 79)."""
@@ -82,10 +87,6 @@ class DuffingHolmes:
         else:
             g2d = g2dd = 0.0
         return np.array([g1d, g2d]), np.array([g1dd, g2dd])
-
-    def _f(self, t: float, x1: float, x2: float, v: float) -> Tuple[float, float]:
-        g1, g2 = self._g(t, x1, x2)
-        return x2 + g1, v + g2
 
     def deriv(self, t: float, x: Sequence[float], v: float) -> np.ndarray:
         """Return x' = f(t, x, v) (Eq. 1 with Eq. 79)."""
