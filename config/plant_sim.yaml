@@ -5,25 +5,30 @@
 # gates (docs/nodes.md). QoS options (qos_depth, ...) are documented in docs/nodes.md.
 plant_sim:
   ros__parameters:
-    # Plant: 'improved' Duffing-Holmes with mismatched g1 = x1 sin x2 (Eq. 79) or
-    # 'original' (Eq. 78, read as Eq. 79 without g1).
-    # rule: one of improved, original
+    # Plant (docs/plants.md): 'improved' Duffing-Holmes with mismatched g1 = x1 sin x2
+    # (Eq. 79), 'original' (Eq. 78, read as Eq. 79 without g1), 'pendulum',
+    # 'van_der_pol', a name registered under the entry-point group ndsmc.plants, or
+    # 'package.module:ClassName' of a plant on the Python path.
+    # rule: a built-in plant (improved, original, pendulum, van_der_pol), a registered
+    # name or package.module:ClassName of an ndsmc_core.plants.Plant whose g gives two
+    # finite numbers
     model: improved
     # Initial state [x1, x2] (Section 7).
     # rule: two finite numbers
     x0: [-1.0, 3.0]
-    # Include the mismatched uncertainty g1 = x1 sin x2 (Eq. 79).
+    # Include the plant's mismatched uncertainty g1 (Eq. 79: x1 sin x2).
     # rule: true or false
     mismatched: true
-    # Include the matched uncertainty g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t (Eq. 79).
+    # Include the plant's matched uncertainty g2 (Eq. 79: x1 - x1^3 - 0.5 x2 + 1.3 cos
+    # t).
     # rule: true or false
     matched: true
-    # Amplitude a1 of the mismatched uncertainty g1 = a1 x1 sin x2 (Eq. 79: 1; for
-    # robustness studies).
+    # Amplitude of the mismatched uncertainty, g1 -> a g1 (Eq. 79: 1; for robustness
+    # studies).
     # rule: finite and >= 0
     mismatched_scale: 1.0
-    # Amplitude a2 of the matched uncertainty g2 = a2 (x1 - x1^3 - 0.5 x2 + 1.3 cos t)
-    # (Eq. 79: 1; for robustness studies).
+    # Amplitude of the matched uncertainty, g2 -> a g2 (Eq. 79: 1; for robustness
+    # studies).
     # rule: finite and >= 0
     matched_scale: 1.0
     # Run length T [s] (Section 7: 10 s). 0 on the graph: plant_sim runs until stopped

@@ -22,7 +22,7 @@ def _run(mode, v_max, model='improved'):
                       params.ControllerParams(mode=mode, v_max=v_max)).run(10.0)
 
 
-@pytest.mark.parametrize('model', params.MODELS)
+@pytest.mark.parametrize('model', params.PAPER_MODELS)
 @pytest.mark.parametrize('mode', params.MODES)
 def test_paper_runs_are_identical_with_and_without_the_default_v_max(mode, model):
     default = params.ControllerParams().v_max
@@ -33,7 +33,7 @@ def test_paper_runs_are_identical_with_and_without_the_default_v_max(mode, model
         np.testing.assert_array_equal(on[c], off[c], err_msg=c)
 
 
-@pytest.mark.parametrize('model', params.MODELS)
+@pytest.mark.parametrize('model', params.PAPER_MODELS)
 @pytest.mark.parametrize('mode', params.MODES)
 @pytest.mark.parametrize('design', [{}, {'law': 'paper'},
                                     {'start': 'measured', 'eta': 15.0, 'rho': 10.0}])

@@ -108,7 +108,7 @@ def test_controller_state_round_trip_continues_identically(mode):
     p = params.ControllerParams(mode=mode)
     a = controllers.make_controller(p, C)
     obs = observer.NeuralObserver()
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     x, v = (-1.0, 3.0), None
     for k in range(300):
         if k == 150:
@@ -182,7 +182,7 @@ def test_invalid_live_change_is_refused_and_the_loop_runs_on_unchanged():
     sw = controllers.SwitchingController(params.ControllerParams(), C)
     ref = controllers.make_controller(params.ControllerParams(), C)
     obs = observer.NeuralObserver()
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     x, v = (-1.0, 3.0), None
     for k in range(400):
         t = k * C.dt

@@ -38,7 +38,7 @@ def _design():
     return params.observer_params(params.load(CONFIG + [DESIGN], 'neural_observer'))
 
 
-@pytest.fixture(scope='module', params=params.MODELS)
+@pytest.fixture(scope='module', params=params.PAPER_MODELS)
 def grids(request):
     model = request.param
     return model, {mode: _grid(mode, model, _design()) for mode in params.MODES}

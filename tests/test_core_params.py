@@ -190,7 +190,9 @@ def invalid_value(draw):
     elif t == 'bool':
         value = draw(st.one_of(_wrong_type, st.integers(), st.floats()))
     elif t == 'str':
-        value = draw(st.one_of(st.text(max_size=12).filter(lambda v: v not in spec.choices),
+        # model has no choices: its rule is to name a plant (the built-ins are valid)
+        valid = spec.choices or params.MODELS
+        value = draw(st.one_of(st.text(max_size=12).filter(lambda v: v not in valid),
                                st.integers(), st.booleans(), st.none()))
     elif t == 'str_array':
         value = draw(st.one_of(_wrong_type.filter(lambda v: not isinstance(v, dict) or v),

@@ -64,20 +64,20 @@ def test_ltro_paper_gains_residual_below_1e_8():
 # ---------------------------------------------------------------------- plant
 
 def test_plant_is_eq79_and_switches():
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     t, x = 0.7, np.array([0.4, -1.2])
     g1 = x[0] * math.sin(x[1])
     g2 = x[0] - x[0] ** 3 - 0.5 * x[1] + 1.3 * math.cos(t)
     np.testing.assert_allclose(pl.uncertainty(t, x), [g1, g2], rtol=0, atol=1e-15)
     np.testing.assert_allclose(pl.deriv(t, x, 0.3), [x[1] + g1, 0.3 + g2], atol=1e-15)
-    off = plant.DuffingHolmes(params.PlantParams(mismatched=False, matched=False))
+    off = plant.PlantModel(params.PlantParams(mismatched=False, matched=False))
     np.testing.assert_array_equal(off.uncertainty(t, x), [0.0, 0.0])
-    orig = plant.DuffingHolmes(params.PlantParams(model='original'))
+    orig = plant.PlantModel(params.PlantParams(model='original'))
     np.testing.assert_allclose(orig.uncertainty(t, x), [0.0, g2], atol=1e-15)
 
 
 def test_uncertainty_derivs_match_finite_differences():
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     v = 0.8
     x0 = np.array([0.6, -0.9])
     f = lambda t, x: pl.deriv(t, x, v)
@@ -95,7 +95,7 @@ def test_uncertainty_derivs_match_finite_differences():
 
 
 def test_rk4_is_fourth_order_with_input_held():
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     v = -0.7
     ref = solve_ivp(lambda t, x: pl.deriv(t, x, v), (0.0, 1.0), [-1.0, 3.0], rtol=1e-12,
                     atol=1e-12).y[:, -1]
@@ -110,7 +110,7 @@ def test_rk4_is_fourth_order_with_input_held():
 
 
 def test_plant_divergence_raises_nonfinite():
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     with pytest.raises(NonFiniteError, match='plant'):
         pl.step(0.0, [1e200, 1e200], 0.0, 0.01)
     with pytest.raises(NonFiniteError, match='v'):
@@ -121,7 +121,7 @@ def test_plant_divergence_raises_nonfinite():
 
 def open_loop_error(law, eta, rho, T=30.0, dt=0.01):
     """Tail RMS of max|x - xhat| on the plant with u = sin(0.5 t) (Eq. 4 feedback)."""
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     obs = observer.NeuralObserver(params.ObserverParams(law=law, eta=eta, rho=rho), COMMON)
     x, v_prev, err = np.array([-1.0, 3.0]), None, []
     for k in range(int(round(T / dt))):
@@ -200,7 +200,7 @@ def test_ghat_derivative_consistent_with_its_change():
     Up to the documented approximation: sigma' uses the model-based x', whose error
     is g - ghat, so agreement is to ~10 % of the signal, not to rounding.
     """
-    pl = plant.DuffingHolmes(params.PlantParams())
+    pl = plant.PlantModel(params.PlantParams())
     obs = observer.NeuralObserver(params.ObserverParams(), COMMON)
     dt, x, v_prev, rows = 0.001, np.array([-1.0, 3.0]), None, []
     for k in range(5000):
@@ -283,7 +283,7 @@ def test_refused_step_loses_nothing_that_was_good(mode):
     for _ in range(2):
         loops.append((observer.NeuralObserver(params.ObserverParams(), common),
                       controllers.make_controller(cp, common)))
-    dh = plant.DuffingHolmes(params.PlantParams())
+    dh = plant.PlantModel(params.PlantParams())
     x, v, ref, got = np.array([-1.0, 3.0]), None, [], []
     for k in range(60):
         t = k * 0.01

@@ -44,7 +44,7 @@ def oracle_estimate(pl, t, x, v, vdot):
 
 def run_with_truth(mode, dt, duration):
     common = params.CommonParams(dt=dt)
-    pl = plant_mod.DuffingHolmes(params.PlantParams())
+    pl = plant_mod.PlantModel(params.PlantParams())
     ctrl = controllers.make_controller(params.ControllerParams(mode=mode), common)
     a1, a2 = common.a1, common.a2
     x = np.array(pl.params.x0)

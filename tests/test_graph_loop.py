@@ -107,3 +107,35 @@ def test_composed_lockstep_run_equals_offline_simulation(tmp_path):
     assert len(graph['t']) == len(offline['t']) == 300
     for c in ('x1', 'x2', 'x1hat', 'g1hat', 'W11', 'u', 'v', 's1', 's2'):
         np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)
+
+
+def test_a_plugin_plant_on_the_graph_equals_ndsmc_sim(tmp_path):
+    """A plant from a module only PYTHONPATH names: plant_sim loads it, lockstep == sim."""
+    import os
+    import subprocess
+
+    from test_core_plants import PLUGIN
+    plug = tmp_path / 'plug'
+    plug.mkdir()
+    (plug / 'levitator.py').write_text(PLUGIN)
+    path = os.pathsep.join([str(plug)] + [p for p in os.environ.get('PYTHONPATH', '')
+                                          .split(os.pathsep) if p])
+    model = 'levitator:Levitator'
+    bags = tmp_path / 'bags'
+    with rosgraph.domain_id() as did:
+        res = graph_util.run_loop(did, bags, 'plugin', '--mode', 'dsmc', '--duration', '3',
+                                  '--timing', 'lockstep', '--param',
+                                  f'plant_sim:model:={model}',
+                                  extra_env={'PYTHONPATH': path})
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-4000:]
+    graph = graph_util.read_signals(bags / 'plugin')
+    pf = tmp_path / 'model.yaml'
+    pf.write_text(f'plant_sim:\n  ros__parameters:\n    model: "{model}"\n')
+    subprocess.run(['ndsmc-sim', '--mode', 'dsmc', '--params',
+                    *map(str, graph_util.PARAM_FILES), str(pf), '--duration', '3', '--out',
+                    str(tmp_path / 'sim')], check=True, capture_output=True, text=True,
+                   timeout=120, env=dict(os.environ, PYTHONPATH=path))
+    data = np.genfromtxt(tmp_path / 'sim' / 'samples.csv', delimiter=',', names=True)
+    assert len(graph['t']) == data['t'].size == 300
+    for c in ('x1', 'x2', 'g1', 'g2', 'x1hat', 'g1hat', 'W11', 'u', 'v', 's1', 's2'):
+        np.testing.assert_allclose(graph[c], data[c], rtol=0, atol=1e-9, err_msg=c)

@@ -22,6 +22,7 @@ setup(
         'console_scripts': [
             'ndsmc-analyze = ndsmc_analysis.analyze:main',
             'ndsmc-sweep = ndsmc_analysis.sweep:main',
+            'ndsmc-tune = ndsmc_analysis.tune:main',
         ],
     },
 )

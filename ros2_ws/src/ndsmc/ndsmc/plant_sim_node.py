@@ -1,4 +1,4 @@
-"""plant_sim: the Duffing-Holmes plant of ndsmc_core as a ROS node.
+"""plant_sim: the simulated plant of ndsmc_core (``model``, docs/plants.md) as a ROS node.
 
 Publishes ``/plant/state`` [t, x1, x2], ``/plant/uncertainty`` [t, g1, g2] (the ground
 truth for analysis), ``/plant/timing`` (one message per completed step, see
@@ -117,7 +117,7 @@ class PlantSim(node_support.ManagedNode):
 
         self.dt = float(self.common.dt)
         self.n_steps = int(round(self.duration / self.dt)) if self.duration > 0 else None
-        self.model = plant.DuffingHolmes(self.plant_params)
+        self.model = plant.PlantModel(self.plant_params)
 
         # Publishers only now: invalid parameters have failed the configure before.
         self._events = node_support.EventLog(self)

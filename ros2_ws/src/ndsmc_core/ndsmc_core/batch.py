@@ -31,7 +31,7 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import kernels
+from . import kernels, plants
 from .controllers import ltro_gains
 from .loop import columns_for
 from .metrics import compute_metrics, OFFLINE_KEYS
@@ -62,7 +62,7 @@ class Members:
     a1: np.ndarray
     a2: np.ndarray
     x0: np.ndarray          # (N, 2)
-    g1_on: np.ndarray       # (N,) bool: mismatched g1 (improved model and switch on)
+    g1_on: np.ndarray       # (N,) bool: mismatched g1 switched on
     g2_on: np.ndarray       # (N,) bool
     g1_amp: np.ndarray      # (N,) amplitude of g1 (mismatched_scale)
     g2_amp: np.ndarray      # (N,) amplitude of g2 (matched_scale)
@@ -82,6 +82,15 @@ class Members:
     gd_max: np.ndarray = None   # (N,) bound on |ghat'| fed to the controller, 0 = off
     gdd_max: np.ndarray = None  # (N,) bound on |ghat''|, 0 = off
     init_meas: np.ndarray = None  # (N,) bool: xhat starts at the first measured x
+    model: np.ndarray = None    # (N,) the plant models (object array of str)
+
+    @functools.cached_property
+    def plants(self):
+        """Return [(plant with array ops, mask (N,) bool or None when it is every member)]."""
+        names = ['improved'] if self.model is None else list(dict.fromkeys(self.model))
+        if len(names) == 1:
+            return [(plants.resolve(names[0])(OPS), None)]
+        return [(plants.resolve(m)(OPS), self.model == m) for m in names]
 
     def take(self, sl: slice) -> 'Members':
         """Return the members of the slice ``sl`` (same mode, switching and dt)."""
@@ -90,17 +99,21 @@ class Members:
         return dataclasses.replace(self, n=len(range(*sl.indices(self.n))), **arrays)
 
     @functools.cached_property
-    def amplitudes(self):
-        """Return the amplitudes of g1, g2 for :func:`kernels.duffing_holmes_g`.
-
-        None where a switch is off for every member; a member whose switch is off has
-        amplitude 0 (its g is then masked to an exact 0 by :func:`_g`).
-        """
+    def functions(self):
+        """Return the switched g(t, x1, x2) and f(t, x1, x2, v) of the members (kernels)."""
         on1, on2 = self.g1_on_all, self.g2_on_all
-        return (None if on1 is False else
-                (self.g1_amp if on1 else np.where(self.g1_on, self.g1_amp, 0.0)),
-                None if on2 is False else
-                (self.g2_amp if on2 else np.where(self.g2_on, self.g2_amp, 0.0)))
+        # amplitude 0 where a member's switch is off: its g is then 0 (to the sign)
+        amp1 = None if on1 is False else (
+            self.g1_amp if on1 else np.where(self.g1_on, self.g1_amp, 0.0))
+        amp2 = None if on2 is False else (
+            self.g2_amp if on2 else np.where(self.g2_on, self.g2_amp, 0.0))
+        switched, f = kernels.plant_functions(lambda t, x1, x2: _raw_g(t, x1, x2, self),
+                                              amp1, amp2)
+
+        def g(t, x1, x2):   # arrays (N,) also where a term is off for every member
+            g1, g2 = switched(t, x1, x2)
+            return g1 + np.zeros_like(x1), g2 + np.zeros_like(x1)
+        return g, f
 
     @functools.cached_property
     def g1_on_all(self):
@@ -171,7 +184,7 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
         n=n, mode=mode, switching=controllers[0].switching, dt=float(commons[0].dt),
         a1=arr([c.a1 for c in commons]), a2=arr([c.a2 for c in commons]),
         x0=arr([p.x0 for p in plants]).reshape(n, 2),
-        g1_on=np.array([p.mismatched and p.model == 'improved' for p in plants]),
+        g1_on=np.array([p.mismatched for p in plants]),
         g2_on=np.array([p.matched for p in plants]),
         g1_amp=arr([p.mismatched_scale for p in plants]),
         g2_amp=arr([p.matched_scale for p in plants]),
@@ -189,7 +202,8 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
         gd_max=arr([_opt(o, 'ghat_dot_max') for o in observers]),
         gdd_max=arr([_opt(o, 'ghat_ddot_max') for o in observers]),
         init_meas=np.array([_opt(o, 'start', 'fixed') == 'measured'
-                            for o in observers]))
+                            for o in observers]),
+        model=np.array([p.model for p in plants], dtype=object))
 
 
 def _opt(o, name, default=0.0):
@@ -202,26 +216,33 @@ def _opt(o, name, default=0.0):
 OPS = kernels.ARRAY
 
 
+def _raw_g(t, x1, x2, p: Members):
+    """Return each member's plant g (before the switches), arrays (N,)."""
+    parts = p.plants
+    if len(parts) == 1:
+        g1, g2 = parts[0][0].g(t, x1, x2)
+    else:   # several models in one batch: each evaluated on all, then selected
+        g1 = g2 = 0.0
+        for plant, mask in parts:
+            a, b = plant.g(t, x1, x2)
+            g1, g2 = np.where(mask, a, g1), np.where(mask, b, g2)
+    return g1 + np.zeros_like(x1), g2 + np.zeros_like(x1)
+
+
 def _g(t, x1, x2, p: Members):
-    """Return the true (g1, g2) of each member: Eq. 79 with its switches and scales."""
-    g1, g2 = kernels.duffing_holmes_g(t, x1, x2, OPS, *p.amplitudes)
-    on1, on2 = p.g1_on_all, p.g2_on_all
-    # arrays, and an exact 0 where a switch is off
-    g1 = np.zeros_like(x1) if on1 is False else (g1 if on1 else np.where(p.g1_on, g1, 0.0))
-    g2 = np.zeros_like(x1) if on2 is False else (g2 if on2 else np.where(p.g2_on, g2, 0.0))
-    return g1, g2
+    """Return the true (g1, g2) of each member: its plant with its switches and scales."""
+    return p.functions[0](t, x1, x2)
 
 
 def plant_rhs(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, p: Members):
-    """Evaluate x' = f(t, x, v) of Eq. 1 with Eq. 79 (g1 per member on or off): (x1', x2')."""
-    return kernels.normal_form(kernels.duffing_holmes_g, OPS, *p.amplitudes)(t, x1, x2, v)
+    """Evaluate x' = f(t, x, v) of Eq. 1 with each member's plant: (x1', x2')."""
+    return p.functions[1](t, x1, x2, v)
 
 
 def plant_step(t: float, x1: np.ndarray, x2: np.ndarray, v: np.ndarray, dt: float,
                p: Members):
-    """One classical RK4 step with v held (as ``DuffingHolmes.step_floats``)."""
-    return kernels.rk4(kernels.normal_form(kernels.duffing_holmes_g, OPS, *p.amplitudes),
-                       t, x1, x2, v, dt)
+    """One classical RK4 step with v held (as ``PlantModel.step_floats``)."""
+    return kernels.rk4(p.functions[1], t, x1, x2, v, dt)
 
 
 # --------------------------------------------------------------------------- observer

@@ -44,7 +44,7 @@ from .controllers import SwitchingController
 from .errors import NonFiniteError
 from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
-from .plant import DuffingHolmes
+from .plant import PlantModel
 
 NODES = ('controller', 'neural_observer')
 
@@ -190,7 +190,7 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
     if not 0.0 <= late_p <= 1.0:
         raise ValueError(f'late_p = {late_p!r}: expected a probability in [0, 1]')
     rng = random.Random(seed)
-    pl = DuffingHolmes(plant)
+    pl = PlantModel(plant)
     obs = NeuralObserver(observer, common)
     ctrl = SwitchingController(controller, common)
     t_pl = 0.0

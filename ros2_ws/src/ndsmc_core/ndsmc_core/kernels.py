@@ -14,7 +14,8 @@ float, bench/bench_core.py).
 What stays with the callers is bookkeeping: the state they keep between steps, the
 checks that name a bad input, and, in the batch, which members are still alive.
 
-Equations (docs/method.md): the plant Eq. 1 with Eq. 79 and RK4; the neural observer
+Equations (docs/method.md): the plant's normal form Eq. 1 and RK4 (the plants' g are
+in :mod:`.plants`); the neural observer
 Eq. 13-17 in the semi-implicit form of :mod:`.observer`; SMC Eq. 31-39, DSMC Eq. 45-55,
 DSMC with the LTRO Eq. 61-77; the reaching laws' switching functions; the anti-windup
 under v_max; the plant input of Eq. 4.
@@ -26,7 +27,7 @@ import math
 
 import numpy as np
 
-__all__ = ['SCALAR', 'ARRAY', 'duffing_holmes_g', 'normal_form', 'rk4', 'sigma', 'ghat',
+__all__ = ['SCALAR', 'ARRAY', 'plant_functions', 'rk4', 'sigma', 'ghat',
            'observer_predict', 'weight_rate', 'weight_step', 'weight_rate_diff',
            'ghat_derivatives', 'switch_function', 'smc_law', 'dsmc_law', 'ltro_law',
            'clamp_u', 'freeze_udot', 'plant_input']
@@ -89,28 +90,24 @@ ARRAY = _ArrayOps
 
 # ----------------------------------------------------------------------------- plant
 
-def duffing_holmes_g(t, x1, x2, ops, amp1=1.0, amp2=1.0):
-    """Return the uncertainties of Eq. 79 with their amplitudes: (g1, g2).
+def plant_functions(g, amp1, amp2):
+    """Return the plant's switched g(t, x1, x2) and its f(t, x1, x2, v) of Eq. 1.
 
-    g1 = amp1 x1 sin(x2) (mismatched), g2 = amp2 (x1 - x1^3 - 0.5 x2 + 1.3 cos(t))
-    (matched); an amplitude None switches its term off (0). The amplitudes are 1 in
-    Eq. 79 (1.0 * g is exact: the paper's plant to the bit).
+    ``g`` is a plant's :meth:`~ndsmc_core.plants.Plant.g`; ``amp1`` / ``amp2`` multiply
+    g1 / g2 (``mismatched_scale`` / ``matched_scale``), None switches the term off (an
+    exact 0). f is the normal form x1' = x2 + g1, x2' = v + g2; it repeats the switching
+    of g inline because :func:`rk4` calls it four times per step on the nodes' path (one
+    call less per evaluation).
     """
-    g1 = 0.0 if amp1 is None else amp1 * (x1 * ops.sin(x2))
-    g2 = 0.0 if amp2 is None else amp2 * (x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * ops.cos(t))
-    return g1, g2
+    def switched(t, x1, x2):
+        g1, g2 = g(t, x1, x2)
+        return (0.0 if amp1 is None else amp1 * g1, 0.0 if amp2 is None else amp2 * g2)
 
-
-def normal_form(g, ops, amp1, amp2):
-    """Return the plant's f(t, x1, x2, v) of the normal form (Eq. 1): (x2 + g1, v + g2).
-
-    (g1, g2) = g(t, x1, x2, ops, amp1, amp2), the signature of :func:`duffing_holmes_g`.
-    A closure, because :func:`rk4` calls f four times per step on the nodes' path.
-    """
     def f(t, x1, x2, v):
-        g1, g2 = g(t, x1, x2, ops, amp1, amp2)
-        return x2 + g1, v + g2
-    return f
+        g1, g2 = g(t, x1, x2)
+        return (x2 + (0.0 if amp1 is None else amp1 * g1),
+                v + (0.0 if amp2 is None else amp2 * g2))
+    return switched, f
 
 
 def rk4(f, t, x1, x2, v, dt):

@@ -25,7 +25,7 @@ from . import topics
 from .controllers import SwitchingController
 from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
-from .plant import DuffingHolmes
+from .plant import PlantModel
 
 __all__ = ['ClosedLoop', 'COLUMNS', 'LTRO_COLUMNS', 'columns_for', 'build', 'apply_due']
 
@@ -47,7 +47,7 @@ class ClosedLoop:
     ----------
     common : CommonParams
         dt of the run, and its ``schedule`` unless ``schedule`` is given.
-    plant : DuffingHolmes
+    plant : PlantModel
         Its ``params.x0`` is the initial state.
     observer : NeuralObserver (or anything with ``reset`` and ``step(t, x, v_prev)``)
         Runs in every mode; in dsmc_ltro it is recorded but the controller ignores it.
@@ -63,7 +63,7 @@ class ClosedLoop:
         A bad schedule.
     """
 
-    def __init__(self, common: CommonParams, plant: DuffingHolmes, observer,
+    def __init__(self, common: CommonParams, plant: PlantModel, observer,
                  controller, schedule: Optional[_schedule.Schedule] = None):
         self.common = common
         self.plant = plant
@@ -191,10 +191,10 @@ def apply_due(due, targets) -> None:
 def build(common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
           observer: ObserverParams = ObserverParams(),
           controller: ControllerParams = ControllerParams()) -> ClosedLoop:
-    """Return a ClosedLoop: DuffingHolmes, NeuralObserver, a SwitchingController.
+    """Return a ClosedLoop: PlantModel, NeuralObserver, a SwitchingController.
 
     The SwitchingController starts in ``controller.mode``; the schedule is
     ``common.schedule``.
     """
-    return ClosedLoop(common, DuffingHolmes(plant), NeuralObserver(observer, common),
+    return ClosedLoop(common, PlantModel(plant), NeuralObserver(observer, common),
                       SwitchingController(controller, common))

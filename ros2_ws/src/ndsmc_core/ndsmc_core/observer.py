@@ -411,7 +411,7 @@ class OracleObserver:
 
     Parameters
     ----------
-    plant : plant.DuffingHolmes
+    plant : plant.PlantModel
     """
 
     def __init__(self, plant):

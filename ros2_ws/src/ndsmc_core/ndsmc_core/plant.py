@@ -1,14 +1,14 @@
-"""The Duffing-Holmes plants of Section 7 (Eq. 78, 79), integrated with fixed-step RK4.
+"""The simulated plant: any plant of :mod:`.plants` in normal form, integrated with RK4.
 
-    x1' = x2 + g1(x, t)        g1 = x1 sin(x2)                          (mismatched)
-    x2' = v  + g2(x, t)        g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos(t)     (matched)
+    x1' = x2 + g1(t, x)        (mismatched)
+    x2' = v  + g2(t, x)        (matched)
 
-``improved`` is Eq. 79 as above. ``original`` (Eq. 78) is read as the classical forced
-Duffing-Holmes oscillator x1'' = x1 - x1^3 - 0.5 x1' + 1.3 cos t + v, that is Eq. 79
-without the mismatched g1: docs/method.md gives only Eq. 79 explicitly, and Eq. 79 is
-described as Eq. 78 "improved" by adding the mismatched term. The switches
-``mismatched`` / ``matched`` remove g1 / g2 independently; ``mismatched_scale`` /
-``matched_scale`` multiply them (1 in Eq. 79; robustness studies, docs/robustness.md).
+``model`` (the plant parameters) names the plant: ``improved`` is the Duffing-Holmes
+plant of Eq. 79 (g1 = x1 sin x2, g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t), ``original``
+(Eq. 78) is Eq. 79 without g1, and docs/plants.md lists the others and how to bring
+your own. The switches ``mismatched`` / ``matched`` remove g1 / g2 independently;
+``mismatched_scale`` / ``matched_scale`` multiply them (1 in Eq. 79; robustness
+studies, docs/robustness.md).
 
 The state feedback v = -a1 x1 - a2 x2 + u of Eq. 4 is not part of the plant: the plant
 input is v, and the controllers output v.
@@ -21,15 +21,20 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
+from . import plants
 from .errors import check_finite, NonFiniteError
-from .kernels import duffing_holmes_g, normal_form, rk4, SCALAR
+from .kernels import plant_functions, rk4, SCALAR
 from .params import PlantParams
 
-__all__ = ['DuffingHolmes', 'NonFiniteError']
+__all__ = ['PlantModel', 'NonFiniteError', 'PlantFailed']
 
 
-class DuffingHolmes:
-    """Duffing-Holmes plant with switchable uncertainties.
+class PlantFailed(NonFiniteError):
+    """The plant's own code raised: the run stops like on a non-finite state."""
+
+
+class PlantModel:
+    """The plant ``plant_params.model`` with its switches and scales, on floats.
 
     Parameters
     ----------
@@ -39,58 +44,54 @@ class DuffingHolmes:
 
     def __init__(self, plant_params: PlantParams = PlantParams()):
         self.params = plant_params
-        self._g1_on = plant_params.mismatched and plant_params.model == 'improved'
-        self._g2_on = plant_params.matched
-        # amplitudes of g1, g2 (1 in Eq. 79; 1.0 * g is exact, so the paper plant is
-        # unchanged to the bit)
-        self._amp1 = plant_params.mismatched_scale
-        self._amp2 = plant_params.matched_scale
-        self._g, self._f = self._functions()
+        self.plant = plants.resolve(plant_params.model)(SCALAR)
+        self.name = plant_params.model
+        # amplitudes of g1, g2, None where switched off (1.0 * g is exact, so the paper
+        # plant is unchanged to the bit)
+        self._amp1 = plant_params.mismatched_scale if plant_params.mismatched else None
+        self._amp2 = plant_params.matched_scale if plant_params.matched else None
+        self._g, self._f = plant_functions(self.plant.g, self._amp1, self._amp2)
 
     @property
     def x0(self) -> np.ndarray:
         """Return the initial state x(0)."""
         return np.array(self.params.x0, dtype=float)
 
-    def _functions(self):
-        """Return g(t, x1, x2) with the switches and scales, and f(t, x1, x2, v) (Eq. 1)."""
-        amp1 = self._amp1 if self._g1_on else None
-        amp2 = self._amp2 if self._g2_on else None
-
-        def g(t: float, x1: float, x2: float) -> Tuple[float, float]:
-            return duffing_holmes_g(t, x1, x2, SCALAR, amp1, amp2)
-        return g, normal_form(duffing_holmes_g, SCALAR, amp1, amp2)
-
     def uncertainty(self, t: float, x: Sequence[float]) -> np.ndarray:
-        """Return the true g = [g1, g2] at (t, x) (Eq. 79)."""
-        return np.array(self._g(t, float(x[0]), float(x[1])))
+        """Return the true g = [g1, g2] at (t, x), switched and scaled."""
+        return np.array([float(v) for v in self._g(t, float(x[0]), float(x[1]))])
 
     def uncertainty_derivs(self, t: float, x: Sequence[float], xdot: Sequence[float],
                            xddot: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
         """Exact g' and g'' along a trajectory with the given x' and x''.
 
         Used to feed the controllers the true uncertainty (tests, the oracle observer).
+
+        Raises
+        ------
+        plants.PlantError
+            If the plant defines no ``g_derivatives``.
         """
-        x1, x2 = float(x[0]), float(x[1])
-        d1, d2 = float(xdot[0]), float(xdot[1])
-        dd1, dd2 = float(xddot[0]), float(xddot[1])
-        s, c = math.sin(x2), math.cos(x2)
-        if self._g1_on:
-            g1d = self._amp1 * (d1 * s + x1 * c * d2)
-            g1dd = self._amp1 * (dd1 * s + 2.0 * d1 * c * d2 - x1 * s * d2 * d2 + x1 * c * dd2)
-        else:
+        if self.plant.g_derivatives is None:
+            raise plants.PlantError(f'plant model {self.name!r} has no exact derivatives '
+                                    '(g_derivatives), which the oracle observer needs')
+        (g1d, g2d), (g1dd, g2dd) = self.plant.g_derivatives(
+            float(t), float(x[0]), float(x[1]), float(xdot[0]), float(xdot[1]),
+            float(xddot[0]), float(xddot[1]))
+        a1, a2 = self._amp1, self._amp2
+        if a1 is None:
             g1d = g1dd = 0.0
-        if self._g2_on:
-            g2d = self._amp2 * (d1 - 3.0 * x1 * x1 * d1 - 0.5 * d2 - 1.3 * math.sin(t))
-            g2dd = self._amp2 * (dd1 - 6.0 * x1 * d1 * d1 - 3.0 * x1 * x1 * dd1
-                                 - 0.5 * dd2 - 1.3 * math.cos(t))
         else:
+            g1d, g1dd = a1 * g1d, a1 * g1dd
+        if a2 is None:
             g2d = g2dd = 0.0
+        else:
+            g2d, g2dd = a2 * g2d, a2 * g2dd
         return np.array([g1d, g2d]), np.array([g1dd, g2dd])
 
     def deriv(self, t: float, x: Sequence[float], v: float) -> np.ndarray:
-        """Return x' = f(t, x, v) (Eq. 1 with Eq. 79)."""
-        return np.array(self._f(t, float(x[0]), float(x[1]), float(v)))
+        """Return x' = f(t, x, v) (Eq. 1)."""
+        return np.array([float(d) for d in self._f(t, float(x[0]), float(x[1]), float(v))])
 
     def updfcn(self, t, x, u, params=None) -> np.ndarray:
         """python-control ``nlsys`` form: u = [v]."""
@@ -98,14 +99,25 @@ class DuffingHolmes:
 
     def step_floats(self, t: float, x1: float, x2: float, v: float,
                     dt: float) -> Tuple[float, float]:
-        """One RK4 step on plain floats (the fast path used by the closed loop)."""
+        """One RK4 step on plain floats (the fast path used by the closed loop).
+
+        Raises
+        ------
+        NonFiniteError
+            If the new state is not finite (the message names the plant and the state).
+        PlantFailed
+            If the plant's g raised (a plug-in's error, named with the plant and state).
+        """
         try:
             n1, n2 = rk4(self._f, t, x1, x2, v, dt)
-        except (ValueError, OverflowError):  # sin/cos of inf inside a diverging step
-            n1 = n2 = math.nan
+        except (ValueError, OverflowError, ZeroDivisionError):
+            n1 = n2 = math.nan      # sin/cos of inf inside a diverging step
+        except Exception as exc:    # noqa: B902 - a plug-in's own failure
+            raise PlantFailed(f'plant {self.name!r} at t={t!r}, x1={x1!r}, x2={x2!r}, '
+                              f'v={v!r}: g raised {type(exc).__name__}: {exc}') from exc
         if not (math.isfinite(n1) and math.isfinite(n2)):
-            check_finite(f'plant at t={t!r}', ('x1', 'x2', 'v', 'x1(t+dt)', 'x2(t+dt)'),
-                         (x1, x2, v, n1, n2))
+            check_finite(f'plant {self.name!r} at t={t!r}',
+                         ('x1', 'x2', 'v', 'x1(t+dt)', 'x2(t+dt)'), (x1, x2, v, n1, n2))
         return n1, n2
 
     def step(self, t: float, x: Sequence[float], v: float, dt: float) -> np.ndarray:

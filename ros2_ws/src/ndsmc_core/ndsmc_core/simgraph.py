@@ -36,7 +36,7 @@ import numpy as np
 from . import inputs, runners, schedule as _schedule, topics
 from .params import (CommonParams, ControllerParams, node_settings, ObserverParams,
                      PlantParams)
-from .plant import DuffingHolmes
+from .plant import PlantModel
 from .scenario import Fault, JUNK_KINDS, Scenario
 
 __all__ = ['Bus', 'Graph', 'RealTimeGraph']
@@ -203,7 +203,7 @@ class Graph:
                  controller: ControllerParams = ControllerParams(),
                  settings: Optional[Mapping[str, Mapping]] = None):
         self.common = common
-        self.plant = DuffingHolmes(plant)
+        self.plant = PlantModel(plant)
         self.bus = Bus()
         self.log: List[Tuple[float, str, str]] = []
         sched = _sched(common, observer, controller)
@@ -310,7 +310,7 @@ class RealTimeGraph:
         self.timing = scenario.timing
         self.common = common
         self.controller_params = controller
-        self.plant = DuffingHolmes(plant)
+        self.plant = PlantModel(plant)
         self.substep = float(substep_s)
         self.bus = Bus()
         self.log: List[Tuple[float, str, str]] = []

@@ -54,7 +54,7 @@ def open_loop(plant_params, x0, duration: float, dt: float):
 
     from ndsmc_core import plant as core_plant
 
-    model = core_plant.DuffingHolmes(replace(plant_params, x0=tuple(float(v) for v in x0)))
+    model = core_plant.PlantModel(replace(plant_params, x0=tuple(float(v) for v in x0)))
     n = int(round(duration / dt))
     xs = np.empty((n + 1, 2))
     x1, x2 = float(x0[0]), float(x0[1])

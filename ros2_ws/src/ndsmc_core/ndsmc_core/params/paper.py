@@ -15,13 +15,17 @@ from typing import Any, Dict, Optional, Tuple
 
 from . import graph, recorder, schedule_entries
 from .engine import DT, ParamSpec, spec_dataclass
+from ..plants import BUILTIN, check_model
 
 COMMON_SECTION = '/**'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
 LAWS = ('lyapunov', 'paper')
 #: Observer start-up: xhat(0) = xhat0 (the paper) or the first measured state.
 STARTS = ('fixed', 'measured')
-MODELS = ('improved', 'original')
+#: The built-in plant models (ndsmc_core.plants; plug-ins add more, docs/plants.md).
+MODELS = tuple(BUILTIN)
+#: The paper's plants (Eq. 79 and Eq. 78), which its gains are tuned for.
+PAPER_MODELS = ('improved', 'original')
 TIMINGS = ('real_time', 'lockstep')
 SWITCHINGS = ('sign', 'sat', 'tanh')
 
@@ -75,26 +79,30 @@ COMMON_SPECS: Tuple[ParamSpec, ...] = (
 
 PLANT_SPECS: Tuple[ParamSpec, ...] = (
     ParamSpec('model', 'str', 'improved',
-              "Plant: 'improved' Duffing-Holmes with mismatched g1 = x1 sin x2 (Eq. 79) or "
-              "'original' (Eq. 78, read as Eq. 79 without g1).",
-              'one of improved, original', choices=MODELS, read_only=True,
-              reason=_WHY_PLANT),
+              "Plant (docs/plants.md): 'improved' Duffing-Holmes with mismatched "
+              "g1 = x1 sin x2 (Eq. 79), 'original' (Eq. 78, read as Eq. 79 without g1), "
+              "'pendulum', 'van_der_pol', a name registered under the entry-point group "
+              "ndsmc.plants, or 'package.module:ClassName' of a plant on the Python path.",
+              'a built-in plant (' + ', '.join(MODELS) + '), a registered name or '
+              'package.module:ClassName of an ndsmc_core.plants.Plant whose g gives two '
+              'finite numbers', read_only=True, reason=_WHY_PLANT, check=check_model),
     ParamSpec('x0', 'float_array', [-1.0, 3.0],
               'Initial state [x1, x2] (Section 7).',
               'two finite numbers', length=2, read_only=True, reason=_WHY_X0),
     ParamSpec('mismatched', 'bool', True,
-              'Include the mismatched uncertainty g1 = x1 sin x2 (Eq. 79).',
+              "Include the plant's mismatched uncertainty g1 (Eq. 79: x1 sin x2).",
               'true or false', read_only=True, reason=_WHY_PLANT),
     ParamSpec('matched', 'bool', True,
-              'Include the matched uncertainty g2 = x1 - x1^3 - 0.5 x2 + 1.3 cos t (Eq. 79).',
+              "Include the plant's matched uncertainty g2 (Eq. 79: x1 - x1^3 - 0.5 x2 + "
+              '1.3 cos t).',
               'true or false', read_only=True, reason=_WHY_PLANT),
     ParamSpec('mismatched_scale', 'float', 1.0,
-              'Amplitude a1 of the mismatched uncertainty g1 = a1 x1 sin x2 (Eq. 79: 1; for '
+              'Amplitude of the mismatched uncertainty, g1 -> a g1 (Eq. 79: 1; for '
               'robustness studies).', 'finite and >= 0', nonnegative=True, read_only=True,
               reason=_WHY_PLANT),
     ParamSpec('matched_scale', 'float', 1.0,
-              'Amplitude a2 of the matched uncertainty g2 = a2 (x1 - x1^3 - 0.5 x2 + 1.3 cos t) '
-              '(Eq. 79: 1; for robustness studies).', 'finite and >= 0', nonnegative=True,
+              'Amplitude of the matched uncertainty, g2 -> a g2 (Eq. 79: 1; for robustness '
+              'studies).', 'finite and >= 0', nonnegative=True,
               read_only=True, reason=_WHY_PLANT),
     ParamSpec('duration', 'float', 10.0,
               'Run length T [s] (Section 7: 10 s). 0 on the graph: plant_sim runs until '
