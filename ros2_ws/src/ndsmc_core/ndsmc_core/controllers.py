@@ -239,14 +239,7 @@ class Controller:
 
 
 class SMC(Controller):
-    """Sliding mode control with x2 as virtual input (Eq. 31-39).
-
-    ::
-
-        s1 = k1 xhat1 + k2 (x_d2 + ghat1)                                   (Eq. 31)
-        x_d2' = -ghat1' - (k1/k2)(x_d2 + ghat1) - (h1/k2) s1 - (h2/k2) sw(s1)  (Eq. 33)
-        s2 = lam1 (xhat2 - x_d2)                                            (Eq. 35)
-        u = -(ghat2 - a1 xhat1 - a2 xhat2 - x_d2') - (h1/lam1) s2 - (h2/lam1) sw(s2)
+    """Sliding mode control with x2 as virtual input (Eq. 31-39, :func:`kernels.smc_law`).
 
     u is algebraic here; the ``udot`` and ``xd2_ddot`` internals are one-step
     differences (0 at the first step), for plotting only.
@@ -307,17 +300,7 @@ class SMC(Controller):
 class DSMC(Controller):
     """Dynamic sliding mode control (Eq. 45-55): u' is the law, u an integrator state.
 
-    ::
-
-        xhat1' = x_d2 + ghat1,  xhat2' = u + ghat2 - a1 xhat1 - a2 xhat2
-        s1 = k1 xhat1 + k2 (x_d2 + ghat1) + k3 (x_d2' + ghat1')               (Eq. 45)
-        x_d2'' = -ghat1'' - (k1/k3)(x_d2 + ghat1) - (k2/k3)(x_d2' + ghat1')
-                 - (h1/k3) s1 - (h2/k3) sw(s1)                               (Eq. 49)
-        s2 = lam1 (xhat2 - x_d2) + lam2 (xhat2' - x_d2')                     (Eq. 51)
-        u' = -(lam1/lam2)(xhat2' - x_d2') - (ghat2' - a1 (x_d2 + ghat1)
-             - a2 xhat2' - x_d2'') - (h1/lam2) s2 - (h2/lam2) sw(s2)           (Eq. 55)
-
-    States x_d2, x_d2', u start at 0.
+    The law: :func:`kernels.dsmc_law`. States x_d2, x_d2', u start at 0.
     """
 
     mode = 'dsmc'
@@ -359,18 +342,8 @@ class DSMC(Controller):
 class DSMCLTRO(Controller):
     """DSMC with the loop transfer recovery observer as its own observer (Eq. 61-77).
 
-    ::
-
-        X1 = [x1, x1', x1''],  X2 = [x2, x2']
-        known = a1 a2 x1 - a1 x2 + a2^2 x2 - a2 u
-        s1 = k X1hat                                                          (Eq. 70)
-        x_d2'' = -(k E1 X1hat + k L1 (x1 - G1 X1hat) + h1 s1 + h2 sw(s1)) / k3
-        s2 = lam (X2hat - [x_d2, x_d2'])                                      (Eq. 73)
-        u' = -known - (lam E2 X2hat + lam L2 (x2 - G2 X2hat)
-                       - lam [x_d2', x_d2''] + h1 s2 + h2 sw(s2)) / lam2
-        X1hat' = E1 X1hat + H1 x_d2'' + L1 (x1 - G1 X1hat)                    (Eq. 63)
-        X2hat' = E2 X2hat + H2 (known + u') + L2 (x2 - G2 X2hat)
-
+    X1 = [x1, x1', x1''], X2 = [x2, x2'] are estimated by the LTRO; the law and the
+    estimates' derivatives: :func:`kernels.ltro_law`.
     L_i = P_i G_i^T / mu from :func:`ltro_gains`. X1hat, X2hat, x_d2, x_d2', u start
     at 0 and advance by forward Euler like the other states (the LTRO poles are at
     most ~11 rad/s for the paper's phi, mu: h |lambda| ~ 0.1 at 100 Hz).

@@ -113,9 +113,8 @@ class DuffingHolmesOriginal(DuffingHolmes):
     description = 'Duffing-Holmes without g1 (Eq. 78)'
 
     def g(self, t, x1, x2):
-        """Return g1 = 0, g2 of Eq. 78."""
-        ops = self.ops
-        return 0.0, x1 - x1 * x1 * x1 - 0.5 * x2 + 1.3 * ops.cos(t)
+        """Return g1 = 0, g2 of Eq. 78 (that of Eq. 79)."""
+        return 0.0, DuffingHolmes.g(self, t, x1, x2)[1]
 
     def g_derivatives(self, t, x1, x2, d1, d2, dd1, dd2):
         """Return the derivatives of Eq. 78's g (g1 = 0)."""
