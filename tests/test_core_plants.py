@@ -216,3 +216,19 @@ def test_a_plugin_runs_through_ndsmc_tune(plugin_dir, tmp_path):
     plant_file = [str(out / 'params' / f'{n}.yaml') for n in ('common', 'plant_sim')]
     assert params.plant_params(params.load(plant_file, 'plant_sim'),
                                'params/').model == 'levitator:Levitator'
+
+
+@pytest.mark.parametrize('path', sorted((ROOT / 'config' / 'plants').glob('*.yaml')),
+                         ids=lambda p: p.stem)
+def test_each_tuned_plant_file_names_its_plant_and_converges_in_dsmc(path):
+    files = [str(p) for p in CONFIG] + [str(path)]
+    for node in ('plant_sim', 'neural_observer', 'controller'):
+        params.validate_node(node, params.load(files, node), str(path))
+    pl = params.plant_params(params.load(files, 'plant_sim'), str(path))
+    assert pl.model == path.stem and pl.model in plants.BUILTIN
+    ctrl = params.controller_params(params.load(files, 'controller'), str(path))
+    assert ctrl.mode == 'dsmc'
+    run = loop.build(params.CommonParams(), pl,
+                     params.observer_params(params.load(files, 'neural_observer'), str(path)),
+                     ctrl).run(10.0)
+    assert np.abs(run['x1'][500:]).max() <= 0.01      # converged (docs/metrics.md)
