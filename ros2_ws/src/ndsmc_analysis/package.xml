@@ -11,6 +11,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- ndsmc-sweep with a scheduler: chunks on a dask.distributed cluster -->
   <exec_depend>python3-distributed</exec_depend>
   <test_depend>ament_flake8</test_depend>
