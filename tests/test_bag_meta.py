@@ -125,6 +125,24 @@ def test_reindex_skips_the_unfinished_part_and_keeps_custom_data(tmp_path):
     assert bag_cli.verify(bag) == []
 
 
+def test_reindex_keeps_a_part_finished_after_the_last_metadata_update(tmp_path):
+    """A recorder killed between closing a part and listing it (the SIGKILL test's race).
+
+    Replayed without a graph: three finished parts, metadata.yaml as it was before the
+    third was listed. reindex lists the finished third part too: nothing recorded is lost.
+    """
+    (tmp_path / 'before').mkdir()
+    old = write_bag(tmp_path / 'before', 'r', [3, 4])
+    bag = write_bag(tmp_path, 'r', [3, 4, 5])
+    (bag / 'metadata.yaml').write_text((old / 'metadata.yaml').read_text())
+    assert bagmeta.read_metadata(bag)['relative_file_paths'] == ['r_0.mcap', 'r_1.mcap']
+    res = bagmeta.reindex(bag)
+    assert res['included'] == ['r_0.mcap', 'r_1.mcap', 'r_2.mcap']
+    assert res['skipped'] == {}
+    assert bagmeta.read_metadata(bag)['message_count'] == 12
+    assert bag_cli.verify(bag) == []
+
+
 def test_verify_finds_a_wrong_count(tmp_path):
     bag = write_bag(tmp_path, 'w', [3])
     doc = yaml.safe_load((bag / 'metadata.yaml').read_text())

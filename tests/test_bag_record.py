@@ -178,10 +178,15 @@ def test_sigkill_loses_at_most_one_rotation_interval(ros_domain, tmp_path):
         assert stamps == pytest.approx([k * DT for k in range(len(stamps))], abs=1e-12)
         lost_s = killed_after - (stamps[-1] + DT)
         assert lost_s <= rotate + 0.35, (name, lost_s)
-    # reindex keeps the finished parts and reports the never-closed one.
+    # reindex keeps the finished parts and reports the never-closed one. The kill can
+    # fall between closing a part and listing it: that part is finished and reindex
+    # keeps it too (replayed in test_bag_meta.py without a graph).
     res = bagmeta.reindex(bag)
-    assert res['included'] == listed
-    assert sorted(res['skipped']) == unlisted
+    recovered = [n for n in res['included'] if n not in listed]
+    assert res['included'][:len(listed)] == listed and set(recovered) <= set(unlisted)
+    for name in recovered:
+        bagmeta.scan_part(bag / name)
+    assert sorted(res['skipped']) == sorted(set(unlisted) - set(recovered))
 
 
 def test_best_effort_publisher_is_recorded(ros_domain, tmp_path):
