@@ -335,3 +335,13 @@ def test_settings_counted_in_periods_follow_dt_unless_set(dt):
 def test_a_spec_whose_default_disagrees_with_its_periods_is_refused():
     with pytest.raises(AssertionError, match='is not 5 periods of dt'):
         params.ParamSpec('x', 'float', 0.04, 'x', 'x', periods=5)
+
+
+@pytest.mark.parametrize('argv, rc', [(['--help'], 0), (['-h'], 0), (['--doc'], 2),
+                                      (['a', 'b'], 2)])
+def test_configgen_writes_nothing_on_help_or_bad_arguments(argv, rc, tmp_path, monkeypatch,
+                                                           capsys):
+    monkeypatch.chdir(tmp_path)
+    assert configgen.main(argv) == rc
+    assert list(tmp_path.iterdir()) == []
+    assert capsys.readouterr().err

@@ -174,9 +174,15 @@ def update_docs(path: pathlib.Path) -> bool:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ['--docs']:
+    if argv[:1] == ['--docs'] and len(argv) <= 2:
         update_docs(pathlib.Path(argv[1] if len(argv) > 1 else 'docs/nodes.md'))
         return 0
+    if len(argv) > 1 or (argv and argv[0].startswith('-')):
+        # --help, a typo of --docs, or more than one directory: nothing is written
+        print(__doc__.strip().split('\n\n')[0] if argv[:1] in (['-h'], ['--help'])
+              else f'configgen: unexpected arguments {argv!r}; expected [DIR] or --docs '
+                   '[FILE]', file=sys.stderr)
+        return 0 if argv[:1] in (['-h'], ['--help']) else 2
     out = pathlib.Path(argv[0] if argv else 'config')
     out.mkdir(parents=True, exist_ok=True)
     for section, name in FILES.items():
