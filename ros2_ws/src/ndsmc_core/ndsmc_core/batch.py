@@ -112,7 +112,7 @@ class Members:
 
         def g(t, x1, x2):   # arrays (N,) also where a term is off for every member
             g1, g2 = switched(t, x1, x2)
-            return g1 + np.zeros_like(x1), g2 + np.zeros_like(x1)
+            return _full(g1, x1), _full(g2, x1)
         return g, f
 
     @functools.cached_property
@@ -226,7 +226,17 @@ def _raw_g(t, x1, x2, p: Members):
         for plant, mask in parts:
             a, b = plant.g(t, x1, x2)
             g1, g2 = np.where(mask, a, g1), np.where(mask, b, g2)
-    return g1 + np.zeros_like(x1), g2 + np.zeros_like(x1)
+    return _full(g1, x1), _full(g2, x1)
+
+
+def _full(a, like: np.ndarray) -> np.ndarray:
+    """Return ``a`` as an array of the members' shape (a plant term may be a constant).
+
+    Already such an array (the common case): ``a`` itself, no copy on the RK4 path.
+    """
+    if type(a) is np.ndarray and a.shape == like.shape:
+        return a
+    return a + np.zeros_like(like)
 
 
 def _g(t, x1, x2, p: Members):

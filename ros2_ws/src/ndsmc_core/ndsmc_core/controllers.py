@@ -213,8 +213,9 @@ class Controller:
         if not math.isfinite(v) or not all(map(math.isfinite, vals)):
             check_finite(f'{self.mode} controller at t={t!r}', ('v',) + tuple(internals),
                          (v,) + vals)
-        if self._vmax > 0.0:
-            v = kernels.SCALAR.clip(v, -self._vmax, self._vmax)
+        if self._vmax > 0.0:   # kernels.SCALAR.clip written out (a call less per step)
+            m = self._vmax
+            v = m if v > m else (-m if v < -m else v)
         return Output(v, internals, self.mode)
 
     @atomic_step

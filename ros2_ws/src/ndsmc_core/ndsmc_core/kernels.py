@@ -24,6 +24,7 @@ under v_max; the plant input of Eq. 4.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 
@@ -35,25 +36,16 @@ __all__ = ['SCALAR', 'ARRAY', 'plant_functions', 'rk4', 'sigma', 'ghat',
 
 # ------------------------------------------------------------------------------- ops
 
-class _ScalarOps:
-    """Python floats, libm through :mod:`math` (the nodes' fast path)."""
+def _sign(s):
+    return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
 
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
-    tanh = staticmethod(math.tanh)
-    sqrt = staticmethod(math.sqrt)
 
-    @staticmethod
-    def sign(s):
-        return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+def _clip(x, lo, hi):
+    return hi if x > hi else (lo if x < lo else x)
 
-    @staticmethod
-    def clip(x, lo, hi):
-        return hi if x > hi else (lo if x < lo else x)
 
-    @staticmethod
-    def where(cond, a, b):
-        return a if cond else b
+def _where(cond, a, b):
+    return a if cond else b
 
 
 def _libm_tanh(a):
@@ -70,22 +62,15 @@ def _libm_tanh(a):
                        count=a.size).reshape(a.shape)
 
 
-class _ArrayOps:
-    """numpy arrays (the batch engine); tanh by libm (see :func:`_libm_tanh`)."""
-
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
-    tanh = staticmethod(_libm_tanh)
-    sqrt = staticmethod(np.sqrt)
-    sign = staticmethod(np.sign)
-    clip = staticmethod(np.clip)
-    where = staticmethod(np.where)
-
-
-#: The float form of the ops.
-SCALAR = _ScalarOps
-#: The array form of the ops.
-ARRAY = _ArrayOps
+#: The float form of the ops: Python floats, libm through :mod:`math` (the nodes' fast
+#: path). Namespaces, not classes: an instance attribute is found without the descriptor
+#: protocol of a class's staticmethod, a few tens of ns on every call of the step.
+SCALAR = types.SimpleNamespace(sin=math.sin, cos=math.cos, tanh=math.tanh, sqrt=math.sqrt,
+                               sign=_sign, clip=_clip, where=_where)
+#: The array form of the ops: numpy arrays (the batch engine); tanh by libm (see
+#: :func:`_libm_tanh`).
+ARRAY = types.SimpleNamespace(sin=np.sin, cos=np.cos, tanh=_libm_tanh, sqrt=np.sqrt,
+                              sign=np.sign, clip=np.clip, where=np.where)
 
 
 # ----------------------------------------------------------------------------- plant
@@ -166,7 +151,9 @@ def weight_rate(e1, e2, sig, W, K, rho, ops):
 
 def weight_step(W, Wd, h, w_max, ops):
     """Return W + h W', projected onto ||W||_F <= w_max (None: no projection)."""
-    W = [W[i] + h * Wd[i] for i in range(6)]
+    # six explicit terms, no comprehension: one frame less per step on the scalar path
+    W = [W[0] + h * Wd[0], W[1] + h * Wd[1], W[2] + h * Wd[2],
+         W[3] + h * Wd[3], W[4] + h * Wd[4], W[5] + h * Wd[5]]
     if w_max is None:
         return W
     wn = ops.sqrt(((((W[0] * W[0] + W[1] * W[1]) + W[2] * W[2]) + W[3] * W[3])
@@ -178,7 +165,8 @@ def weight_step(W, Wd, h, w_max, ops):
 
 def weight_rate_diff(Wd, Wd_prev, h):
     """Return W'' as the one-step difference (W'_k - W'_{k-1}) / h (observer.py)."""
-    return [(Wd[i] - Wd_prev[i]) / h for i in range(6)]
+    return [(Wd[0] - Wd_prev[0]) / h, (Wd[1] - Wd_prev[1]) / h, (Wd[2] - Wd_prev[2]) / h,
+            (Wd[3] - Wd_prev[3]) / h, (Wd[4] - Wd_prev[4]) / h, (Wd[5] - Wd_prev[5]) / h]
 
 
 def ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot):

@@ -387,12 +387,15 @@ class NeuralObserver:
             Wdd = [0.0] * 6
         self._Wd = Wd
         g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
+        # the clips of ops.clip, written out: four calls less per step on the nodes' path
         if self._gdmax > 0.0:
             m = self._gdmax
-            g1d, g2d = ops.clip(g1d, -m, m), ops.clip(g2d, -m, m)
+            g1d = m if g1d > m else (-m if g1d < -m else g1d)
+            g2d = m if g2d > m else (-m if g2d < -m else g2d)
         if self._gddmax > 0.0:
             m = self._gddmax
-            g1dd, g2dd = ops.clip(g1dd, -m, m), ops.clip(g2dd, -m, m)
+            g1dd = m if g1dd > m else (-m if g1dd < -m else g1dd)
+            g2dd = m if g2dd > m else (-m if g2dd < -m else g2dd)
         vals = (xh1, xh2, g1, g2, g1d, g2d, g1dd, g2dd)
         if not all(map(math.isfinite, vals)) or not all(map(math.isfinite, W)):
             check_finite(where, ('x1hat', 'x2hat', 'g1hat', 'g2hat', 'g1hat_dot', 'g2hat_dot',
