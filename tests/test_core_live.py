@@ -133,6 +133,16 @@ def test_controller_state_round_trip_continues_identically(mode):
         o2.load_state({'bogus': 1.0})
     with pytest.raises(ValueError, match='state of mode'):
         b.load_state({'mode': 'other'})
+    with pytest.raises(ValueError, match="state 'xd2' cannot be None"):
+        b.load_state({'xd2': None})
+    with pytest.raises(ValueError, match="state 'W' needs 6 values, got 5"):
+        o2.load_state({'W': [0.0] * 5})
+    before = o2.state()
+    with pytest.raises(ValueError, match='inf'):
+        o2.load_state({'W': [1.0] * 6, 'xh': [0.0, math.inf]})
+    assert o2.state() == before          # a refused checkpoint sets nothing
+    o2.load_state({'vprev': None})       # the observer's previous input may be unknown
+    assert o2.state()['vprev'] is None
 
 
 def test_retune_to_another_mode_needs_the_switching_controller():

@@ -18,7 +18,7 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from . import kernels, topics
-from .errors import atomic_step, check_finite, NonFiniteError
+from .errors import atomic_step, check_finite, checked_state, NonFiniteError
 from .ltro import ltro_gains, LTRO_MATRICES
 from .params import CommonParams, ControllerParams
 
@@ -127,26 +127,8 @@ class Controller:
         """
         if state.get('mode', self.mode) != self.mode:
             raise ValueError(f'{self.mode} controller: state of mode {state["mode"]!r}')
-        names = {n.lstrip('_'): n for n in self._state_attrs}
-        new = {}
-        for key, value in state.items():
-            if key in ('mode', 't'):
-                continue
-            if key not in names:
-                raise ValueError(f'{self.mode} controller: unknown state entry {key!r} '
-                                 f'(expected {", ".join(sorted(names))})')
-            old = getattr(self, names[key])
-            if isinstance(old, (list, tuple)):
-                vals = [float(v) for v in value]
-                if len(vals) != len(old):
-                    raise ValueError(f'{self.mode} controller: state {key!r} needs '
-                                     f'{len(old)} values, got {len(vals)}')
-                value = type(old)(vals)
-            else:
-                vals = [float(value)]
-                value = vals[0]
-            check_finite(f'{self.mode} controller state', [key] * len(vals), vals)
-            new[names[key]] = value
+        new = checked_state(f'{self.mode} controller', self, self._state_attrs, state,
+                            skip=('mode', 't'))
         t = state.get('t', self._t)
         self._t = None if t is None else float(t)
         for name, value in new.items():

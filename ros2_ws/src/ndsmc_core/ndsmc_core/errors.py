@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from typing import Any, Dict, Iterable, Mapping, Sequence
 
-__all__ = ['NonFiniteError', 'check_finite', 'atomic_step']
+__all__ = ['NonFiniteError', 'check_finite', 'atomic_step', 'checked_state']
 
 
 class NonFiniteError(ValueError):
@@ -50,3 +50,62 @@ def atomic_step(step):
     wrapper.__doc__ = step.__doc__
     wrapper.__wrapped__ = step
     return wrapper
+
+
+def checked_state(where: str, obj: Any, attrs: Sequence[str], state: Mapping[str, Any],
+                  skip: Sequence[str] = ('t',), nullable: Sequence[str] = ()
+                  ) -> Dict[str, Any]:
+    """Return the attributes of ``obj`` that ``state`` (a checkpoint) sets, checked.
+
+    The observer's and the controllers' ``load_state``: each entry is named as in
+    ``attrs`` without its leading underscore, takes the kind of the value it replaces
+    (a float, or a list or tuple of the same length) and must be finite. Nothing is set
+    here, so that a refused checkpoint changes nothing.
+
+    Parameters
+    ----------
+    where : str
+        The component, for the messages (e.g. ``'neural observer'``).
+    obj : object
+        Holds the current values.
+    attrs : sequence of str
+        The state attributes of ``obj``.
+    state : mapping
+        Entry name -> value.
+    skip : sequence of str
+        Entries that are not attributes (the stamp ``t``).
+    nullable : sequence of str
+        Entries that may be None.
+
+    Raises
+    ------
+    ValueError
+        An unknown entry, a None where a value is needed, a wrong length or a
+        non-finite value (:class:`NonFiniteError`).
+    """
+    names = {n.lstrip('_'): n for n in attrs}
+    new = {}
+    for key, value in state.items():
+        if key in skip:
+            continue
+        if key not in names:
+            raise ValueError(f'{where}: unknown state entry {key!r} '
+                             f'(expected {", ".join(sorted(names))})')
+        old = getattr(obj, names[key])
+        if value is None:
+            if key not in nullable:
+                raise ValueError(f'{where}: state {key!r} cannot be None')
+            new[names[key]] = None
+            continue
+        if isinstance(old, (list, tuple)):
+            vals = [float(v) for v in value]
+            if len(vals) != len(old):
+                raise ValueError(f'{where}: state {key!r} needs {len(old)} values, got '
+                                 f'{len(vals)}')
+            value = type(old)(vals)
+        else:
+            vals = [float(value)]
+            value = vals[0]
+        check_finite(f'{where} state', [key] * len(vals), vals)
+        new[names[key]] = value
+    return new

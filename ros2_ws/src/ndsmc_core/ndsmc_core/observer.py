@@ -54,7 +54,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import kernels, linalg, topics
-from .errors import atomic_step, check_finite, NonFiniteError
+from .errors import atomic_step, check_finite, checked_state, NonFiniteError
 from .params import CommonParams, ObserverParams
 
 __all__ = ['Estimate', 'NeuralObserver', 'OracleObserver', 'NonFiniteError', 'sigma',
@@ -243,31 +243,8 @@ class NeuralObserver:
         ValueError
             On an unknown entry, a wrong length or a non-finite value.
         """
-        names = {n.lstrip('_'): n for n in self._state_attrs}
-        new = {}
-        for key, value in state.items():
-            if key == 't':
-                continue
-            if key not in names:
-                raise ValueError(f'neural observer: unknown state entry {key!r} '
-                                 f'(expected {", ".join(sorted(names))})')
-            old = getattr(self, names[key])
-            if value is None:
-                if key not in ('vprev', 'hprev'):
-                    raise ValueError(f'neural observer: state {key!r} cannot be None')
-                new[names[key]] = None
-                continue
-            if isinstance(old, (list, tuple)):
-                vals = [float(v) for v in value]
-                if len(vals) != len(old):
-                    raise ValueError(f'neural observer: state {key!r} needs {len(old)} '
-                                     f'values, got {len(vals)}')
-                value = type(old)(vals)
-            else:
-                vals = [float(value)]
-                value = vals[0]
-            check_finite('neural observer state', [key] * len(vals), vals)
-            new[names[key]] = value
+        new = checked_state('neural observer', self, self._state_attrs, state,
+                            nullable=('vprev', 'hprev'))
         t = state.get('t', self._t)
         self._t = None if t is None else float(t)
         for name, value in new.items():
