@@ -29,7 +29,9 @@ VALIDATORS = {params.COMMON_SECTION: params.common_params, 'plant_sim': params.p
 def test_specs_cover_every_dataclass_field_with_its_default(section):
     cls, specs = CLASSES[section], OWN_SPECS[section]
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    assert sorted(fields) == sorted(s.field for s in specs)
+    # and PlantParams' model_params: the plant's own parameters, specs of its model
+    extra = ['model_params'] if section == 'plant_sim' else []
+    assert sorted(fields) == sorted([s.field for s in specs] + extra)
     default = cls()
     for s in specs:
         value = getattr(default, s.field)

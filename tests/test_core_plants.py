@@ -25,6 +25,7 @@ CONFIG = [ROOT / 'config' / f'{n}.yaml'
 PLUGIN = '''
 import numpy as np
 
+from ndsmc_core.params import ParamSpec
 from ndsmc_core.plants import Plant
 
 
@@ -32,10 +33,13 @@ class Levitator(Plant):
     """A magnetic levitator about its set gap, with a coil lag (numpy, floats and arrays)."""
 
     description = 'magnetic levitator about its set gap'
+    params = (ParamSpec('stiffness', 'float', 2.0,
+                        'Magnetic stiffness about the set gap [1/s^2].', 'finite and > 0',
+                        positive=True),)
 
     def g(self, t, x1, x2):
         return (0.1 * np.tanh(x1) * np.cos(t),
-                2.0 * x1 - 0.3 * x2 * np.abs(x2) + 0.4 * np.sin(3.0 * t))
+                self.stiffness * x1 - 0.3 * x2 * np.abs(x2) + 0.4 * np.sin(3.0 * t))
 
 
 class Breaks(Plant):
@@ -84,9 +88,9 @@ def _env(plugin_dir):
                              if p]))
 
 
-def _params_file(path, model, x0=(0.5, -0.5)):
+def _params_file(path, model, x0=(0.5, -0.5), own=''):
     path.write_text(f'plant_sim:\n  ros__parameters:\n    model: "{model}"\n'
-                    f'    x0: [{x0[0]}, {x0[1]}]\n')
+                    f'    x0: [{x0[0]}, {x0[1]}]\n' + (f'    plant: {own}\n' if own else ''))
     return path
 
 
@@ -143,12 +147,53 @@ def test_a_diverging_plant_is_named_in_the_message():
         m.step_floats(0.0, 1e200, 1e200, 0.0, 0.01)
 
 
+# --------------------------------------------------------- the plant's own parameters
+
+def test_a_plants_own_parameter_comes_from_the_yaml_and_changes_its_g(plugin_dir, tmp_path):
+    pf = _params_file(tmp_path / 'p.yaml', 'levitator:Levitator', own='{stiffness: 1.5}')
+    p = params.plant_params(params.load(pf, 'plant_sim'))
+    assert p.model_params == (('stiffness', 1.5),)
+    assert params.as_ros_values(p)['plant.stiffness'] == 1.5
+    soft = plant.PlantModel(p).uncertainty(0.0, (0.4, 0.0))
+    stiff = plant.PlantModel(params.PlantParams(model='levitator:Levitator'))
+    assert stiff.plant.stiffness == 2.0          # the spec's default
+    np.testing.assert_allclose(soft[1], 1.5 * 0.4 + 0.4 * np.sin(0.0))
+    np.testing.assert_allclose(stiff.uncertainty(0.0, (0.4, 0.0))[1], 2.0 * 0.4)
+    spec, = params.model_specs('levitator:Levitator')
+    assert spec.name == 'plant.stiffness' and spec.read_only
+
+
+@pytest.mark.parametrize('own, says', [
+    ('{stiffness: -1.0}', "parameter 'plant.stiffness' = -1.0 is refused"),
+    ('{stiffness: oops}', "parameter 'plant.stiffness' = 'oops' is refused"),
+    ('{stifness: 1.0}', "parameter 'plant.stifness' = 1.0 is refused: unknown parameter of "
+                        "plant 'levitator:Levitator' (rule: stiffness)"),
+])
+def test_a_bad_own_parameter_is_refused_naming_file_parameter_value_and_rule(
+        plugin_dir, tmp_path, own, says):
+    pf = _params_file(tmp_path / 'p.yaml', 'levitator:Levitator', own=own)
+    with pytest.raises(params.ParameterError) as exc:
+        params.plant_params(params.load(pf, 'plant_sim'))
+    assert str(exc.value).startswith(str(pf)) and says in str(exc.value)
+
+
+def test_a_plant_without_own_parameters_refuses_one(tmp_path):
+    pf = _params_file(tmp_path / 'p.yaml', 'improved', own='{stiffness: 1.0}')
+    with pytest.raises(params.ParameterError, match='has no parameters of its own'):
+        params.plant_params(params.load(pf, 'plant_sim'))
+    with pytest.raises(params.ParameterError, match='unknown parameter'):
+        params.PlantParams(model_params={'stiffness': 1.0})
+
+
 # ------------------------------------------------------------ the plug-in in every tool
 
 @pytest.mark.parametrize('mode', params.MODES)
 def test_a_plugin_runs_in_the_batch_engine_equal_to_the_scalar_loop(plugin_dir, mode):
     x0s = [(0.5, -0.5), (-1.0, 1.0), (0.0, 2.0)]
     pl = [params.PlantParams(model='levitator:Levitator', x0=x0) for x0 in x0s]
+    # a member with its own value of the plant's parameter (an array in the batch)
+    pl.append(params.PlantParams(model='levitator:Levitator', x0=(0.5, -0.5),
+                                 model_params={'stiffness': 1.2}))
     # and a batch that mixes the plug-in with the paper's plant
     pl.append(params.PlantParams(model='improved', x0=(-1.0, 3.0)))
     n = len(pl)
@@ -164,7 +209,8 @@ def test_a_plugin_runs_in_the_batch_engine_equal_to_the_scalar_loop(plugin_dir, 
 
 
 def test_a_plugin_outside_the_repository_runs_through_ndsmc_sim(plugin_dir, tmp_path):
-    pf = _params_file(tmp_path / 'levitator.yaml', 'levitator:Levitator')
+    pf = _params_file(tmp_path / 'levitator.yaml', 'levitator:Levitator',
+                      own='{stiffness: 1.5}')
     out = tmp_path / 'sim'
     res = subprocess.run(['ndsmc-sim', '--mode', 'dsmc', '--params', *map(str, CONFIG),
                           str(pf), '--duration', '2', '--out', str(out)],
@@ -172,7 +218,8 @@ def test_a_plugin_outside_the_repository_runs_through_ndsmc_sim(plugin_dir, tmp_
     assert res.returncode == 0, res.stderr
     data = np.genfromtxt(out / 'samples.csv', delimiter=',', names=True)
     import levitator
-    m = plant.PlantModel(params.PlantParams(model='levitator:Levitator'))
+    m = plant.PlantModel(params.PlantParams(model='levitator:Levitator',
+                                            model_params={'stiffness': 1.5}))
     assert isinstance(m.plant, levitator.Levitator)
     g = np.array([m.uncertainty(t, (a, b)) for t, a, b in zip(data['t'], data['x1'],
                                                               data['x2'])])

@@ -110,7 +110,8 @@ def test_composed_lockstep_run_equals_offline_simulation(tmp_path):
 
 
 def test_a_plugin_plant_on_the_graph_equals_ndsmc_sim(tmp_path):
-    """A plant from a module only PYTHONPATH names: plant_sim loads it, lockstep == sim."""
+    """A plant from a module only PYTHONPATH names: plant_sim loads it and declares its own
+    parameter (plant.stiffness, set by -p), lockstep == sim."""
     import os
     import subprocess
 
@@ -125,12 +126,14 @@ def test_a_plugin_plant_on_the_graph_equals_ndsmc_sim(tmp_path):
     with rosgraph.domain_id() as did:
         res = graph_util.run_loop(did, bags, 'plugin', '--mode', 'dsmc', '--duration', '3',
                                   '--timing', 'lockstep', '--param',
-                                  f'plant_sim:model:={model}',
+                                  f'plant_sim:model:={model}', '--param',
+                                  'plant_sim:plant.stiffness:=1.5',
                                   extra_env={'PYTHONPATH': path})
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-4000:]
     graph = graph_util.read_signals(bags / 'plugin')
     pf = tmp_path / 'model.yaml'
-    pf.write_text(f'plant_sim:\n  ros__parameters:\n    model: "{model}"\n')
+    pf.write_text(f'plant_sim:\n  ros__parameters:\n    model: "{model}"\n'
+                  '    plant: {stiffness: 1.5}\n')
     subprocess.run(['ndsmc-sim', '--mode', 'dsmc', '--params',
                     *map(str, graph_util.PARAM_FILES), str(pf), '--duration', '3', '--out',
                     str(tmp_path / 'sim')], check=True, capture_output=True, text=True,
@@ -139,3 +142,7 @@ def test_a_plugin_plant_on_the_graph_equals_ndsmc_sim(tmp_path):
     assert len(graph['t']) == data['t'].size == 300
     for c in ('x1', 'x2', 'g1', 'g2', 'x1hat', 'g1hat', 'W11', 'u', 'v', 's1', 's2'):
         np.testing.assert_allclose(graph[c], data[c], rtol=0, atol=1e-9, err_msg=c)
+    # the plant's g2 at step 0 is that of stiffness 1.5, not of the default 2.0
+    x1, x2, t = data['x1'][0], data['x2'][0], data['t'][0]
+    assert graph['g2'][0] == pytest.approx(1.5 * x1 - 0.3 * x2 * abs(x2) + 0.4 * np.sin(3 * t),
+                                           abs=1e-12)

@@ -76,6 +76,11 @@ class PlantSim(node_support.ManagedNode):
         super().__init__(NODE_NAME)
         self._src = params_ros.source_text()
         self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
+        # the plant's own parameters (plant.NAME), by the specs of its model
+        own = params_ros.declare_specs(
+            self, params.declared_model_specs(self._values['model']), self._src)
+        self._values.update(own)
+        self._values.origin.update(own.origin)
         params_ros.check_unknown(self, NODE_NAME)
         params_ros.refuse_runtime_changes(self)
         # The run's end (run_node spins until it is done): one per process, a cleanup

@@ -83,14 +83,30 @@ class Members:
     gdd_max: np.ndarray = None  # (N,) bound on |ghat''|, 0 = off
     init_meas: np.ndarray = None  # (N,) bool: xhat starts at the first measured x
     model: np.ndarray = None    # (N,) the plant models (object array of str)
+    model_params: np.ndarray = None  # (N,) each member's PlantParams.model_params (objects)
 
     @functools.cached_property
     def plants(self):
-        """Return [(plant with array ops, mask (N,) bool or None when it is every member)]."""
+        """Return [(plant with array ops, mask (N,) bool or None when it is every member)].
+
+        A plant's own parameter is a number where every member of its model has the same
+        value, else an array (N,) of the members' values (the others' are its default).
+        """
         names = ['improved'] if self.model is None else list(dict.fromkeys(self.model))
-        if len(names) == 1:
-            return [(plants.resolve(names[0])(OPS), None)]
-        return [(plants.resolve(m)(OPS), self.model == m) for m in names]
+        parts = []
+        for m in names:
+            mask = None if len(names) == 1 else self.model == m
+            cls = plants.resolve(m)
+            values = {}
+            for spec in cls.params:
+                col = []
+                for i in range(self.n):
+                    own = self.model_params is not None and (mask is None or mask[i])
+                    col.append(dict(self.model_params[i]).get(spec.name, spec.default)
+                               if own else spec.default)
+                values[spec.name] = col[0] if all(v == col[0] for v in col) else np.array(col)
+            parts.append((cls(OPS, **values), mask))
+        return parts
 
     def take(self, sl: slice) -> 'Members':
         """Return the members of the slice ``sl`` (same mode, switching and dt)."""
@@ -203,7 +219,16 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
         gdd_max=arr([_opt(o, 'ghat_ddot_max') for o in observers]),
         init_meas=np.array([_opt(o, 'start', 'fixed') == 'measured'
                             for o in observers]),
-        model=np.array([p.model for p in plants], dtype=object))
+        model=np.array([p.model for p in plants], dtype=object),
+        model_params=_objects([p.model_params for p in plants]))
+
+
+def _objects(items) -> np.ndarray:
+    """Return an object array (N,) holding ``items`` as they are (tuples stay tuples)."""
+    out = np.empty(len(items), dtype=object)
+    for i, item in enumerate(items):
+        out[i] = item
+    return out
 
 
 def _opt(o, name, default=0.0):

@@ -44,7 +44,8 @@ class PlantModel:
 
     def __init__(self, plant_params: PlantParams = PlantParams()):
         self.params = plant_params
-        self.plant = plants.resolve(plant_params.model)(SCALAR)
+        self.plant = plants.resolve(plant_params.model)(SCALAR,
+                                                        **dict(plant_params.model_params))
         self.name = plant_params.model
         # amplitudes of g1, g2, None where switched off (1.0 * g is exact, so the paper
         # plant is unchanged to the bit)

@@ -44,8 +44,9 @@ class Plant:
     """Base class of a plant: x1' = x2 + g1(t, x), x2' = v + g2(t, x).
 
     Subclass it and define :meth:`g`. Optional class attributes: ``description`` (one
-    line, shown by the tools), ``x0`` (a suggested initial state, for the docs). The
-    optional :meth:`g_derivatives` gives the exact g' and g'' the oracle observer needs.
+    line, shown by the tools), ``x0`` (a suggested initial state, for the docs),
+    ``params`` (the plant's own parameters). The optional :meth:`g_derivatives` gives the
+    exact g' and g'' the oracle observer needs.
 
     Parameters
     ----------
@@ -53,15 +54,32 @@ class Plant:
         ``ndsmc_core.kernels.SCALAR`` (floats) or ``ARRAY`` (numpy, the default). A
         plant may use ``self.ops.sin`` etc. for the fast float path of the nodes; a
         plant written with numpy functions works on both and can ignore it.
+    **values
+        The plant's own parameters by name, validated by the caller
+        (``ndsmc_core.params.PlantParams.model_params``); each becomes an attribute, the
+        ones not given take their spec's default. In the batch engine a value may be an
+        array (N,) of one value per run.
     """
 
     #: One line on what the plant is.
     description = ''
     #: A suggested initial state [x1, x2], or None.
     x0: Optional[Tuple[float, float]] = None
+    #: The plant's own parameters: ``ndsmc_core.params.ParamSpec`` of type float, int or
+    #: bool, read-only, set on plant_sim as ``plant.NAME`` (in YAML ``plant: {NAME: v}``)
+    #: and read in :meth:`g` as ``self.NAME``.
+    params: Tuple = ()
 
-    def __init__(self, ops=None):
+    def __init__(self, ops=None, **values):
         self.ops = ARRAY if ops is None else ops
+        names = [spec.name for spec in self.params]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise PlantError(f'{type(self).__name__}: unknown parameter(s) '
+                             f'{", ".join(unknown)} (its parameters: '
+                             f'{", ".join(names) if names else "none"})')
+        for spec in self.params:
+            setattr(self, spec.name, values.get(spec.name, spec.default))
 
     @property
     def name(self) -> str:

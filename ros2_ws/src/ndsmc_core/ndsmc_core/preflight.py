@@ -184,9 +184,16 @@ def parse_node_args(node: str, ros_args: Sequence[str]) -> NodeArgs:
 
 # ------------------------------------------------------------------------ the check
 
-def node_specs(node: str) -> Tuple[params.ParamSpec, ...]:
-    """Every parameter ``node`` declares (params.SPECS: the math and the graph settings)."""
-    return tuple(params.SPECS[node])
+def node_specs(node: str, model: Optional[str] = None) -> Tuple[params.ParamSpec, ...]:
+    """Every parameter ``node`` declares (params.SPECS: the math and the graph settings).
+
+    plant_sim also declares the own parameters of its plant ``model`` (its default without).
+    """
+    specs = tuple(params.SPECS[node])
+    if node == params.NODE_NAMES[0]:
+        specs += params.declared_model_specs(
+            params.defaults(node)['model'] if model is None else model)
+    return specs
 
 
 def _source_text(a: NodeArgs) -> str:
@@ -232,7 +239,7 @@ def check_node(a: NodeArgs) -> List[str]:
     except params.ParameterError as exc:
         raise PreflightError(str(exc)) from None
     src = _source_text(a)
-    specs = node_specs(a.node)
+    specs = node_specs(a.node, values.get('model'))
     checked = params.ParamValues()
     # 1. declared types (rclpy refuses a value of another ROS type at declaration)
     for spec in specs:

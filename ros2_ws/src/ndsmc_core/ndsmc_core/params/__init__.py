@@ -22,22 +22,23 @@ from .loading import (apply_changes, as_ros_values, check_cross, common_params,
                       controller_params, flatten, load, load_texts, node_settings,
                       NodeSettings,
                       observer_params, ParamValues, plant_params, validate_node)
-from .paper import (ALL_NODES, COMMON_SECTION, COMMON_SPECS, CommonParams, CONTROLLER_SPECS,
-                    ControllerParams, defaults, GRAPH_SPECS, LAWS, MODELS, MODES, NODE_NAMES,
-                    OBSERVER_SPECS, ObserverParams, owner_of, PAPER_MODELS, parse_schedule,
-                    PLANT_SPECS, PlantParams, RECORDER, ROS_BUILTIN, SPECS, STARTS, SWITCHINGS,
-                    TIMINGS)
+from .paper import (ALL_NODES, check_model_params, COMMON_SECTION, COMMON_SPECS, CommonParams,
+                    CONTROLLER_SPECS, ControllerParams, declared_model_specs, defaults,
+                    GRAPH_SPECS, LAWS, model_specs, MODELS, MODES, NODE_NAMES, OBSERVER_SPECS,
+                    ObserverParams, owner_of, PAPER_MODELS, parse_schedule, PLANT_PARAM_TYPES,
+                    PLANT_PREFIX, PLANT_SPECS, PlantParams, RECORDER, ROS_BUILTIN, SPECS, STARTS,
+                    SWITCHINGS, TIMINGS)
 from .recorder import qos_overrides_refusal, RECORDER_SPECS
 
 __all__ = [
     'DT', 'ParameterError', 'ParamSpec', 'CommonParams', 'PlantParams', 'ObserverParams',
     'ControllerParams', 'SPECS', 'COMMON_SECTION', 'NODE_NAMES', 'ParamValues', 'load',
-    'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults',
-    'MODES', 'LAWS', 'MODELS', 'PAPER_MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS',
-    'apply_changes',
+    'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults', 'MODES',
+    'LAWS', 'MODELS', 'PAPER_MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS', 'apply_changes',
     'check_cross', 'specs_of', 'spec_dataclass', 'owner_of', 'RECORDER', 'RECORDER_SPECS',
     'ALL_NODES', 'qos_overrides_refusal', 'check_change', 'ROS_TYPES', 'ROS_BUILTIN',
     'COMMON_SPECS', 'PLANT_SPECS', 'OBSERVER_SPECS', 'CONTROLLER_SPECS', 'GRAPH_SPECS',
-    'AUTOSTART', 'NodeSettings', 'node_settings', 'as_ros_values', 'validate_node',
-    'flatten', 'parse_schedule', 'load_texts',
+    'AUTOSTART', 'NodeSettings', 'node_settings', 'as_ros_values', 'validate_node', 'flatten',
+    'parse_schedule', 'load_texts', 'model_specs', 'check_model_params', 'declared_model_specs',
+    'PLANT_PREFIX', 'PLANT_PARAM_TYPES',
 ]

@@ -289,20 +289,32 @@ def _field_default(spec: ParamSpec):
 
 def spec_dataclass(name: str, specs: Sequence[ParamSpec], doc: str,
                    namespace: Optional[Mapping[str, Any]] = None,
-                   module: str = 'ndsmc_core.params'):
+                   module: str = 'ndsmc_core.params', extra=None):
     """Return a frozen dataclass with one field per spec (name ``spec.field``, the spec's default).
 
     Construction validates every field by its spec (``ParameterError`` naming it), and
     stores the canonical value (floats, tuples). ``cls.SPECS`` is the spec tuple.
     ``module`` is where the class can be imported from (pickling, as the batch engine's
-    worker processes do): ``ndsmc_core.params`` for the package's own.
+    worker processes do): ``ndsmc_core.params`` for the package's own. ``extra`` is
+    ``(field name, default, check)`` of one more field whose specs depend on the other
+    fields (the plant's own parameters): after the specs' checks ``check(obj, value)``
+    returns its canonical value or raises ParameterError.
     """
     specs = tuple(specs)
     fields = [(s.field, _PY_TYPES[s.type], dataclasses.field(default=_field_default(s)))
               for s in specs]
     lines = [f'    {s.field} : {s.type}, default {_field_default(s)!r}' for s in specs]
     ns = dict(namespace or {})
-    ns['__post_init__'] = lambda self: _post_init(self, specs)
+    if extra is None:
+        ns['__post_init__'] = lambda self: _post_init(self, specs)
+    else:
+        extra_name, extra_default, extra_check = extra
+        fields.append((extra_name, tuple, dataclasses.field(default=extra_default)))
+
+        def post_init(self):
+            _post_init(self, specs)
+            object.__setattr__(self, extra_name, extra_check(self, getattr(self, extra_name)))
+        ns['__post_init__'] = post_init
     ns['__doc__'] = doc + '\n\n    Fields (generated from the specs)\n    ------\n' + \
         '\n'.join(lines) + '\n'
     ns['SPECS'] = specs

@@ -27,9 +27,9 @@ import numpy as np
 import yaml
 
 from .engine import check_change, ParameterError, specs_of
-from .paper import (_CLASSES, COMMON_SECTION, COMMON_SPECS, CommonParams, ControllerParams,
-                    defaults, GRAPH_SPECS, LTRO_RULE, ObserverParams, PlantParams, RECORDER,
-                    ROS_BUILTIN, SPECS)
+from .paper import (_CLASSES, check_model_params, COMMON_SECTION, COMMON_SPECS, CommonParams,
+                    ControllerParams, defaults, GRAPH_SPECS, LTRO_RULE, ObserverParams,
+                    PLANT_PREFIX, PlantParams, RECORDER, ROS_BUILTIN, SPECS)
 from .. import linalg
 from ..ltro import ltro_gains, LTRO_MATRICES
 
@@ -143,11 +143,13 @@ def _build(node_name: str, values: Mapping[str, Any], source: str, strict: bool)
     values = {} if values is None else values
     origin = getattr(values, 'origin', {})
     own = {s.name for s in specs}
+    plant_own = node_name == 'plant_sim'
     if strict:
         known = own | {s.name for s in SPECS.get(node_name, ())} | {
             s.name for s in COMMON_SPECS} | set(ROS_BUILTIN)
         for name in values:
-            if name not in known and not name.startswith('qos_overrides.'):
+            if name not in known and not name.startswith('qos_overrides.') and not (
+                    plant_own and name.startswith(PLANT_PREFIX)):
                 where = origin.get(name, source)
                 raise ParameterError(
                     f"{where}: parameter '{name}' = {values[name]!r} is refused: unknown "
@@ -157,6 +159,11 @@ def _build(node_name: str, values: Mapping[str, Any], source: str, strict: bool)
         if spec.name in values:
             kwargs[spec.field] = spec.validate(values[spec.name],
                                                origin.get(spec.name, source))
+    if plant_own:   # the plant's own parameters, by the specs of its model
+        kwargs['model_params'] = check_model_params(
+            kwargs.get('model', cls.model),
+            {n[len(PLANT_PREFIX):]: v for n, v in values.items() if n.startswith(PLANT_PREFIX)},
+            lambda name: origin.get(name, source))
     out = cls(**kwargs)
     if node_name != COMMON_SECTION and _CROSS.get(node_name):
         check_cross(out, common_params(values, source), source)
@@ -275,8 +282,10 @@ def as_ros_values(p) -> Dict[str, Any]:
     """ROS parameter name -> value (lists for arrays) of a params dataclass."""
     for cls, specs in _CLASSES.values():
         if isinstance(p, cls):
-            return {s.name: (list(getattr(p, s.field)) if s.type.endswith('_array')
-                             else getattr(p, s.field)) for s in specs}
+            out = {s.name: (list(getattr(p, s.field)) if s.type.endswith('_array')
+                            else getattr(p, s.field)) for s in specs}
+            out.update((PLANT_PREFIX + n, v) for n, v in getattr(p, 'model_params', ()))
+            return out
     raise TypeError(f'not an ndsmc params dataclass: {type(p).__name__}')
 
 

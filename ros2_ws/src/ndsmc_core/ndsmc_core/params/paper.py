@@ -11,11 +11,12 @@ replaced by ``_`` (``smc.k`` -> ``smc_k``).
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Tuple
+import dataclasses
+from typing import Any, Callable, Dict, Optional, Tuple
 
 from . import graph, recorder, schedule_entries
-from .engine import DT, ParamSpec, spec_dataclass
-from ..plants import BUILTIN, check_model
+from .engine import DT, ParameterError, ParamSpec, spec_dataclass
+from ..plants import BUILTIN, check_model, Plant, PlantError, resolve
 
 COMMON_SECTION = '/**'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
@@ -243,9 +244,100 @@ CommonParams = spec_dataclass(
     'CommonParams', COMMON_SPECS,
     'Parameters every node shares (the ``/**`` section): dt, the state feedback and the '
     'schedule.', {'A': property(_A)})
+#: The namespace of a plant's own parameters on plant_sim: ``plant.NAME`` (in YAML
+#: ``plant: {NAME: value}``); docs/plants.md.
+PLANT_PREFIX = 'plant.'
+#: The types a plant's own parameter may have: one number or switch per run, so that the
+#: batch engine can give each member its own value.
+PLANT_PARAM_TYPES = ('float', 'int', 'bool')
+
+
+def model_specs(model: str) -> Tuple[ParamSpec, ...]:
+    """Return the specs of the plant ``model``'s own parameters as plant_sim declares them.
+
+    They are the plant class's ``params``, named ``plant.NAME`` and read-only (a plant is
+    fixed for a run).
+
+    Raises
+    ------
+    PlantError
+        ``model`` names no plant, or its ``params`` break the contract.
+    """
+    out = []
+    for spec in resolve(model).params:
+        name = getattr(spec, 'name', '')
+        if not (isinstance(spec, ParamSpec) and spec.type in PLANT_PARAM_TYPES
+                and name.isidentifier() and not hasattr(Plant, name)):
+            raise PlantError(
+                f'plant model {model!r}: its params must be ndsmc_core.params.ParamSpec of '
+                f'type {", ".join(PLANT_PARAM_TYPES)}, each named by an identifier that is '
+                f'not an attribute of Plant; got {name or spec!r}')
+        out.append(dataclasses.replace(spec, name=PLANT_PREFIX + name, read_only=True,
+                                       reason=spec.reason or _WHY_PLANT))
+    return tuple(out)
+
+
+def declared_model_specs(model: Any) -> Tuple[ParamSpec, ...]:
+    """Return the plant's own parameters that plant_sim declares for ``model``.
+
+    :func:`model_specs`; none where ``model`` names no plant or breaks the contract: the
+    node's configure (and the pre-flight) then refuse the model with the core's message.
+    """
+    try:
+        return model_specs(model)
+    except PlantError:
+        return ()
+
+
+def check_model_params(model: str, given: Any,
+                       source_of: Callable[[str], str] = lambda name: 'PlantParams(...)'
+                       ) -> Tuple[Tuple[str, Any], ...]:
+    """Return the plant's own parameters, validated: (NAME, value) of each, in spec order.
+
+    Parameters
+    ----------
+    model : str
+        The plant.
+    given : mapping or pairs
+        NAME (without ``plant.``) -> value; the rest take the plant's defaults.
+    source_of : callable
+        ``plant.NAME`` -> where its value came from, for the messages.
+
+    Raises
+    ------
+    ParameterError
+        An unknown name or a value breaking its spec (source, parameter, value, rule).
+    """
+    try:
+        given = dict(given)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{source_of('plant')}: the plant's parameters {given!r} are "
+                             'refused: expected NAME -> value pairs') from None
+    try:
+        specs = {s.name[len(PLANT_PREFIX):]: s for s in model_specs(model)}
+    except PlantError as exc:
+        raise ParameterError(f"{source_of('model')}: parameter 'model' = {model!r} is "
+                             f'refused: {exc}') from None
+    for name, value in given.items():
+        if name not in specs:
+            raise ParameterError(
+                f"{source_of(PLANT_PREFIX + str(name))}: parameter '{PLANT_PREFIX}{name}' = "
+                f'{value!r} is refused: unknown parameter of plant {model!r} (rule: '
+                f"{', '.join(specs) if specs else 'it has no parameters of its own'})")
+    return tuple((name, spec.validate(given.get(name, spec.default), source_of(spec.name)))
+                 for name, spec in specs.items())
+
+
+def _model_params(p, given) -> Tuple[Tuple[str, Any], ...]:
+    return check_model_params(p.model, given)
+
+
 PlantParams = spec_dataclass(
     'PlantParams', PLANT_SPECS,
-    'Duffing-Holmes plant (Eq. 78/79), its initial state and the run length.')
+    'The plant (``model``, docs/plants.md), its initial state, switches and the run '
+    "length; ``model_params`` the plant's own parameters (``plant.NAME`` on plant_sim) "
+    'as (NAME, value) pairs in the order of its specs.',
+    extra=('model_params', (), _model_params))
 ObserverParams = spec_dataclass('ObserverParams', OBSERVER_SPECS, 'Neural observer (Eq. 8-17).')
 ControllerParams = spec_dataclass(
     'ControllerParams', CONTROLLER_SPECS,
