@@ -2,10 +2,11 @@
 
 Each decision class on its own: layout/finiteness/magnitude check, the stamp gate with
 re-synchronisation, the interval rule, the controller's and observer's matchers, the
-plant's schedulers and start gate, the watchdog and the second-publisher watch. Plus
-the two inputs that killed the loop (issue 10): a stamp of 1e12 followed by normal
-stamps, and the finite absurd state [1.0, 1e300, -1e300]; and hypothesis: arbitrary
-message sequences never give a non-finite output nor a gate or matcher that is stuck.
+watchdog and the second-publisher watch (plant_sim's schedulers and start gate:
+tests/test_core_plant_stepping.py). Plus the two inputs that killed the loop (issue
+10): a stamp of 1e12 followed by normal stamps, and the finite absurd state
+[1.0, 1e300, -1e300]; and hypothesis: arbitrary message sequences never give a
+non-finite output nor a gate or matcher that is stuck.
 """
 
 import math
@@ -364,48 +365,6 @@ def test_pairing_gives_the_mean_of_the_piecewise_input_a_driver_echoes():
     assert r[2] == 1.0 and p.v_mean is None
 
 
-# ------------------------------------------------------------------ plant schedulers
-
-def test_lockstep_scheduler_waits_for_command_and_sync_topics():
-    s = inputs.LockstepScheduler(['/observer/estimate'])
-    assert not s.command(0.01, 1.0, 5.0, 0.0) and s.unexpected == 1
-    assert not s.command(0.0, 1.0, 5.0, None)            # not started
-    assert s.command(0.0, 1.0, 5.0, 0.0)
-    assert s.ready(0.0) is None
-    s.sync('/observer/estimate', 0.0)
-    assert s.ready(0.0) == (0.0, 1.0, 5.0)
-    assert s.ready(0.0) is None                          # taken
-
-
-def test_real_time_commands_only_for_published_stamps():
-    r = inputs.RealTimeCommands(0.05, 'hold', history=10)
-    for k in range(20):
-        r.published(k * DT)
-    assert not r.command(1e12, 1.0, 0.0) and r.unknown_stamp == 1
-    assert not r.command(0.05, 1.0, 0.0) and r.unknown_stamp == 2   # forgotten (history)
-    assert r.command(0.15, 2.0, 1.0)
-    assert not r.command(0.12, 3.0, 1.0) and r.unexpected == 1      # older than held
-    assert r.for_step(0.15) == (2.0, False)
-    assert r.for_step(0.25) == (2.0, True)                          # stale, hold
-    z = inputs.RealTimeCommands(0.05, 'zero')
-    assert z.for_step(0.0) == (0.0, True)
-    assert r.take_arrival(0.15) == 1.0 and r.take_arrival(0.15) is None
-
-
-def test_start_gate():
-    g = inputs.StartGate(['controller'], 'recorder', settle=1.0)
-    eps = frozenset({('/plant/state', 'sub', 'controller'), ('/plant/state', 'pub', 'plant'),
-                     ('/plant/state', 'sub', 'recorder')})
-    own = {'/plant/state': 2}
-    ready, missing, unmatched = g.evaluate(frozenset({'controller'}), eps, own, 0.0)
-    assert not ready and not missing and not unmatched     # settling
-    assert g.evaluate(frozenset({'controller'}), eps, own, 1.0)[0]
-    ready, missing, _ = g.evaluate(frozenset(), frozenset(), {}, 2.0)
-    assert not ready and missing == ['controller']
-    ready, _, unmatched = g.evaluate(frozenset({'controller'}), eps, {'/plant/state': 1}, 9.0)
-    assert not ready and unmatched == ['/plant/state']
-
-
 # ------------------------------------------------------------ watchdog, publishers
 
 def test_watchdog_trips_once_per_outage_and_only_when_armed():
@@ -625,24 +584,3 @@ def test_junk_on_the_state_topic_never_changes_the_loop(junk_list):
 
 
 _CLEAN = {}
-
-
-def test_start_gate_waits_for_managed_nodes_to_be_active():
-    g = inputs.StartGate(['controller', 'neural_observer', 'recorder'], settle=0.0)
-    eps = frozenset({('/plant/state', 'sub', n)
-                     for n in ('controller', 'neural_observer', 'recorder')})
-    names = frozenset({'controller', 'neural_observer', 'recorder'})
-    ready, missing, _ = g.evaluate(names, eps, {}, 0.0,
-                                   {'controller': 'inactive', 'neural_observer': 'active'})
-    assert not ready and missing == ['controller (inactive)']
-    ready, missing, _ = g.evaluate(names, eps, {}, 1.0,
-                                   {'controller': 'unknown', 'neural_observer': 'unknown'})
-    assert not ready and missing == ['controller (unknown)', 'neural_observer (unknown)']
-    # an unconfigured node has no subscription: missing by the graph already
-    ready, missing, _ = g.evaluate(names, eps - {('/plant/state', 'sub', 'controller')}, {},
-                                   2.0, {'controller': 'unconfigured'})
-    assert not ready and missing == ['controller']
-    # the recorder is not managed (not in the states): the graph alone judges it
-    assert g.evaluate(names, eps, {}, 3.0, {'controller': 'active',
-                                            'neural_observer': 'active'})[0]
-    assert g.evaluate(names, eps, {}, 4.0)[0]

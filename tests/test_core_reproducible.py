@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ndsmc_core import (controllers, inputs, kernels, linalg, loop, observer, params, plant)
+from ndsmc_core import (controllers, inputs, kernels, linalg, loop, observer, params, plant,
+                        plant_stepping)
 
 COMMON = params.CommonParams()
 RNG_SEEDS = range(40)
@@ -177,7 +178,7 @@ def test_a_short_run_of_each_mode_equals_the_golden_bits(mode):
 # ------------------------------------------------------------ no BLAS, no LAPACK
 
 #: Modules whose code runs at every step (and at configure) of the loop.
-STEP_MODULES = (plant, observer, controllers, kernels, loop, inputs, linalg)
+STEP_MODULES = (plant, observer, controllers, kernels, loop, inputs, plant_stepping, linalg)
 
 
 class _Forbidden(AssertionError):

@@ -56,7 +56,7 @@ from typing import Dict
 
 from lifecycle_msgs.srv import GetState
 from ndsmc import input_adapter, messages, node_support, params_ros
-from ndsmc_core import inputs, params, plant, topics
+from ndsmc_core import params, plant, plant_stepping, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
@@ -149,10 +149,10 @@ class PlantSim(node_support.ManagedNode):
                                                           self._throttle)
                 self._own('sub', self.create_subscription(
                     Float64MultiArray, tp, lambda m, tp=tp: self._on_sync(tp, m), qos))
-        # The stepping decisions (ndsmc_core.inputs): lockstep, real time, start-up.
-        self._lockstep = inputs.LockstepScheduler(self._sync_gates)
-        self._rt = inputs.RealTimeCommands(self.command_timeout, self.stale_command)
-        self._start_gate = inputs.StartGate(self.wait_for, self.wait_recorder, self.settle)
+        # The stepping decisions (ndsmc_core.plant_stepping): lockstep, real time, start-up.
+        self._lockstep = plant_stepping.LockstepScheduler(self._sync_gates)
+        self._rt = plant_stepping.RealTimeCommands(self.command_timeout, self.stale_command)
+        self._start_gate = plant_stepping.StartGate(self.wait_for, self.wait_recorder, self.settle)
 
         self.stats = node_support.PeriodStats(self.dt)
         self.k = -1                      # index of the last published state

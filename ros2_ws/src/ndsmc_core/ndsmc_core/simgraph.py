@@ -33,7 +33,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import inputs, runners, schedule as _schedule, topics
+from . import inputs, plant_stepping, runners, schedule as _schedule, topics
 from .params import (CommonParams, ControllerParams, node_settings, ObserverParams,
                      PlantParams)
 from .plant import PlantModel
@@ -275,7 +275,7 @@ class RealTimeGraph:
     with its sampling time (its own clock: a ``clock_restart`` starts it at 0 again),
     applies each command when it arrives (the scenario's latency after the sample it
     answers, in order) and holds it; a command older than ``command_timeout_s`` is
-    stale and ``stale_command`` applies (``inputs.RealTimeCommands``, plant_sim's rule).
+    stale and ``stale_command`` applies (``plant_stepping.RealTimeCommands``, plant_sim's rule).
     With ``timing.echo`` it publishes /plant/timing with when each command began to
     hold. The neural observer (``sync: real_time``) and the controller (watchdog armed,
     its timer every dt) are the nodes' runners. Faults: ``kill`` (the node is gone,
@@ -326,7 +326,7 @@ class RealTimeGraph:
             {topics.STATE.topic: 'on_state', topics.ESTIMATE.topic: 'on_estimate'}, self.log)
         self.nodes = {'neural_observer': self.observer, 'controller': self.controller}
         pst = _settings(settings, 'plant_sim', dt)
-        self.commands = inputs.RealTimeCommands(pst.command_timeout_s, pst.stale_command)
+        self.commands = plant_stepping.RealTimeCommands(pst.command_timeout_s, pst.stale_command)
         self._check = inputs.MessageCheck(topics.COMMAND)
         self.bus.subscribe(topics.COMMAND.topic, self._on_command)
         # plant state
@@ -384,8 +384,8 @@ class RealTimeGraph:
             # A driver that restarted its clock answers to its new stamps: what it
             # holds is a command of the old clock (stale at once: held or zeroed).
             self._offset, self._restart_pending = ts, False
-            self.commands = inputs.RealTimeCommands(self.commands.timeout,
-                                                    self.commands.stale_command)
+            self.commands = plant_stepping.RealTimeCommands(self.commands.timeout,
+                                                            self.commands.stale_command)
             self.commands.held_v, self.commands.held_stamp = self.held, -math.inf
             self._sample_time.clear()
         stamp = ts - self._offset
