@@ -7,6 +7,8 @@
   <maintainer email="maintainers@ndsmc.dev">ndsmc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>ndsmc_core</exec_depend>
+  <!-- reading and decoding the bags: ndsmc_bag.bagread -->
+  <exec_depend>ndsmc_bag</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -3,11 +3,14 @@
 <package format="3">
   <name>ndsmc_bag</name>
   <version>0.1.0</version>
-  <description>rosbag2 MCAP bags of ndsmc without ROS: the split-part writer the recorder uses, metadata.yaml, reindex, and ndsmc-bag info/reindex/verify.</description>
+  <description>rosbag2 MCAP bags of ndsmc without ROS: the split-part writer the recorder uses, metadata.yaml, reindex, ndsmc-bag info/reindex/verify, and reading the ndsmc topics of a bag through their layouts.</description>
   <maintainer email="maintainers@ndsmc.dev">ndsmc maintainers</maintainer>
   <license>Apache-2.0</license>
-  <!-- rosbags (MCAP writer/reader), mcap (statistics), mcap-ros2-support (verify):
+  <!-- rosbags (MCAP writer, MCAP/sqlite3 reader), mcap (statistics), mcap-ros2-support (verify):
        pip packages, pinned in requirements/base.txt. -->
+  <!-- the topic layouts the reader decodes by (ndsmc_bag.bagread) -->
+  <exec_depend>ndsmc_core</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>

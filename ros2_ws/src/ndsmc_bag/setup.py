@@ -10,13 +10,15 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'PyYAML', 'rosbags', 'mcap', 'mcap-ros2-support'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'mcap',
+                      'mcap-ros2-support'],
     extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='ndsmc maintainers',
     maintainer_email='maintainers@ndsmc.dev',
     description='rosbag2 MCAP bags of ndsmc without ROS: the split-part writer, '
-                'metadata.yaml, reindex, ndsmc-bag info/reindex/verify.',
+                'metadata.yaml, reindex, ndsmc-bag info/reindex/verify, reading the '
+                'ndsmc topics of a bag through their layouts.',
     license='Apache-2.0',
     # ndsmc-bag is a user command, installed to bin/ (on PATH with scripts/env.sh).
     entry_points={

@@ -39,6 +39,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
+from ndsmc_bag.bagread import BagError, recorded_params
 from ndsmc_core import metrics as core_metrics
 
 from . import events as run_events
@@ -46,7 +47,7 @@ from . import export, outages, report
 from .figures import compare as compare_figs
 from .figures import figures_for
 from .figures.common import MODE_NAMES, save, shade_spans
-from .signals import BagError, MODES, read_run, recorded_params, Run
+from .signals import MODES, read_run, Run
 
 __all__ = ['main', 'run_metrics', 'analyse_run', 'compare_runs', 'default_out_dir',
            'FIG_DIR', 'CSV_NAME', 'LAYOUT_NAME', 'FOXGLOVE_LAYOUT_NAME']
@@ -55,7 +56,7 @@ FIG_DIR = 'figures'
 #: --figures: which figures are drawn
 FIGURE_CHOICES = ('all', 'comparison', 'none')
 #: metrics.json key, after the metrics.md keys: messages left out of the analysis,
-#: topic -> reason (signals.REJECT_REASONS) -> count; {} for a clean bag.
+#: topic -> reason (ndsmc_bag.bagread.REJECT_REASONS) -> count; {} for a clean bag.
 REJECTED_KEY = 'messages_rejected'
 CSV_NAME = 'signals.csv'
 LAYOUT_NAME = 'plotjuggler_layout.xml'
@@ -74,7 +75,7 @@ def run_controller(run: Run):
     """Return the run's controller parameters at its start (``params.ControllerParams``).
 
     From the parameter files the recorder stored in ``custom_data``, merged as ROS
-    merges them (:func:`ndsmc_analysis.signals.recorded_params`), else the paper
+    merges them (:func:`ndsmc_bag.bagread.recorded_params`), else the paper
     defaults (what the nodes declare without a file). Files that do not validate fall
     back to the defaults. The mode is the run's.
     """

@@ -100,7 +100,7 @@ def _rel(path: Path, start: Path) -> str:
 
 
 def _rejected_section(rejected: Dict[str, Dict[str, int]]) -> List[str]:
-    from .signals import REJECT_REASONS
+    from ndsmc_bag.bagread import REJECT_REASONS
     lines = ['## Messages rejected', '',
              'Left out of the analysis (also in metrics.json, `messages_rejected`); the '
              'metrics and figures are those of the other messages.', '',

@@ -34,9 +34,8 @@ def recorded_plant_params(run):
     (PlantParams, str)
         The parameters and where they came from.
     """
+    from ndsmc_bag.bagread import recorded_params
     from ndsmc_core import params
-
-    from ..signals import recorded_params
 
     if not any(k.startswith('params:') for k in run.custom_data):
         return params.PlantParams(), 'paper defaults (the bag records no parameter files)'
