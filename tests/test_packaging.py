@@ -101,6 +101,22 @@ def test_every_runtime_import_is_declared_in_package_xml(pkg):
     assert not missing, f'{pkg.name}/package.xml: ' + '; '.join(missing)
 
 
+#: Which of our packages each package may import: the floors go one way, ndsmc_core at
+#: the bottom, the bag layer (writing and reading bags) on it, the analysis and the
+#: nodes on top; only the nodes import ROS.
+FLOORS = {'ndsmc_core': set(), 'ndsmc_bag': {'ndsmc_core'},
+          'ndsmc_analysis': {'ndsmc_core', 'ndsmc_bag'}, 'ndsmc': {'ndsmc_core', 'ndsmc_bag'}}
+
+
+@pytest.mark.parametrize('pkg', PACKAGES, ids=lambda p: p.name)
+def test_packages_import_only_the_floors_below_them(pkg):
+    imported = _imports(pkg)
+    ours = imported & {p.name for p in PACKAGES}
+    assert ours <= FLOORS[pkg.name], f'{pkg.name} imports {sorted(ours - FLOORS[pkg.name])}'
+    if pkg.name != 'ndsmc':
+        assert not imported & ROS_MODULES, f'{pkg.name} imports {sorted(imported & ROS_MODULES)}'
+
+
 @pytest.mark.parametrize('node', ['recorder_node', 'replay_node', 'plant_sim_node',
                                   'observer_node', 'controller_node'])
 def test_nodes_do_not_pull_in_the_analysis_or_matplotlib(node):
