@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ndsmc_core import controllers, loop, metrics, observer, params, plant, schedule
+from ndsmc_core import (controllers, events, live, loop, metrics, observer, params, plant,
+                        schedule)
 from ndsmc_core.errors import NonFiniteError
 
 C = params.CommonParams()
@@ -353,3 +354,104 @@ def test_observer_live_change_waits_for_its_stamp_and_a_failed_step_keeps_it():
     assert obs.params.eta == 1.0
     obs.restore_initial()
     assert obs.params == params.ObserverParams() and obs.events == []
+
+
+# ------------------------------------------------------- ndsmc_core.live: LiveChanges
+
+def _live(node='controller'):
+    target = (controllers.SwitchingController(params.ControllerParams(), C)
+              if node == 'controller' else observer.NeuralObserver(params.ObserverParams(), C))
+    return live.LiveChanges(node, params.SPECS[node], target), target
+
+
+@pytest.mark.parametrize('typed, says', [
+    ({'h1': (3, 'PARAMETER_INTEGER')},
+     "parameter service: parameter 'h1' = 3 is refused: not a double (write numbers with "
+     'a decimal point, e.g. 2.0)'),
+    ({'mode': (True, 'PARAMETER_BOOL')},
+     "parameter service: parameter 'mode' = True is refused: not a string"),
+    ({'dt': (0.02, 'PARAMETER_DOUBLE')},
+     "parameter service: parameter 'dt' = 0.02 is refused: read-only, the step of the plant"),
+    ({'h2': (-0.5, 'PARAMETER_DOUBLE')},
+     "parameter service: parameter 'h2' = -0.5 is refused: not positive (rule: finite and "
+     '> 0)'),
+    # the first refusal found, in the order asked
+    ({'h1': (1.0, 'PARAMETER_DOUBLE'), 'v_max': (-1.0, 'PARAMETER_DOUBLE')},
+     "parameter service: parameter 'v_max' = -1.0 is refused: negative"),
+])
+def test_refusal_ahead_has_the_core_message(typed, says):
+    lc, sw = _live()
+    reason = lc.refusal_ahead(typed)
+    assert reason is not None and reason.startswith(says), reason
+    assert sw.pending is None
+
+
+def test_refusal_ahead_leaves_other_parameters_and_unset_types_alone():
+    lc, _sw = _live()
+    assert lc.refusal_ahead({'use_sim_time': (True, 'PARAMETER_BOOL')}) is None
+    assert lc.refusal_ahead({'h1': (3.0, 'PARAMETER_DOUBLE'),
+                             'dsmc.k': ([10.0, 1.0, 0.2], 'PARAMETER_DOUBLE_ARRAY')}) is None
+    assert lc.refusal_ahead({'h1': (3.0, 'PARAMETER_NOT_SET')}) is None
+    assert live.type_name('PARAMETER_BOOL_ARRAY') == 'bool array'
+
+
+def test_refusal_of_the_whole_change_queues_nothing():
+    lc, sw = _live()
+    assert lc.refusal({'dt': 0.02, 'h1': 3.0, 'qos_depth': 5}) == (
+        'controller: dt, qos_depth cannot change while the node runs (read-only or not a '
+        'parameter of this node)')
+    why = lc.refusal({'ltro.phi': 1e12})
+    assert why.startswith("parameter service: parameters 'ltro.phi' = 1000000000000.0, "
+                          "'ltro.mu' = 1.0 with 'dt' = 0.01 are refused: the LTRO"), why
+    assert lc.refusal({'ltro.phi': 1e12}, check_target=False) is None
+    assert lc.refusal({'h1': 3.0}) is None
+    assert sw.pending is None and sw.params == params.ControllerParams()
+    with pytest.raises(ValueError, match='plant_sim: no live parameter'):
+        live.LiveChanges('plant_sim', params.SPECS['plant_sim'], None)
+
+
+def test_accepted_changes_accumulate_and_apply_as_one_event_at_the_next_step():
+    lc, sw = _live()
+    for change in ({'h1': 3.0}, {'ltro.mu': 0.5}, {'h1': 2.5}):
+        assert lc.refusal(change) is None
+        lc.accept(change)
+    assert sw.params == params.ControllerParams()           # nothing in force yet
+    assert (sw.pending.h1, sw.pending.ltro_mu) == (2.5, 0.5)
+    # validated on top of what is queued: phi is refused with the queued mu
+    why = lc.refusal({'ltro.phi': 1e12})
+    assert "'ltro.mu' = 0.5 with 'dt'" in why, why
+    obs = observer.NeuralObserver(params.ObserverParams(), C)
+    est = obs.step(0.0, (-1.0, 3.0), None)
+    sw.step(0.0, (-1.0, 3.0), est)
+    assert (sw.params.h1, sw.params.ltro_mu, sw.pending) == (2.5, 0.5, None)
+    assert [(e['kind'], e['t'], e['changes'], e['source']) for e in sw.events] == \
+        [('retune', 0.0, {'h1': 2.5, 'ltro.mu': 0.5}, 'parameter service')]
+    sw.step(0.01, (-1.0, 3.0), obs.step(0.01, (-1.0, 3.0), 0.0))
+    assert len(sw.events) == 1
+
+
+def test_refused_event_is_a_change_log_event():
+    lc, _sw = _live('neural_observer')
+    why = lc.refusal_ahead({'eta': (-1.0, 'PARAMETER_DOUBLE')})
+    ev = lc.refused_event({'eta': -1.0}, why, 0.25)
+    assert ev == {'kind': 'refused', 't': 0.25, 'changes': {'eta': -1.0},
+                  'source': 'parameter service', 'reason': why}
+    assert events.decode(events.encode(dict(ev, node='neural_observer'))) == \
+        dict(ev, node='neural_observer')
+
+
+def test_schedule_made_changes_are_told_apart_and_not_queued_twice():
+    lc, obs = _live('neural_observer')
+    sched = schedule.Schedule(('0.0: eta=2.5',), 'test', C, params.ObserverParams(), None)
+    loop.apply_due(sched.cursor().due(0.0), {'neural_observer': obs})
+    obs.step(0.0, (-1.0, 3.0), None)
+    lc.accept({'rho': 4.0})
+    obs.step(0.01, (-1.0, 3.0), 0.0)
+    assert [e['changes'] for e in obs.events] == [{'eta': 2.5}, {'rho': 4.0}]
+    (ev,) = live.scheduled(obs.events)
+    assert ev['changes'] == {'eta': 2.5} and ev['source'].startswith(loop.SCHEDULE_SOURCE)
+    # showing it as the parameter's value: in force already, so not checked on top of
+    # what is queued and never accepted (queued) again
+    assert lc.refusal(live.relevant(dict(ev['changes'], use_sim_time=True)),
+                      check_target=False) is None
+    assert obs.pending is None and obs.params.eta == 2.5

@@ -562,6 +562,22 @@ class SwitchingController:
         self._pending = None
         self.events = []
 
+    def validate_change(self, changes: Mapping[str, Any],
+                        source: str = '<live change>') -> ControllerParams:
+        """Return the parameters :meth:`change` would queue for ``changes``; queue nothing.
+
+        Validated on top of what is queued already, like at start-up (cross-field rules
+        included).
+
+        Raises
+        ------
+        ParameterError
+            The change is refused (the reason names parameter and rule).
+        """
+        from .params import apply_changes
+        base = self.pending if self._pending is not None else self.params
+        return apply_changes(base, changes, source, self.common)
+
     def change(self, changes: Mapping[str, Any], source: str = '<live change>',
                at: Optional[float] = None) -> ControllerParams:
         """Validate ``changes`` (ROS name -> value) and queue them for the next step.
@@ -580,9 +596,7 @@ class SwitchingController:
         ParameterError
             The change is refused (nothing queued; the reason names parameter and rule).
         """
-        from .params import apply_changes
-        base = self.pending if self._pending is not None else self.params
-        new = apply_changes(base, changes, source, self.common)
+        new = self.validate_change(changes, source)
         merged = dict(self._pending[2]) if self._pending is not None else {}
         merged.update(changes)
         self.request(new, merged, source, at)

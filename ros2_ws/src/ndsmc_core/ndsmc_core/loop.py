@@ -27,7 +27,11 @@ from .observer import NeuralObserver
 from .params import CommonParams, ControllerParams, ObserverParams, PlantParams
 from .plant import PlantModel
 
-__all__ = ['ClosedLoop', 'COLUMNS', 'LTRO_COLUMNS', 'columns_for', 'build', 'apply_due']
+__all__ = ['ClosedLoop', 'COLUMNS', 'LTRO_COLUMNS', 'columns_for', 'build', 'apply_due',
+           'SCHEDULE_SOURCE']
+
+#: How the ``source`` of every change the schedule queues begins (:func:`apply_due`).
+SCHEDULE_SOURCE = "parameter 'schedule'"
 
 COLUMNS = ('t', 'x1', 'x2', 'x1hat', 'x2hat', 'g1', 'g2', 'g1hat', 'g2hat', 'g1hat_dot',
            'g2hat_dot', 'g1hat_ddot', 'g2hat_ddot', 'W11', 'W12', 'W13', 'W21', 'W22',
@@ -181,7 +185,7 @@ def apply_due(due, targets) -> None:
         if not mine or node not in targets:
             continue
         target = targets[node]
-        source = "parameter 'schedule' " + '; '.join(repr(c.text) for c in mine)
+        source = SCHEDULE_SOURCE + ' ' + '; '.join(repr(c.text) for c in mine)
         if not hasattr(target, 'change'):
             raise _params.ParameterError(
                 f'{source}: the {node} {type(target).__name__} cannot change live')

@@ -188,23 +188,38 @@ class NeuralObserver:
         """Parameters queued for a coming step, or None."""
         return None if self._pending is None else self._pending[0]
 
+    def validate_change(self, changes, source: str = '<live change>') -> ObserverParams:
+        """Return what :meth:`change` would queue for ``changes``; queue nothing.
+
+        The change is validated on top of what is queued already, and P of the new Q is
+        solved, so that a failure is a refusal here.
+
+        Raises
+        ------
+        ParameterError
+            Refused: unknown, read-only or breaking its rule.
+        """
+        from .params import apply_changes
+        base = self.pending if self._pending is not None else self.params
+        new = apply_changes(base, changes, source, self.common)
+        lyapunov_P(self.common, new.Q)
+        return new
+
     def change(self, changes, source: str = '<live change>',
                at: Optional[float] = None) -> ObserverParams:
         """Validate a live change of parameters (ROS name -> value) and queue it.
 
         It is applied at the start of the first :meth:`step` whose stamp reaches ``at``
-        (the next step without ``at``), never inside a step; P of the new Q is solved
-        now, so that a failure is a refusal here.
+        (the next step without ``at``), never inside a step (:meth:`validate_change`
+        for the checks). Changes queued before that step accumulate, in order, and are
+        applied together as one event.
 
         Raises
         ------
         ParameterError
             Refused (nothing queued): unknown, read-only or breaking its rule.
         """
-        from .params import apply_changes
-        base = self.pending if self._pending is not None else self.params
-        new = apply_changes(base, changes, source, self.common)
-        lyapunov_P(self.common, new.Q)
+        new = self.validate_change(changes, source)
         merged = dict(self._pending[1]) if self._pending is not None else {}
         merged.update(changes)
         self._pending = (new, merged, source, at)
