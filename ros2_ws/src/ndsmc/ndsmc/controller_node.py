@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import time
 
-from ndsmc import input_adapter, node_support, params_ros
+from ndsmc import input_adapter, live_params, node_support, params_ros
 from ndsmc.executor import subscription_callback
 from ndsmc_core import params, runners, schedule, topics
 from rclpy.clock import Clock, ClockType
@@ -101,17 +101,16 @@ class ControllerNode(node_support.ManagedNode):
         self.controller = r.controller
         self._events = node_support.EventLog(self)
         self._own('pub', self._events._pub)
-        self._events_seen = 0
-        self._echo = False
-        self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
-                                                   self._live_change, self._refused)
+        self._live = live_params.LiveParameters(self, params.SPECS[NODE_NAME],
+                                                self.controller, self._events,
+                                                lambda: self.runner.t)
 
         pubs = {tp: self._own('lpub', self.create_lifecycle_publisher(
             Float64MultiArray, tp, qos_pub))
             for tp in (topics.COMMAND.topic, topics.INTERNALS.topic)}
         self._diag = node_support.Diagnostics(self, hardware_id='controller')
         self._own('pub', self._diag._pub)
-        self._io = input_adapter.RunnerAdapter(self, pubs, self._after_step)
+        self._io = input_adapter.RunnerAdapter(self, pubs, self._live.after_step)
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.ESTIMATE.topic])
         # The neural observer runs in every mode, so that a switch finds it ready.
@@ -138,26 +137,6 @@ class ControllerNode(node_support.ManagedNode):
     def mode(self) -> str:
         """Return the law in force."""
         return self.controller.mode
-
-    # ------------------------------------------------------------ live changes
-    def _live_change(self, changes, source):
-        """Parameter service: validate and queue for the next step (or refuse)."""
-        if self._echo:      # our own set_parameters after a scheduled change
-            return
-        self.controller.change(changes, source)
-
-    def _refused(self, changes, source, reason):
-        """Log a refused live change (any check: descriptor, type, core rules)."""
-        if getattr(self, '_events', None) is not None:
-            self._events.publish({'kind': 'refused', 't': self.runner.t,
-                                  'changes': changes, 'source': source, 'reason': reason})
-
-    def _after_step(self):
-        """Publish the applied changes; show scheduled ones as the parameters' values."""
-        new = self.controller.events[self._events_seen:]
-        self._events_seen = self._events.publish_new(self.controller.events,
-                                                     self._events_seen)
-        params_ros.echo_scheduled(self, new)
 
     def _on_watchdog(self):
         """Steady timer: the runner publishes the safe command while the inputs are stale."""

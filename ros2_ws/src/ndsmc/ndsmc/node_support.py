@@ -17,7 +17,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ndsmc.executor import make_executor, spin_step
-from ndsmc.params_ros import ConfigError, stop_live
+from ndsmc.params_ros import ConfigError
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -530,7 +530,7 @@ class ManagedNode(LifecycleNode):
         self._active = False
         self._entities = []
         self._config_error = None
-        self._live_cb = None
+        self._live = None
         self._events = None
         self._diag = None
         self.lifecycle_state = 'unconfigured'
@@ -614,9 +614,9 @@ class ManagedNode(LifecycleNode):
 
     def _teardown(self) -> None:
         self._active = False
-        if self._live_cb is not None:
-            stop_live(self, self._live_cb)
-            self._live_cb = None
+        if self._live is not None:      # ndsmc.live_params.LiveParameters
+            self._live.close()
+            self._live = None
         destroy = {'lpub': self.destroy_lifecycle_publisher, 'pub': self.destroy_publisher,
                    'sub': self.destroy_subscription, 'timer': self.destroy_timer,
                    'client': self.destroy_client}

@@ -40,7 +40,7 @@ message, hands it to the runner with its receive time and carries out what it re
 
 from __future__ import annotations
 
-from ndsmc import input_adapter, node_support, params_ros
+from ndsmc import input_adapter, live_params, node_support, params_ros
 from ndsmc.executor import subscription_callback
 from ndsmc_core import params, runners, schedule, topics
 from rclpy.clock import Clock, ClockType
@@ -96,16 +96,14 @@ class ObserverNode(node_support.ManagedNode):
         self.observer = self.runner.observer
         self._events = node_support.EventLog(self)
         self._own('pub', self._events._pub)
-        self._events_seen = 0
-        self._echo = False
-        self._live_cb = params_ros.live_parameters(self, params.SPECS[NODE_NAME],
-                                                   self._live_change, self._refused)
+        self._live = live_params.LiveParameters(self, params.SPECS[NODE_NAME], self.observer,
+                                                self._events, lambda: self.runner.t)
 
         pubs = {lay.topic: self._own('lpub', self.create_lifecycle_publisher(
             Float64MultiArray, lay.topic, qos_pub)) for lay in (topics.ESTIMATE, topics.WEIGHTS)}
         self._diag = node_support.Diagnostics(self, hardware_id='neural_observer')
         self._own('pub', self._diag._pub)
-        self._io = input_adapter.RunnerAdapter(self, pubs, self._after_step)
+        self._io = input_adapter.RunnerAdapter(self, pubs, self._live.after_step)
         self._pub_watch = input_adapter.SecondPublisherCheck(
             self, [topics.STATE.topic, topics.COMMAND.topic])
         r = self.runner
@@ -119,24 +117,6 @@ class ObserverNode(node_support.ManagedNode):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME)))
         self.get_logger().info(f'{self.observer_params.law} law, eta={self.observer_params.eta}, '
                                f'rho={self.observer_params.rho}, sync {self.sync}')
-
-    def _live_change(self, changes, source):
-        """Parameter service: validate and queue for the next step (or refuse)."""
-        if self._echo:
-            return
-        self.observer.change(changes, source)
-
-    def _refused(self, changes, source, reason):
-        """Log a refused live change (any check: descriptor, type, core rules)."""
-        if getattr(self, '_events', None) is not None:
-            self._events.publish({'kind': 'refused', 't': self.runner.t,
-                                  'changes': changes, 'source': source, 'reason': reason})
-
-    def _after_step(self):
-        new = self.observer.events[self._events_seen:]
-        self._events_seen = self._events.publish_new(self.observer.events,
-                                                     self._events_seen)
-        params_ros.echo_scheduled(self, new)
 
     def _publish_diagnostics(self):
         self._pub_watch.poll()

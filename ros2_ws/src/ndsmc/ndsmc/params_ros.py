@@ -5,12 +5,7 @@ its ``ParamSpec``: type, the description with its unit, ``Live`` or ``Read-only`
 the reason, the rule (``additional_constraints``) and for scalar numbers a
 ``floating_point_range`` / ``integer_range``. Values are read back and turned into the
 core dataclass by the core validator, which is the one place the rules live. Live
-parameters are changed through the standard parameter services (what ``ros2 param set``
-calls): :func:`live_parameters` validates a change with the core's start-up rules and
-hands it to the node, which applies it at its next step; a refusal returns the core's
-reason in the ``SetParametersResult``; a change rclpy's descriptor checks would refuse
-(read-only, another type, out of range) is refused ahead of them with the core's message
-too, so that every refusal reaches the node's change log.
+changes of the parameters (what ``ros2 param set`` calls) are ``ndsmc.live_params``'s.
 
 The values and the set of overrides are rclpy's (``--params-file``, ``-p``, launch,
 composition's parameter_overrides); the command line is read only to name the file a
@@ -37,7 +32,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 
 __all__ = ['ConfigError', 'params_files_from_argv', 'overrides_from_argv', 'source_text',
            'origins', 'declare_specs', 'declare_extra', 'check_unknown',
-           'refuse_runtime_changes', 'build', 'descriptor', 'live_parameters', 'stop_live']
+           'refuse_runtime_changes', 'build', 'descriptor']
 
 
 class ConfigError(ValueError):
@@ -244,137 +239,6 @@ def declare_extra(node, name: str, default, description: str, source: Optional[s
     return value
 
 
-def live_parameters(node, specs: Iterable, apply, refused=None):
-    """Serve live parameter changes through the parameter services.
-
-    ``apply(changes, source)`` gets name -> value of the live parameters in one
-    ``set_parameters`` call, validates them with the core (``apply_changes``: start-up
-    rules, cross-field ones included) and queues them for the node's next step; it
-    raises ``ParameterError`` to refuse, and the core's message becomes the
-    ``SetParametersResult.reason`` (nothing is applied). Register after every
-    parameter is declared (declaration runs the callbacks).
-
-    rclpy checks a value against its descriptor (read-only, type, range) before any
-    on-set callback runs, so such a refusal would never reach the node. Therefore every
-    change to one of ``specs`` is first checked here, ahead of rclpy
-    (:func:`ndsmc_core.params.check_change` after the ROS type, the core's message), by
-    wrapping the node's ``set_parameters_atomically`` / ``set_parameters`` (what the
-    parameter services call) while the callback is registered. ``refused(changes,
-    source, reason)``, if given, is called for every refused change, whichever check
-    refused it (the nodes log a ``refused`` event). Stop with :func:`stop_live`.
-
-    Returns
-    -------
-    callable
-        The on-set callback (for :func:`stop_live`).
-    """
-    from rcl_interfaces.msg import SetParametersResult
-    from ndsmc_core import params
-    specs = tuple(specs)
-    live = {s.name for s in specs if s.live}
-    by_name = {s.name: s for s in specs}
-    source = 'parameter service'
-
-    def refuse(changes, reason):
-        if refused is not None:
-            refused(changes, source, reason)
-        return SetParametersResult(successful=False, reason=reason)
-
-    def on_set(parameters):
-        changes = {p.name: _plain(p.value) for p in parameters
-                   if p.name != 'use_sim_time'}
-        if not changes:
-            return SetParametersResult(successful=True)
-        other = sorted(n for n in changes if n not in live)
-        if other:
-            return refuse(changes, f'{node.get_name()}: {", ".join(other)} cannot change '
-                                   f'while the node runs (read-only or not a parameter of '
-                                   f'this node)')
-        try:
-            apply(changes, source)
-        except params.ParameterError as exc:
-            return refuse(changes, str(exc))
-        return SetParametersResult(successful=True)
-
-    def precheck(parameters):
-        """Return a refusal of the parameters that rclpy's checks would refuse, or None."""
-        ours = [p for p in parameters if p.name in by_name]
-        if not ours:
-            return None
-        changes = {p.name: _plain(p.value) for p in ours}
-        try:
-            for p in ours:
-                _check_ros_type(by_name[p.name], p, source)
-            params.check_change(specs, changes, source)
-        except params.ParameterError as exc:
-            return refuse(changes, str(exc))
-        return None
-
-    node.add_on_set_parameters_callback(on_set)
-    on_set.precheck = precheck
-    _install_precheck(node)
-    node._ndsmc_live = on_set
-    return on_set
-
-
-def stop_live(node, on_set) -> None:
-    """Stop serving live changes (:func:`live_parameters`): sets are rclpy's alone again."""
-    node.remove_on_set_parameters_callback(on_set)
-    if getattr(node, '_ndsmc_live', None) is on_set:
-        node._ndsmc_live = None
-
-
-def _install_precheck(node) -> None:
-    """Wrap the node's set methods once: the current live callback's precheck runs first."""
-    if getattr(node, '_ndsmc_precheck_installed', False):
-        return
-    node._ndsmc_precheck_installed = True
-    original = node.set_parameters_atomically
-
-    def set_parameters_atomically(parameter_list):
-        current = getattr(node, '_ndsmc_live', None)
-        # only while its on-set callback is registered (also after a plain
-        # remove_on_set_parameters_callback instead of stop_live)
-        if current is not None and current in getattr(
-                node, '_on_set_parameters_callbacks', (current,)):
-            refusal = current.precheck(list(parameter_list))
-            if refusal is not None:
-                return refusal
-        return original(parameter_list)
-
-    def set_parameters(parameter_list):
-        # rclpy's set_parameters: each parameter set atomically on its own
-        return [set_parameters_atomically([p]) for p in parameter_list]
-
-    node.set_parameters_atomically = set_parameters_atomically
-    node.set_parameters = set_parameters
-
-
-def _check_ros_type(spec, parameter, source) -> None:
-    """Refuse a value of another ROS type than the spec's, as rclpy would (core message)."""
-    from rclpy.parameter import Parameter
-    from ndsmc_core.params import ParameterError
-    want = getattr(ParameterType, spec.ros_type)
-    got = parameter.type_
-    if got == Parameter.Type.NOT_SET or got.value == want:
-        return
-    name = _TYPE_NAMES.get(want, str(want))
-    hint = ' (write numbers with a decimal point, e.g. 2.0)' if name.startswith('double') \
-        else ''
-    raise ParameterError(f"{source}: parameter '{spec.name}' = {_plain(parameter.value)!r} "
-                         f'is refused: not a {name}{hint}')
-
-
-def _plain(value):
-    """Return a parameter value as the core validators take it (lists for arrays)."""
-    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
-        return value
-    try:
-        return list(value)
-    except TypeError:
-        return value
-
-
 def refuse_runtime_changes(node) -> None:
     """Refuse ``ros2 param set`` after start-up (except ``use_sim_time``).
 
@@ -403,23 +267,3 @@ def build(builder, values: Dict[str, object], source: Optional[str] = None):
         return builder(values, source)
     except ParameterError as exc:
         raise ConfigError(str(exc)) from exc
-
-
-def echo_scheduled(node, events: Iterable[dict]) -> None:
-    """Show the ``schedule`` parameter's applied changes as the parameters' values.
-
-    ``events`` are the core's new change-log events; those whose source is the
-    schedule are set on ``node`` with ``node._echo`` True, so that the node's own
-    on-set callback lets them through without queueing them a second time.
-    """
-    from rclpy.parameter import Parameter
-    for ev in events:
-        if not str(ev.get('source', '')).startswith("parameter 'schedule'"):
-            continue
-        node._echo = True
-        try:
-            node.set_parameters([Parameter(n, value=(
-                [float(x) for x in v] if isinstance(v, list) else v))
-                for n, v in ev['changes'].items()])
-        finally:
-            node._echo = False
