@@ -46,40 +46,23 @@ from __future__ import annotations
 
 import time
 
-from ndsmc import input_adapter, live_params, node_support, params_ros
-from ndsmc.executor import subscription_callback
+from ndsmc import node_support, params_ros, runner_node
 from ndsmc_core import params, runners, schedule, topics
 from rclpy.clock import Clock, ClockType
-from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'controller'
 
 
-class ControllerNode(node_support.ManagedNode):
-    """The controller node, a managed (lifecycle) node (see the module docstring)."""
+class ControllerNode(runner_node.RunnerNode):
+    """The controller node, a managed (lifecycle) node (see the module docstring).
 
+    Deactivation publishes the safe command once (stamped with the newest state); after
+    it the law restarts bumplessly from the last command.
+    """
+
+    node_name = NODE_NAME
     #: What autostart waits for a publisher of (node_support.autostart).
     input_topics = (topics.STATE.topic, topics.ESTIMATE.topic)
-
-    def __init__(self):
-        super().__init__(NODE_NAME)
-        self._src = params_ros.source_text()
-        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
-        params_ros.check_unknown(self, NODE_NAME)
-        self._start_lifecycle(bool(self._values['autostart']))
-
-    # -------------------------------------------------------------- lifecycle
-    def _activating(self):
-        """After a deactivation the law restarts bumplessly from the last command (safe)."""
-        self._io.carry_out(self.runner.activate())
-
-    def _deactivating(self):
-        """Publish the safe command once (stamped with the newest state)."""
-        self._io.carry_out(self.runner.deactivate())
-
-    def _lifecycle_t(self):
-        r = getattr(self, 'runner', None)
-        return None if r is None else r.t
 
     def _configure(self):
         values, src = self._values, self._src
@@ -87,8 +70,6 @@ class ControllerNode(node_support.ManagedNode):
         self.controller_params = params_ros.build(params.controller_params, values, src)
         st = self.settings = params_ros.build(
             lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
-        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
-                                                 st.qos_reliability)
         self.schedule = params_ros.build(
             lambda v, s: schedule.Schedule(self.common.schedule, s, self.common, None,
                                            self.controller_params), values, src)
@@ -99,31 +80,12 @@ class ControllerNode(node_support.ManagedNode):
             self.controller_params, self.common, st, self.schedule, watchdog=not sim,
             on_busy=self._exec.busy)
         self.controller = r.controller
-        self._events = node_support.EventLog(self)
-        self._own('pub', self._events._pub)
-        self._live = live_params.LiveParameters(self, params.SPECS[NODE_NAME],
-                                                self.controller, self._events,
-                                                lambda: self.runner.t)
-
-        pubs = {tp: self._own('lpub', self.create_lifecycle_publisher(
-            Float64MultiArray, tp, qos_pub))
-            for tp in (topics.COMMAND.topic, topics.INTERNALS.topic)}
-        self._diag = node_support.Diagnostics(self, hardware_id='controller')
-        self._own('pub', self._diag._pub)
-        self._io = input_adapter.RunnerAdapter(self, pubs, self._live.after_step)
-        self._pub_watch = input_adapter.SecondPublisherCheck(
-            self, [topics.STATE.topic, topics.ESTIMATE.topic])
         # The neural observer runs in every mode, so that a switch finds it ready.
-        for lay, method in ((topics.STATE, r.on_state), (topics.ESTIMATE, r.on_estimate)):
-            self._own('sub', self.create_subscription(
-                Float64MultiArray, lay.topic,
-                subscription_callback(self._io.callback(method)), qos))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._own('timer', self.create_timer(st.diagnostics_period_s,
-                                             self._publish_diagnostics, clock=steady))
+        self._wire(self.controller, st, (topics.COMMAND, topics.INTERNALS),
+                   ((topics.STATE, r.on_state), (topics.ESTIMATE, r.on_estimate)))
         if r.watchdog.timeout > 0:
             self._own('timer', self.create_timer(float(self.common.dt), self._on_watchdog,
-                                                 clock=steady))
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME)))
         self.get_logger().info(
             f'mode {self.mode}'
             + ('' if r.uses_observer else ' (LTRO, no neural observer)')
@@ -142,21 +104,10 @@ class ControllerNode(node_support.ManagedNode):
         """Steady timer: the runner publishes the safe command while the inputs are stale."""
         self._io.carry_out(self.runner.on_tick(time.monotonic()))
 
-    def _publish_diagnostics(self):
-        self._pub_watch.poll()
-        s = self._exec.summary()
-        s.update(lifecycle=self.lifecycle_state)
-        s.update(self.runner.counters())
-        s.update(self._pub_watch.counters())
-        level, text = self.runner.health(self._pub_watch.second_publisher)
-        self._diag.publish(node_support.LEVELS[level], text, s)
-
 
 def main(args=None):
     node_support.run_node(ControllerNode, args)
 
-
-ControllerNode.node_name = NODE_NAME
 
 if __name__ == '__main__':
     main()

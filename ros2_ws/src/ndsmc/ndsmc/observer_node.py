@@ -40,39 +40,22 @@ message, hands it to the runner with its receive time and carries out what it re
 
 from __future__ import annotations
 
-from ndsmc import input_adapter, live_params, node_support, params_ros
-from ndsmc.executor import subscription_callback
+from ndsmc import node_support, params_ros, runner_node
 from ndsmc_core import params, runners, schedule, topics
-from rclpy.clock import Clock, ClockType
-from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'neural_observer'
 
 
-class ObserverNode(node_support.ManagedNode):
-    """The neural observer node, a managed (lifecycle) node (see the module docstring)."""
+class ObserverNode(runner_node.RunnerNode):
+    """The neural observer node, a managed (lifecycle) node (see the module docstring).
 
+    After a deactivation the runner restarts cleanly at the first state.
+    """
+
+    node_name = NODE_NAME
     #: What autostart waits for a publisher of (node_support.autostart).
     input_topics = (topics.STATE.topic, topics.COMMAND.topic)
-
-    def __init__(self):
-        super().__init__(NODE_NAME)
-        self._src = params_ros.source_text()
-        self._values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], self._src)
-        params_ros.check_unknown(self, NODE_NAME)
-        self._start_lifecycle(bool(self._values['autostart']))
-
-    # -------------------------------------------------------------- lifecycle
-    def _activating(self):
-        """After a deactivation the runner restarts cleanly at the first state."""
-        self._io.carry_out(self.runner.activate())
-
-    def _deactivating(self):
-        self._io.carry_out(self.runner.deactivate())
-
-    def _lifecycle_t(self):
-        r = getattr(self, 'runner', None)
-        return None if r is None else r.t
+    diagnostics_skip = ('overruns',)
 
     def _configure(self):
         values, src = self._values, self._src
@@ -84,56 +67,24 @@ class ObserverNode(node_support.ManagedNode):
         if self.sync == 'auto':
             sim = self.get_parameter('use_sim_time').value
             self.sync = 'lockstep' if sim else 'real_time'
-        qos_pub, qos = node_support.qos_profiles(st.qos_publisher_depth, st.qos_depth,
-                                                 st.qos_reliability)
         self.schedule = params_ros.build(
             lambda v, s: schedule.Schedule(self.common.schedule, s, self.common,
                                            self.observer_params, None), values, src)
         self._exec = node_support.PeriodStats(float(self.common.dt))
-        self.runner = runners.ObserverRunner(self.observer_params, self.common, st,
-                                             self.sync, self.schedule,
-                                             on_busy=self._exec.busy)
-        self.observer = self.runner.observer
-        self._events = node_support.EventLog(self)
-        self._own('pub', self._events._pub)
-        self._live = live_params.LiveParameters(self, params.SPECS[NODE_NAME], self.observer,
-                                                self._events, lambda: self.runner.t)
-
-        pubs = {lay.topic: self._own('lpub', self.create_lifecycle_publisher(
-            Float64MultiArray, lay.topic, qos_pub)) for lay in (topics.ESTIMATE, topics.WEIGHTS)}
-        self._diag = node_support.Diagnostics(self, hardware_id='neural_observer')
-        self._own('pub', self._diag._pub)
-        self._io = input_adapter.RunnerAdapter(self, pubs, self._live.after_step)
-        self._pub_watch = input_adapter.SecondPublisherCheck(
-            self, [topics.STATE.topic, topics.COMMAND.topic])
-        r = self.runner
-        for lay, method in ((topics.STATE, r.on_state), (topics.COMMAND, r.on_command),
-                            (topics.PLANT_TIMING, r.on_timing)):
-            self._own('sub', self.create_subscription(
-                Float64MultiArray, lay.topic,
-                subscription_callback(self._io.callback(method)), qos))
-        self._own('timer', self.create_timer(st.diagnostics_period_s,
-                                             self._publish_diagnostics,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME)))
+        r = self.runner = runners.ObserverRunner(self.observer_params, self.common, st,
+                                                 self.sync, self.schedule,
+                                                 on_busy=self._exec.busy)
+        self.observer = r.observer
+        self._wire(self.observer, st, (topics.ESTIMATE, topics.WEIGHTS),
+                   ((topics.STATE, r.on_state), (topics.COMMAND, r.on_command),
+                    (topics.PLANT_TIMING, r.on_timing)))
         self.get_logger().info(f'{self.observer_params.law} law, eta={self.observer_params.eta}, '
                                f'rho={self.observer_params.rho}, sync {self.sync}')
-
-    def _publish_diagnostics(self):
-        self._pub_watch.poll()
-        s = self._exec.summary()
-        s.pop('overruns', None)
-        s.update(lifecycle=self.lifecycle_state)
-        s.update(self.runner.counters())
-        s.update(self._pub_watch.counters())
-        level, text = self.runner.health(self._pub_watch.second_publisher)
-        self._diag.publish(node_support.LEVELS[level], text, s)
 
 
 def main(args=None):
     node_support.run_node(ObserverNode, args)
 
-
-ObserverNode.node_name = NODE_NAME
 
 if __name__ == '__main__':
     main()
