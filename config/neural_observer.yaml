@@ -60,6 +60,12 @@ neural_observer:
     # lost in 65 of 300 runs without it, none with it; docs/method.md).
     # rule: finite and >= 0
     ghat_ddot_max: 15000.0
+    # How W'' (in ghat'') is obtained from W': 'difference', the one-step difference
+    # quotient (W'_k - W'_{k-1}) / h, or 'levant', Levant's robust exact
+    # differentiator of W' with the measured step, implicit Euler (gain levant.L);
+    # ghat' is the same with both.
+    # rule: one of difference, levant
+    derivative: difference
     # lockstep: always wait for the previous step's command; real_time: or step with
     # the latest command when the next state arrives first; auto: lockstep when
     # use_sim_time is true (the lockstep plant is the sim-time source).
@@ -128,3 +134,8 @@ neural_observer:
     # an operator or a lifecycle manager (false; run_loop.sh --manual-lifecycle).
     # rule: true or false
     autostart: true
+    levant:
+      # Gain L of the levant derivative: the bound on |W'''| it assumes (per weight);
+      # it also bounds how fast its W'' can change (1.1 L). Unused by difference.
+      # rule: finite and > 0
+      L: 100.0

@@ -29,6 +29,8 @@ def _member(mode, i):
     # on some members, the paper observer on the others
     extra = ({}, {'start': 'measured', 'eta': 15.0, 'rho': 10.0}, {'injection': 3.0},
              {'w_max': 2.0, 'ghat_dot_max': 5.0, 'ghat_ddot_max': 20.0})[(i // 3) % 4]
+    if i % 7 == 5:      # Levant's differentiator for W'' (members 5 and 12)
+        extra = dict(extra, derivative='levant', levant_L=(100.0, 10.0)[i // 7])
     obs = params.ObserverParams(law=('lyapunov', 'paper')[(i // 2) % 2],
                                 **dict({'eta': (2.0, 1.0, 4.0)[i % 3],
                                         'rho': (3.0, 1.0)[i % 2]}, **extra))

@@ -82,6 +82,8 @@ class Members:
     gd_max: np.ndarray = None   # (N,) bound on |ghat'| fed to the controller, 0 = off
     gdd_max: np.ndarray = None  # (N,) bound on |ghat''|, 0 = off
     init_meas: np.ndarray = None  # (N,) bool: xhat starts at the first measured x
+    lev_on: np.ndarray = None   # (N,) bool: derivative = levant (else difference)
+    lev_L: np.ndarray = None    # (N,) levant.L
     model: np.ndarray = None    # (N,) the plant models (object array of str)
     model_params: np.ndarray = None  # (N,) each member's PlantParams.model_params (objects)
 
@@ -219,6 +221,9 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
         gdd_max=arr([_opt(o, 'ghat_ddot_max') for o in observers]),
         init_meas=np.array([_opt(o, 'start', 'fixed') == 'measured'
                             for o in observers]),
+        lev_on=np.array([_opt(o, 'derivative', 'difference') == 'levant'
+                         for o in observers]),
+        lev_L=arr([_opt(o, 'levant_L', 1.0) for o in observers]),
         model=np.array([p.model for p in plants], dtype=object),
         model_params=_objects([p.model_params for p in plants]))
 
@@ -288,7 +293,7 @@ def observer_init(p: Members) -> Dict[str, np.ndarray]:
     z = np.zeros(n)
     return {'xh1': p.xhat0[:, 0].copy(), 'xh2': p.xhat0[:, 1].copy(),
             'W': [z] * 6, 'Wd': [z] * 6, 's0': z, 's1': z, 's2': z,
-            'xp1': z, 'xp2': z, 'vprev': z, 'hprev': z}
+            'xp1': z, 'xp2': z, 'vprev': z, 'hprev': z, 'lz0': [z] * 6, 'lz1': [z] * 6}
 
 
 def _on(a: np.ndarray):
@@ -341,8 +346,19 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     if h is not None:
         W = kernels.weight_step(W, Wd, h, _on(p.w_max), OPS)
         Wdd = kernels.weight_rate_diff(Wd, z['Wd'], h)
+        lz0, lz1 = z['lz0'], z['lz1']
+        if p.lev_on is not None and p.lev_on.any():    # derivative: levant where it is on
+            on = p.lev_on
+            lev = [kernels.levant_step(lz0[i], lz1[i], Wd[i], h, p.lev_L, OPS)
+                   for i in range(6)]
+            lz0 = [np.where(on, lev[i][0], 0.0) for i in range(6)]
+            lz1 = [np.where(on, lev[i][1], 0.0) for i in range(6)]
+            Wdd = [np.where(on, lz1[i], Wdd[i]) for i in range(6)]
     else:
         Wdd = [np.zeros(p.n)] * 6
+        lz0, lz1 = z['lz0'], z['lz1']
+        if p.lev_on is not None and p.lev_on.any():
+            lz0 = [np.where(p.lev_on, Wd[i], 0.0) for i in range(6)]
     g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
     if p.gd_max.any():      # the bounds where they are on (> 0)
         on = p.gd_max > 0.0
@@ -355,7 +371,7 @@ def observer_update(k: int, t: float, h: Optional[float], z: Dict[str, np.ndarra
     new = {'xh1': xh1, 'xh2': xh2, 'W': W, 'Wd': Wd, 's0': sig[0], 's1': sig[1],
            's2': np.full(p.n, sig[2]), 'xp1': x1, 'xp2': x2,
            'vprev': vp if h is not None else z['vprev'],
-           'hprev': np.full(p.n, h) if h is not None else z['hprev']}
+           'hprev': np.full(p.n, h) if h is not None else z['hprev'], 'lz0': lz0, 'lz1': lz1}
     est = {'xh1': xh1, 'xh2': xh2, 'g1': g1, 'g2': g2, 'g1d': g1d, 'g2d': g2d,
            'g1dd': g1dd, 'g2dd': g2dd, 'W': W}
     return new, est

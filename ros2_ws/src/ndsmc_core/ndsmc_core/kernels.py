@@ -30,7 +30,7 @@ import numpy as np
 
 __all__ = ['SCALAR', 'ARRAY', 'plant_functions', 'rk4', 'sigma', 'ghat',
            'observer_predict', 'weight_rate', 'weight_step', 'weight_rate_diff',
-           'ghat_derivatives', 'switch_function', 'smc_law', 'dsmc_law', 'ltro_law',
+           'levant_step', 'ghat_derivatives', 'switch_function', 'smc_law', 'dsmc_law', 'ltro_law',
            'clamp_u', 'freeze_udot', 'plant_input']
 
 
@@ -167,6 +167,33 @@ def weight_rate_diff(Wd, Wd_prev, h):
     """Return W'' as the one-step difference (W'_k - W'_{k-1}) / h (observer.py)."""
     return [(Wd[0] - Wd_prev[0]) / h, (Wd[1] - Wd_prev[1]) / h, (Wd[2] - Wd_prev[2]) / h,
             (Wd[3] - Wd_prev[3]) / h, (Wd[4] - Wd_prev[4]) / h, (Wd[5] - Wd_prev[5]) / h]
+
+
+#: Levant's gains of the first-order robust exact differentiator (Levant 2003, n = 1).
+LEVANT_LAM0, LEVANT_LAM1 = 1.1, 1.5
+
+
+def levant_step(z0, z1, f, h, L, ops):
+    """Return (z0, z1) after one implicit step of Levant's differentiator of f (method.md).
+
+    Continuous: z0' = -lam1 L^(1/2) |e|^(1/2) sign(e) + z1, z1' = -lam0 L Sign(e),
+    e = z0 - f, with the Lipschitz bound L of f''. Implicit (backward) Euler over the
+    measured step h with the sign set-valued, solved in closed form: p = z0 + h z1 - f_k
+    is the predicted error; if |p| <= b = h^2 lam0 L, then e = 0 and z1 = z1 - p / h
+    (the backward difference of the sliding phase, exact on a line); else e has the sign
+    of p with |e|^(1/2) = r, r^2 + a r = |p| - b (a = h lam1 L^(1/2)) and z1 changes by
+    -h lam0 L sign(p). Works on floats and arrays (``ops``, the same arithmetic).
+    """
+    p = z0 + h * z1 - f
+    b = h * h * LEVANT_LAM0 * L
+    a = h * LEVANT_LAM1 * ops.sqrt(L)
+    ap = abs(p)
+    inside = ap <= b
+    d = ops.where(inside, 0.0, ap - b)
+    r = 2.0 * d / (ops.sqrt(a * a + 4.0 * d) + a)   # the root of r^2 + a r = d, >= 0
+    sg = ops.sign(p)
+    z1n = ops.where(inside, z1 - p / h, z1 - h * LEVANT_LAM0 * L * sg)
+    return f + sg * r * r, z1n
 
 
 def ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot):

@@ -37,7 +37,11 @@ Derivatives of ghat for the controllers (docs/method.md, "Estimated uncertainty"
   measured to be as large as its own error (tail RMS of ghat1'' 5.3 against a
   difference-consistency error of 5.5, eta = 1, rho = 3): DSMC then fails to hold
   s1 in the band for eta >= 2. The difference is consistent with the W that
-  the next step actually uses.
+  the next step actually uses. With ``derivative: levant`` W'' is instead the z1 of
+  Levant's first-order robust exact differentiator of W' (z0 -> W', z1 -> W''),
+  discretised by implicit Euler over the measured h (``kernels.levant_step``): on a
+  line it is the difference, and a jittered step or noise moves its W'' by at most
+  h lam0 L per step instead of by noise / h.
 - sigma'' = -2 sigma sigma' xbar' + (1 - sigma^2) xbar'' with
   x1'' = x2' + ghat1' and x2'' = v' + ghat2', where v' is the one-step difference of
   the two last applied commands (the observer does not know the control law). In SMC
@@ -145,7 +149,9 @@ class NeuralObserver:
     """
 
     #: The observer's state (attribute names); :meth:`state` drops the underscore.
-    _state_attrs = ('_xh', '_W', '_Wd', '_sig', '_xprev', '_vprev', '_hprev')
+    #: ``lz0``, ``lz1``: the levant differentiator's estimates of W' and W'' (zeros with
+    #: ``derivative: difference``).
+    _state_attrs = ('_xh', '_W', '_Wd', '_sig', '_xprev', '_vprev', '_hprev', '_lz0', '_lz1')
 
     def __init__(self, observer_params: ObserverParams = ObserverParams(),
                  common_params: CommonParams = CommonParams()):
@@ -171,6 +177,8 @@ class NeuralObserver:
         self._gdmax = p.ghat_dot_max
         self._gddmax = p.ghat_ddot_max
         self._measured_start = p.start == 'measured'
+        self._levant = p.derivative == 'levant'
+        self._levL = p.levant_L
         self._rho = p.rho
         self.params = p
 
@@ -260,6 +268,8 @@ class NeuralObserver:
         self._xprev = (0.0, 0.0)
         self._vprev: Optional[float] = None
         self._hprev: Optional[float] = None
+        self._lz0 = [0.0] * 6
+        self._lz1 = [0.0] * 6
 
     def reinitialize(self, x: Optional[Sequence[float]] = None,
                      keep_weights: bool = False) -> None:
@@ -358,10 +368,18 @@ class NeuralObserver:
         if h is not None:
             W = kernels.weight_step(W, Wd, h, self._wmax if self._wmax > 0.0 else None, ops)
             self._W = W
-            # W'' is the one-step difference of W' (see module doc)
-            Wdd = kernels.weight_rate_diff(Wd, self._Wd, h)
+            if self._levant:    # Levant's differentiator of W' (see module doc)
+                z0, z1, L = self._lz0, self._lz1, self._levL
+                z = [kernels.levant_step(z0[i], z1[i], Wd[i], h, L, ops) for i in range(6)]
+                self._lz0 = [zi[0] for zi in z]
+                Wdd = self._lz1 = [zi[1] for zi in z]
+            else:
+                # W'' is the one-step difference of W' (see module doc)
+                Wdd = kernels.weight_rate_diff(Wd, self._Wd, h)
         else:
             Wdd = [0.0] * 6
+            if self._levant:
+                self._lz0, self._lz1 = list(Wd), [0.0] * 6
         self._Wd = Wd
         g1, g2, g1d, g2d, g1dd, g2dd = kernels.ghat_derivatives(W, Wd, Wdd, sig, x2, vp, vdot)
         # the clips of ops.clip, written out: four calls less per step on the nodes' path

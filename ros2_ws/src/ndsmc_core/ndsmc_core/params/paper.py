@@ -23,6 +23,9 @@ MODES = ('smc', 'dsmc', 'dsmc_ltro')
 LAWS = ('lyapunov', 'paper')
 #: Observer start-up: xhat(0) = xhat0 (the paper) or the first measured state.
 STARTS = ('fixed', 'measured')
+#: How the observer differentiates W' for ghat'': one-step difference (the paper's
+#: configuration) or Levant's robust exact differentiator (docs/method.md).
+DERIVATIVES = ('difference', 'levant')
 #: The built-in plant models (ndsmc_core.plants; plug-ins add more, docs/plants.md).
 MODELS = tuple(BUILTIN)
 #: The paper's plants (Eq. 79 and Eq. 78), which its gains are tuned for.
@@ -158,6 +161,17 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               "the one-step difference W'' (offline, +-3 ms jitter, 2-8 ms command latency: "
               'dsmc lost in 65 of 300 runs without it, none with it; docs/method.md).',
               'finite and >= 0', nonnegative=True),
+    ParamSpec('derivative', 'str', 'difference',
+              "How W'' (in ghat'') is obtained from W': 'difference', the one-step "
+              "difference quotient (W'_k - W'_{k-1}) / h, or 'levant', Levant's robust "
+              "exact differentiator of W' with the measured step, implicit Euler "
+              "(gain levant.L); ghat' is the same with both.",
+              'one of difference, levant', choices=DERIVATIVES, read_only=True,
+              reason="the differentiator's state starts with the run"),
+    ParamSpec('levant.L', 'float', 100.0,
+              "Gain L of the levant derivative: the bound on |W'''| it assumes (per weight); "
+              "it also bounds how fast its W'' can change (1.1 L). Unused by difference.",
+              'finite and > 0', positive=True),
 )
 
 _K_RULE = '{n} finite numbers > 0 ({poly} is Hurwitz)'
