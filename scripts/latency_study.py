@@ -16,11 +16,19 @@ Usage::
 
     python scripts/latency_study.py            # 100 seeds: docs/latency.md (4800 runs, ~20 min)
     python scripts/latency_study.py --seeds 10 --out /tmp/latency.md
+    python scripts/latency_study.py --seeds 10 --only-dsmc --derivative levant --clips \\
+        --jobs 1 --out /tmp/latency_levant.md
+
+``--derivative`` (with ``--levant-L``) overrides the neural observer's ``derivative``
+in every configuration; ``--only-dsmc`` keeps the two neural DSMC configurations;
+``--clips`` adds to each cell the runs in which the observer's ``ghat_ddot_max``
+clipped ghat'' and in how many samples in all. Without them the output is as before.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing
 import os
 from pathlib import Path
@@ -28,7 +36,10 @@ import statistics
 import sys
 import time
 
+import numpy as np
+
 from ndsmc_core import faults, params
+from ndsmc_core.observer import NeuralObserver
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = sorted(str(p) for p in (ROOT / 'config').glob('*.yaml'))
@@ -56,20 +67,55 @@ def _configurations():
             ('paper observer', paper, 'smc'))
 
 
+class _CountingObserver(NeuralObserver):
+    """The neural observer that counts the samples where ghat_ddot_max clips ghat''.
+
+    It clips after the step with the same bound (the same values as the observer's own
+    clip) and adds 1 to :attr:`clipped` at each sample where a component was beyond it.
+    """
+
+    clipped = 0
+
+    def _set_params(self, p):
+        super()._set_params(p)
+        self._bound, self._gddmax = self._gddmax, 0.0
+
+    def step(self, *args, **kwargs):
+        """Step, then clip ghat'' and count."""
+        est = super().step(*args, **kwargs)
+        m = self._bound
+        if m > 0.0 and (np.abs(est.ghat_ddot) > m).any():
+            type(self).clipped += 1
+            est.ghat_ddot = np.clip(est.ghat_ddot, -m, m)
+        return est
+
+
 def _run(job):
-    obs, mode, band, echo, seed, duration = job
+    obs, mode, band, echo, seed, duration, clips = job
     _label, latency, late_p, late_s = band
-    res = faults.jittered(duration, seed, jitter_s=JITTER_S, latency_s=latency,
-                          late_p=late_p, late_s=late_s, echo=echo, observer=obs,
-                          controller=params.ControllerParams(mode=mode))
-    return faults.tail_max(res, duration - TAIL_S, duration)
+    if clips:
+        faults.NeuralObserver = _CountingObserver
+        _CountingObserver.clipped = 0
+    try:
+        res = faults.jittered(duration, seed, jitter_s=JITTER_S, latency_s=latency,
+                              late_p=late_p, late_s=late_s, echo=echo, observer=obs,
+                              controller=params.ControllerParams(mode=mode))
+    finally:
+        faults.NeuralObserver = NeuralObserver
+    y = faults.tail_max(res, duration - TAIL_S, duration)
+    return (y, _CountingObserver.clipped) if clips else y
 
 
-def _cell(ys):
+def _cell(ys, clips=False):
+    if clips:
+        ys, cl = [y for y, _ in ys], [c for _, c in ys]
     ok = [y for y in ys if y <= BOUND]
     lost = sum(1 for y in ys if y == float('inf'))
     med = f'{statistics.median(ok):.2g}' if ok else '-'
-    return f'{len(ok)}/{len(ys)}, {med}' + (f', {lost} div.' if lost else '')
+    out = f'{len(ok)}/{len(ys)}, {med}' + (f', {lost} div.' if lost else '')
+    if clips:
+        out += f'; clipped in {sum(1 for c in cl if c)} runs, {sum(cl)} samples'
+    return out
 
 
 def main(argv=None) -> int:
@@ -78,17 +124,42 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float, default=15.0, help='s per run (default 15)')
     ap.add_argument('--out', type=Path, default=ROOT / 'docs' / 'latency.md',
                     help='the markdown file to write (default docs/latency.md)')
-    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                    help='processes (1: in this one)')
+    ap.add_argument('--derivative', choices=params.DERIVATIVES,
+                    help="the neural observer's derivative in every configuration "
+                         '(default: as config/*.yaml)')
+    ap.add_argument('--levant-L', type=float,
+                    help='levant.L with --derivative levant (default: as config/*.yaml)')
+    ap.add_argument('--only-dsmc', action='store_true',
+                    help='only the two neural DSMC configurations')
+    ap.add_argument('--clips', action='store_true',
+                    help="count where the observer's ghat_ddot_max clips ghat''")
     args = ap.parse_args(argv)
     if args.seeds < 1 or not args.duration > TAIL_S:
         ap.error(f'--seeds must be >= 1 and --duration > {TAIL_S:g} s')
+    if args.levant_L is not None and not args.levant_L > 0.0:
+        ap.error('--levant-L must be > 0')
     configs = _configurations()
+    if args.only_dsmc:
+        configs = tuple(c for c in configs if c[2] == 'dsmc')
+    over = {}
+    if args.derivative is not None:
+        over['derivative'] = args.derivative
+    if args.levant_L is not None:
+        over['levant_L'] = args.levant_L
+    if over:
+        configs = tuple((label, dataclasses.replace(obs, **over), mode)
+                        for label, obs, mode in configs)
     cells = [(c, band, echo) for c in configs for band in BANDS for echo in ECHOES]
-    jobs = [(c[1], c[2], band, echo, seed, args.duration)
+    jobs = [(c[1], c[2], band, echo, seed, args.duration, args.clips)
             for c, band, echo in cells for seed in range(args.seeds)]
     began = time.monotonic()
-    with multiprocessing.Pool(args.jobs) as pool:
-        ys = pool.map(_run, jobs, chunksize=8)
+    if args.jobs == 1:
+        ys = [_run(j) for j in jobs]
+    else:
+        with multiprocessing.Pool(args.jobs) as pool:
+            ys = pool.map(_run, jobs, chunksize=8)
     took = time.monotonic() - began
     per = {}
     for i, (c, band, echo) in enumerate(cells):
@@ -96,7 +167,11 @@ def main(argv=None) -> int:
 
     cmd = 'python scripts/latency_study.py' + (
         f' --seeds {args.seeds}' if args.seeds != 100 else '') + (
-        f' --duration {args.duration:g}' if args.duration != 15.0 else '')
+        f' --duration {args.duration:g}' if args.duration != 15.0 else '') + (
+        ' --only-dsmc' if args.only_dsmc else '') + (
+        f' --derivative {args.derivative}' if args.derivative else '') + (
+        f' --levant-L {args.levant_L:g}' if args.levant_L is not None else '') + (
+        ' --clips' if args.clips else '')
     out = ['# The loop under command latency, with and without the echo', '',
            f'Generated by `{cmd}` (do not edit by hand; {len(jobs)} runs in {took:.0f} s).',
            '', __doc__.split('\n\n')[1].replace('``--seeds``', str(args.seeds))
@@ -111,7 +186,7 @@ def main(argv=None) -> int:
                 '| --- |' + ' --- |' * len(BANDS)]
         for echo in ECHOES:
             out.append(f'| `{echo}` | ' + ' | '.join(
-                _cell(per[(label, mode, b[0], echo)]) for b in BANDS) + ' |')
+                _cell(per[(label, mode, b[0], echo)], args.clips) for b in BANDS) + ' |')
         out.append('')
     args.out.write_text('\n'.join(out))
     print(f'{args.out}: {len(jobs)} runs in {took:.0f} s', file=sys.stderr)
