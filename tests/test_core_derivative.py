@@ -6,6 +6,7 @@ default that stays the difference bit for bit, the refusals, and the checkpoint.
 """
 
 import math
+import pathlib
 import random
 
 import numpy as np
@@ -147,3 +148,16 @@ def test_the_derivative_is_fixed_for_a_run_and_its_gain_is_live():
     with pytest.raises(params.ParameterError, match='derivative'):
         obs.change({'derivative': 'difference'})
     assert obs.change({'levant.L': 20.0}).levant_L == 20.0
+
+
+def test_the_variant_file_selects_levant_over_the_design():
+    root = pathlib.Path(__file__).resolve().parents[1]
+    config = sorted(str(p) for p in (root / 'config').glob('*.yaml'))
+    variants = root / 'config' / 'variants'
+    files = config + [str(variants / 'measured_start_observer.yaml'),
+                      str(variants / 'levant_derivative.yaml')]
+    obs = params.observer_params(params.load(files, 'neural_observer'))
+    assert (obs.derivative, obs.levant_L, obs.start, obs.eta) == ('levant', 100.0,
+                                                                  'measured', 15.0)
+    assert params.observer_params(params.load(config, 'neural_observer')).derivative == \
+        'difference'
