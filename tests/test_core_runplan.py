@@ -1,0 +1,357 @@
+"""The plan of a run_loop.sh run (ndsmc_core.runoptions, runplan, runevents), ROS-free.
+
+The options refused with run_loop's messages, each node's command line, the order, the
+respawn rule, events.json and the plant's status file.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+from ndsmc_core import params, runevents, runoptions, runplan
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+P = 'cfg'   # a params dir by name: the command lines do not read it
+
+
+def plan_of(*argv, run_dt='0.01'):
+    o = runoptions.parse(list(argv) + ['--params-dir', P, '--bags-dir', 'B'], env={})
+    return runplan.Plan(o, run_dt=run_dt, stamp='20260101-000000')
+
+
+def files(*names):
+    return [a for n in names for a in ('--params-file', f'{P}/{n}.yaml')]
+
+
+# ------------------------------------------------------------------------ options
+@pytest.mark.parametrize('argv, message', [
+    (['--mode', 'pid'], "--mode must be smc, dsmc or dsmc_ltro, not 'pid'"),
+    (['--timing', 'fast'], "--timing must be real_time or lockstep, not 'fast'"),
+    (['--domain-id', '233'], "--domain-id must be 0..232, not '233'"),
+    (['--domain-id', '-1'], "--domain-id must be 0..232, not '-1'"),
+    (['--duration', '-1'], "--duration must be a number of seconds >= 0, not '-1'"),
+    (['--duration', '1e3'], "--duration must be a number of seconds >= 0, not '1e3'"),
+    (['--dt', '0'], "--dt must be a sampling period in seconds > 0, not '0'"),
+    (['--dt', 'fast'], "--dt must be a sampling period in seconds > 0, not 'fast'"),
+    (['--no-sim', '--timing', 'lockstep'],
+     '--no-sim needs --timing real_time (a hardware driver owns its time)'),
+    (['--respawn-delay', 'x'], "--respawn-delay must be a number of seconds >= 0, not 'x'"),
+    (['--respawn-max', '1.5'], "--respawn-max must be a whole number >= 0, not '1.5'"),
+    (['--composed', '--no-sim'],
+     '--composed runs the plant simulator with the other nodes; not with --no-sim'),
+    (['--composed', '--respawn'], '--composed runs the nodes in one process, which '
+                                  '--respawn cannot restart one by one'),
+    (['--composed', '--nodes', 'controller'],
+     '--composed runs the three loop nodes on one host; not with --nodes'),
+    (['--discovery-range', 'LAN'],
+     "--discovery-range must be LOCALHOST, SUBNET or SYSTEM_DEFAULT, not 'LAN'"),
+    (['--static-peers', 'a b'], '--static-peers takes addresses separated by commas, not '
+                                "'a b'"),
+    (['--static-peers', 'h1,,h2'], '--static-peers takes addresses separated by commas, '
+                                   "not 'h1,,h2'"),
+    (['--nodes', 'plant'], '--nodes takes plant_sim, neural_observer, controller, recorder '
+                           "(comma-separated), not 'plant'"),
+    (['--mode'], '--mode needs a value (smc|dsmc|dsmc_ltro)'),
+    (['--bag', ''], '--bag needs a value (NAME)'),
+])
+def test_every_bad_option_is_refused_with_run_loops_message(argv, message):
+    with pytest.raises(runoptions.PlanError) as exc:
+        runoptions.parse(argv, env={})
+    assert str(exc.value) == message
+    assert not exc.value.usage
+
+
+def test_an_unknown_argument_is_refused_with_the_usage():
+    with pytest.raises(runoptions.PlanError) as exc:
+        runoptions.parse(['--mdoe', 'smc'], env={})
+    assert str(exc.value) == 'unknown argument --mdoe' and exc.value.usage
+
+
+@pytest.mark.parametrize('argv', [['--help'], ['-h'], ['--mode', 'smc', '--help']])
+def test_help_is_no_options(argv):
+    assert runoptions.parse(argv, env={}) is None
+
+
+def test_defaults_are_run_loops():
+    o = runoptions.parse([], root='/r', env={'ROS_DOMAIN_ID': '7'})
+    assert (o.mode, o.duration, o.timing, o.dt, o.sim, o.record) == (
+        'dsmc', '10', 'real_time', '', True, True)
+    assert (o.params_dir, o.bags_dir, o.domain_id) == ('/r/config', '/r/bags', '7')
+    assert (o.respawn, o.respawn_delay, o.respawn_max) == (False, '1.0', '3')
+    assert runoptions.parse([], env={}).domain_id == '0'
+
+
+@pytest.mark.parametrize('argv', [['--nodes', 'controller,'], ['--static-peers', 'h1,h2,'],
+                                  ['--duration', '7.'], ['--dt', '.5e-3'],
+                                  ['--domain-id', '232'], ['--nodes', 'observer']])
+def test_what_bash_accepts_is_accepted(argv):
+    assert runoptions.parse(argv, env={}) is not None
+
+
+def test_a_params_dir_without_a_file_is_refused(tmp_path):
+    (tmp_path / 'common.yaml').write_text('{}\n')
+    with pytest.raises(runoptions.PlanError, match='missing parameter file .*/plant_sim.yaml'):
+        runoptions.check_params_dir(str(tmp_path))
+    runoptions.check_params_dir(str(CONFIG))
+
+
+def test_the_usage_lists_every_option():
+    text = runoptions.usage()
+    for o in runoptions.OPTIONS:
+        assert text.count(o.flag + ' ') + text.count(o.flag + ']') >= 2, o.flag
+    assert '--manual-lifecycle' in text and max(len(ln) for ln in text.splitlines()) <= 92
+
+
+# ------------------------------------------------------------------ command lines
+def test_the_default_command_lines():
+    p = plan_of()
+    exe = 'ros2_ws/install/ndsmc/lib/ndsmc/'
+    assert p.nodes == ('recorder', 'controller', 'neural_observer', 'plant_sim')
+    assert p.command('controller') == [exe + 'controller', '--ros-args'] + files(
+        'common', 'controller') + ['-p', 'controller:mode:=dsmc']
+    assert p.command('neural_observer') == [exe + 'neural_observer', '--ros-args'] + files(
+        'common', 'neural_observer')
+    assert p.command('plant_sim') == [exe + 'plant_sim', '--ros-args'] + files(
+        'common', 'plant_sim') + [
+        '-p', 'plant_sim:timing:=real_time', '-p', 'plant_sim:duration:=10.000000',
+        '-p', "plant_sim:wait_for:=['neural_observer','controller','recorder']",
+        '-p', 'plant_sim:wait_for_recorder:=recorder']
+    pf = ','.join(f"'{P}/{n}.yaml'" for n in ('common',) + params.NODE_NAMES)
+    assert p.command('recorder') == [
+        exe + 'recorder', '--ros-args', '-p',
+        "custom_data:=['mode=dsmc','timing=real_time','duration=10.000000','sim=true',"
+        "'domain_id=0','dt=0.01']", '-p', 'period_s:=0.01', '-p', f'params_files:=[{pf}]',
+        '-p', 'output:=B/dsmc_real_time_20260101-000000']
+
+
+def test_ros2_run_is_the_launcher_where_there_is_ros2cli():
+    o = runoptions.parse([], env={})
+    p = runplan.Plan(o, launcher=('ros2', 'run', 'ndsmc'))
+    assert p.command('controller')[:5] == ['ros2', 'run', 'ndsmc', 'controller', '--ros-args']
+
+
+@pytest.mark.parametrize('mode', params.MODES)
+@pytest.mark.parametrize('timing', params.TIMINGS)
+def test_mode_and_timing(mode, timing):
+    p = plan_of('--mode', mode, '--timing', timing)
+    sim_time = ['-p', 'use_sim_time:=true'] if timing == 'lockstep' else []
+    ctrl = p.ros_args('controller')
+    assert ctrl[ctrl.index(f'controller:mode:={mode}') - 1] == '-p'
+    assert ctrl[-len(sim_time) or len(ctrl):] == sim_time
+    plant = p.ros_args('plant_sim')
+    assert f'plant_sim:timing:={timing}' in plant
+    sync = "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']"
+    assert (sync in plant) == (mode == 'dsmc_ltro')
+    for node in p.nodes:
+        assert (p.ros_args(node)[-2:] == sim_time) or not sim_time, node
+
+
+def test_no_record_and_no_sim():
+    p = plan_of('--no-record', '--no-sim')
+    assert p.nodes == ('controller', 'neural_observer')
+    assert p.plant_process is None and not p.records_here
+    assert p.bag_name == 'dsmc_real_time_hw_20260101-000000'
+    plant = plan_of('--no-record').ros_args('plant_sim')
+    assert "plant_sim:wait_for:=['neural_observer','controller']" in plant
+    assert "plant_sim:wait_for_recorder:=''" in plant
+    assert "'sim=false'" in plan_of('--no-sim').ros_args('recorder')[2]
+
+
+def test_dt_and_params_are_overrides_of_every_node_in_order():
+    p = plan_of('--dt', '1e-3', '--param', 'controller:dsmc.k:=[2.0,2.0]',
+                '--param', 'recorder:rotate_s:=60.0', run_dt='0.001')
+    assert p.overrides == ('controller:dsmc.k:=[2.0,2.0]', 'recorder:rotate_s:=60.0',
+                           'plant_sim:dt:=0.001', 'neural_observer:dt:=0.001',
+                           'controller:dt:=0.001')
+    want = [a for o in p.overrides for a in ('-p', o)]
+    for node in p.nodes:
+        assert p.ros_args(node)[-len(want):] == want, node
+    rec = p.ros_args('recorder')
+    assert 'period_s:=0.001' in rec and "'dt=0.001'" in rec[2]
+    assert rec[rec.index('period_s:=0.001') + 2].endswith(f",'{p.overrides_file}']")
+    assert ",'/tmp/o.yaml']" in p.ros_args('recorder', '/tmp/o.yaml')[6]
+    assert "params_files:=['cfg/common.yaml'" in plan_of().ros_args('recorder')[6]
+    assert 'overrides' not in plan_of().ros_args('recorder')[6]
+
+
+@pytest.mark.parametrize('text, ros', [('0.001', '0.001'), ('1e-3', '0.001'), ('2', '2.0'),
+                                       ('.5', '0.5'), ('1e-12', '1e-12')])
+def test_dt_is_a_ros_double(text, ros):
+    assert runplan.ros_double(text, '%.9g') == ros
+    assert plan_of('--dt', text).dt_override == ros
+
+
+def test_manual_lifecycle_starts_the_managed_nodes_unconfigured():
+    p = plan_of('--manual-lifecycle')
+    assert p.command('controller')[-2:] == ['-p', 'controller:autostart:=false']
+    assert p.command('neural_observer')[-2:] == ['-p', 'neural_observer:autostart:=false']
+    assert p.command('plant_sim')[-4:] == ['-p', 'plant_sim:autostart:=false',
+                                           '-p', 'plant_sim:wait_timeout_s:=3600.0']
+    assert 'autostart' not in ' '.join(p.command('recorder'))
+    # a respawned node rejoins the running loop by itself
+    assert 'autostart' not in ' '.join(p.restart_command('controller'))
+    assert p.lifecycle_nodes() == ['controller', 'neural_observer', 'plant_sim']
+    assert plan_of('--manual-lifecycle', '--no-sim').lifecycle_nodes() == [
+        'controller', 'neural_observer']
+
+
+def test_composed_runs_the_three_loop_nodes_in_one_process():
+    p = plan_of('--composed', '--manual-lifecycle', '--mode', 'dsmc_ltro')
+    assert p.nodes == ('recorder', 'composed') and p.plant_process == 'composed'
+    cmd = p.command('composed')
+    assert cmd[:2] == ['ros2_ws/install/ndsmc/lib/ndsmc/composed', '--ros-args']
+    assert cmd[2:10] == files('common', 'plant_sim', 'neural_observer', 'controller')
+    assert cmd[10:12] == ['-p', 'controller:mode:=dsmc_ltro']
+    plant = p.ros_args('plant_sim')[5:]
+    assert cmd[12:12 + len(plant)] == plant
+    assert cmd[12 + len(plant):] == (p.lifecycle_args('controller')
+                                     + p.lifecycle_args('neural_observer')
+                                     + p.lifecycle_args('plant_sim'))
+    assert plan_of('--composed', '--no-record').nodes == ('composed',)
+
+
+def test_nodes_starts_only_the_named_here_in_start_order():
+    p = plan_of('--nodes', 'plant_sim,observer')
+    assert p.nodes == ('neural_observer', 'plant_sim') and not p.records_here
+    assert plan_of('--nodes', 'recorder', '--no-sim').nodes == ('recorder',)
+    assert plan_of('--nodes', 'plant_sim', '--no-sim').nodes == ()
+
+
+def test_preflight_args_cover_every_node_to_be_started():
+    p = plan_of('--no-record')
+    assert p.preflight_args() == (['--node', 'controller'] + p.ros_args('controller')
+                                  + ['--node', 'neural_observer']
+                                  + p.ros_args('neural_observer')
+                                  + ['--node', 'plant_sim'] + p.ros_args('plant_sim'))
+    assert p.preflight_args().count('--node') == 3
+    assert plan_of().preflight_args().count('--node') == 4
+    assert plan_of('--no-sim', '--no-record').preflight_args().count('--node') == 2
+
+
+def test_environment_and_paths():
+    p = plan_of('--bag', 'b1', '--domain-id', '12', '--discovery-range', 'SUBNET',
+                '--static-peers', '10.0.0.2,host3')
+    assert p.env() == {'ROS_DOMAIN_ID': '12', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                       'PYTHONUNBUFFERED': '1', runevents.STATUS_ENV: p.status_file,
+                       'ROS_STATIC_PEERS': '10.0.0.2;host3'}
+    assert (p.bag_dir, p.log_dir) == ('B/b1', 'B/b1.logs')
+    assert p.events_file == 'B/b1.logs/events.json'
+    assert p.status_file == 'B/b1.logs/plant_sim.status.json'
+    assert p.log_file('controller') == 'B/b1.logs/controller.log'
+
+
+# ------------------------------------------------------------- order and respawn
+def test_stop_order_is_the_loop_nodes_in_reverse_then_the_recorder():
+    assert plan_of().stop_order() == [
+        (('plant_sim', 'neural_observer', 'controller'), 10.0), (('recorder',), 20.0)]
+    assert plan_of('--composed').stop_order() == [(('composed',), 10.0), (('recorder',), 20.0)]
+    assert plan_of('--no-record').stop_order()[1] == ((), 20.0)
+
+
+@pytest.mark.parametrize('argv, node, restarts, decision', [
+    ([], 'controller', 0, 'end'),
+    (['--respawn'], 'controller', 0, 'restart'),
+    (['--respawn'], 'neural_observer', 2, 'restart'),
+    (['--respawn'], 'neural_observer', 3, 'exhausted'),
+    (['--respawn', '--respawn-max', '0'], 'controller', 0, 'exhausted'),
+    (['--respawn'], 'plant_sim', 0, 'end'),
+    (['--respawn'], 'recorder', 0, 'end'),
+])
+def test_respawn_decisions(argv, node, restarts, decision):
+    assert plan_of(*argv).respawn_decision(node, restarts) == decision
+
+
+def test_the_plan_as_json():
+    d = plan_of('--respawn', '--respawn-delay', '0.5').as_dict()
+    assert json.loads(json.dumps(d)) == d
+    assert d['respawn'] == {'nodes': ['neural_observer', 'controller'], 'delay_s': 0.5,
+                            'max': 3}
+    assert list(d['nodes']) == ['recorder', 'controller', 'neural_observer', 'plant_sim']
+
+
+# --------------------------------------------------------------- the plan in bash
+def test_bash_reads_the_plan_back_as_it_is():
+    """run_loop.sh evals shell_text: every array and value arrives whole, quotes and all."""
+    p = plan_of('--param', 'plant_sim:x0:=[1.0, 0.0]', '--bag', "it's a bag",
+                '--respawn', '--nodes', 'controller,observer,plant_sim')
+    script = runplan.shell_text(p) + (
+        'for n in "${nodes[@]}"; do declare -n c="cmd_$n"; printf "%s\\0" "$n" "${c[@]}";'
+        ' printf "\\n"; done; declare -n r=restart_controller; printf "%s\\0" "${r[@]}";'
+        ' printf "\\n%s|%s|%s|%s\\n" "$bag_dir" "$respawnable" "$host_nodes" '
+        '"$NDSMC_STATUS_FILE"')
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True,
+                         check=True).stdout.split('\n')
+    got = {ln.split('\0')[0]: ln.split('\0')[1:-1] for ln in out[:3]}
+    assert got == {n: p.command(n) for n in p.nodes}
+    assert out[3].split('\0')[:-1] == p.restart_command('controller')
+    assert out[4] == (f'{p.bag_dir}| controller neural_observer |controller neural_observer '
+                      f'plant_sim|{p.status_file}')
+
+
+def test_plan_from_argv_checks_the_files_and_the_executables(tmp_path):
+    with pytest.raises(runoptions.PlanError, match='recorder is missing; run .make setup'):
+        runplan.plan_from_argv(['--params-dir', str(CONFIG)], str(tmp_path))
+    p = runplan.plan_from_argv(['--params-dir', str(CONFIG), '--bags-dir', 'rel'],
+                               str(tmp_path), ros2=True, stamp='x')
+    assert p.options.bags_dir == os.path.abspath('rel') and p.run_dt == repr(params.DT)
+    assert p.command('controller')[:4] == ['ros2', 'run', 'ndsmc', 'controller']
+    with pytest.raises(runoptions.PlanError, match='missing parameter file'):
+        runplan.plan_from_argv(['--params-dir', str(tmp_path)], str(tmp_path), ros2=True)
+    assert runplan.plan_from_argv(['--help'], str(tmp_path)) is None
+
+
+# ------------------------------------------------------------------------ events
+def test_events_are_json_whatever_the_names(tmp_path):
+    path = str(tmp_path / 'events.json')
+    ev = runevents.Events()
+    ev.add('con"trol\\ler\n', 'died', 12.5, **runevents.died_fields(-9))
+    ev.add('controller', 'restarted', 13.0, attempt=1)
+    ev.write(path)
+    doc = json.loads(pathlib.Path(path).read_text())
+    assert doc == {'version': 1, 'events': [
+        {'node': 'con"trol\\ler\n', 'event': 'died', 'wall_time': 12.5, 'exit_status': 137,
+         'signal': 'SIGKILL'},
+        {'node': 'controller', 'event': 'restarted', 'wall_time': 13.0, 'attempt': 1}]}
+    assert runevents.Events.load(path).events == doc['events']
+    assert runevents.Events.load(str(tmp_path / 'none.json')).events == []
+    with pytest.raises(ValueError, match='not finite'):
+        ev.add('controller', 'died', float('nan'))
+
+
+@pytest.mark.parametrize('rc, fields', [
+    (0, {'exit_status': 0}), (1, {'exit_status': 1}),
+    (-15, {'exit_status': 143, 'signal': 'SIGTERM'}),
+    (137, {'exit_status': 137, 'signal': 'SIGKILL'}),
+    (130, {'exit_status': 130, 'signal': 'SIGINT'})])
+def test_died_fields_from_python_or_shell_return_codes(rc, fields):
+    assert runevents.died_fields(rc) == fields
+
+
+def test_the_events_cli_appends(tmp_path):
+    path = str(tmp_path / 'events.json')
+    assert runevents.main([path, 'controller', 'died', '100.25', 'exit_status=137']) == 0
+    assert runevents.main([path, 'controller', 'restarted', '101.5', 'attempt=1']) == 0
+    assert runevents.main([path]) == 2
+    text = pathlib.Path(path).read_text()
+    assert text.startswith('{"version": 1, "events": [\n  {"node": "controller"')
+    assert [(e['event'], e['wall_time']) for e in json.loads(text)['events']] == [
+        ('died', 100.25), ('restarted', 101.5)]
+
+
+# ------------------------------------------------------------------- the status
+def test_the_status_round_trip(tmp_path):
+    path = str(tmp_path / 'plant_sim.status.json')
+    assert runevents.read_status(path) is None
+    assert runevents.progress_text(None) == 'starting (waiting for the graph)'
+    runevents.write_status(path, 1.234, 10.0, 124)
+    s = runevents.read_status(path)
+    assert s == {'t': 1.234, 'total': 10.0, 'step': 124, 'text': 'progress t=1.23/10 s'}
+    runevents.write_status(path, 3.0, None, 301)
+    assert runevents.read_status(path)['text'] == 'progress t=3.00 s'
+    assert os.listdir(tmp_path) == ['plant_sim.status.json']   # no temporary left
+    pathlib.Path(path).write_text('{"t": 1')   # half a file is no status
+    assert runevents.read_status(path) is None
