@@ -355,3 +355,42 @@ def test_the_status_round_trip(tmp_path):
     assert os.listdir(tmp_path) == ['plant_sim.status.json']   # no temporary left
     pathlib.Path(path).write_text('{"t": 1')   # half a file is no status
     assert runevents.read_status(path) is None
+
+
+# --------------------------------------------------------------- generated files
+def test_compose_yaml_is_generated_from_the_plan():
+    """docker/compose.yaml is `python -m ndsmc_core.runplan --compose docker/compose.yaml`."""
+    assert (ROOT / 'docker' / 'compose.yaml').read_text() == runplan.compose_text()
+    p = runplan.compose_plan()
+    text = runplan.compose_text()
+    for node in ('recorder', 'controller', 'neural_observer', 'plant_sim'):
+        for arg in p.command(node):
+            assert arg in text, (node, arg)
+
+
+@pytest.mark.parametrize('doc', ['README.md', 'docs/nodes.md'])
+def test_the_docs_option_tables_are_generated_from_the_options(doc):
+    """As `configgen --docs` does for parameters: the table between the markers."""
+    text = (ROOT / doc).read_text()
+    start = text.index(runoptions.OPTIONS_BEGIN) + len(runoptions.OPTIONS_BEGIN)
+    table = text[start:text.index(runoptions.OPTIONS_END)].strip('\n') + '\n'
+    assert table == runoptions.options_table()
+    for o in runoptions.OPTIONS:
+        assert f'| `{o.flag}' in table, o.flag
+
+
+def test_update_docs_rewrites_only_the_table(tmp_path):
+    doc = tmp_path / 'doc.md'
+    doc.write_text(f'before\n{runoptions.OPTIONS_BEGIN}\nold\n{runoptions.OPTIONS_END}\nafter\n')
+    assert runoptions.update_docs(doc)
+    assert doc.read_text() == (f'before\n{runoptions.OPTIONS_BEGIN}\n\n'
+                               f'{runoptions.options_table()}\n{runoptions.OPTIONS_END}\nafter\n')
+    assert not runoptions.update_docs(doc)
+
+
+def test_the_cli_prints_the_usage_and_refuses_what_it_does_not_know(capsys):
+    assert runplan.main(['--help']) == 0
+    assert capsys.readouterr().out == runoptions.usage()
+    assert runplan.main(['--compse', 'x']) == 2
+    assert runplan.main(['plan', '--mode', 'pid']) == 2
+    assert "run_loop: --mode must be smc, dsmc or dsmc_ltro, not 'pid'" in capsys.readouterr().err

@@ -36,12 +36,22 @@ def test_the_shipped_config_passes(node):
     assert preflight.check_node(node_args(node)) == []
 
 
-def test_what_run_loop_passes_passes():
-    a = node_args('plant_sim', 'plant_sim:timing:=lockstep', 'plant_sim:duration:=0.0',
-                  "plant_sim:wait_for:=['neural_observer','controller','recorder']",
-                  "plant_sim:wait_for_recorder:=''", 'use_sim_time:=true',
-                  "plant_sim:lockstep_sync:=['/controller/command','/observer/estimate']")
-    assert preflight.check_node(a) == []
+@pytest.mark.parametrize('argv', [
+    ['--timing', 'lockstep', '--duration', '0', '--no-record', '--mode', 'dsmc_ltro'],
+    ['--dt', '0.001', '--manual-lifecycle', '--param', 'recorder:rotate_s:=60.0'],
+    ['--no-sim', '--mode', 'smc']])
+def test_what_run_loop_passes_passes(argv, tmp_path):
+    """Every node's arguments as run_loop's plan starts them (ndsmc_core.runplan) pass."""
+    from ndsmc_core import runplan
+    o = runplan.parse(argv + ['--params-dir', str(CONFIG)], root=str(graph_util.ROOT))
+    plan = runplan.Plan(o, run_dt=o.dt or runplan.common_dt(o.params_dir))
+    overrides = tmp_path / 'overrides.yaml'
+    if plan.overrides:
+        assert preflight.main(['--write-overrides', str(overrides), *plan.overrides]) == 0
+    for node in plan.nodes:
+        args = plan.ros_args(node, str(overrides))
+        assert args[0] == '--ros-args'
+        assert preflight.check_node(preflight.parse_node_args(node, args[1:])) == [], node
 
 
 @pytest.mark.parametrize('text,value', [

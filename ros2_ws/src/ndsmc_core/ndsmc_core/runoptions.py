@@ -79,7 +79,7 @@ OPTIONS: Tuple[Option, ...] = (
            'an extra override, repeatable (NODE: plant_sim, neural_observer, controller or '
            'recorder, e.g. `recorder:rotate_s:=60.0`)'),
     Option('--respawn', None, 'respawn', False,
-           'restart a controller or neural_observer that dies (see "Respawn")'),
+           'restart a controller or neural_observer that dies (docs/nodes.md, "Respawn")'),
     Option('--respawn-delay', 'S', 'respawn_delay', '1.0', 'seconds before a restart'),
     Option('--respawn-max', 'N', 'respawn_max', '3', 'restarts per node at most'),
     Option('--discovery-range', '|'.join(DISCOVERY_RANGES), 'discovery', 'LOCALHOST',
@@ -90,7 +90,8 @@ OPTIONS: Tuple[Option, ...] = (
            'start only these nodes here (plant_sim, neural_observer, controller, recorder)',
            'all four'),
     Option('--manual-lifecycle', None, 'manual_lifecycle', False,
-           'the managed nodes start unconfigured for an operator (see "Lifecycle")'),
+           'the managed nodes start unconfigured for an operator (docs/nodes.md, '
+           '"Lifecycle")'),
     Option('--composed', None, 'composed', False,
            'plant_sim, neural_observer and controller as nodes of one process and one '
            'executor (`composed`, log `composed.log`), each with its own parameters; not '
