@@ -51,12 +51,13 @@ node exits 0; ``duration`` 0 runs until stopped.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Dict
 
 from lifecycle_msgs.srv import GetState
 from ndsmc import input_adapter, messages, node_support, params_ros
-from ndsmc_core import inputs, params, plant, topics
+from ndsmc_core import inputs, params, plant, runevents, topics
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
@@ -131,6 +132,8 @@ class PlantSim(node_support.ManagedNode):
         self._pub_clock = (self._own('lpub', self.create_lifecycle_publisher(
             ClockMsg, '/clock', qos_pub)) if self.timing == 'lockstep' else None)
         self._diag = node_support.Diagnostics(self, hardware_id='plant_sim')
+        # run_loop.sh shows the progress from this file (runevents.STATUS_ENV)
+        self._status_file = os.environ.get(runevents.STATUS_ENV)
         self._own('pub', self._diag._pub)
         self._throttle = messages.WarnThrottle(self.get_logger())
         self._gate = messages.InputGate(topics.COMMAND, self.get_logger(), self._throttle,
@@ -513,6 +516,10 @@ class PlantSim(node_support.ManagedNode):
             total = f'/{self.n_steps * self.dt:g}' if self.n_steps else ''
             self.get_logger().info(f'progress t={self._t(max(self.k, 0)):.2f}{total} s, '
                                    f'step {self.k + 1}')
+            if self._status_file:
+                runevents.write_status(self._status_file, self._t(max(self.k, 0)),
+                                       self.n_steps * self.dt if self.n_steps else None,
+                                       self.k + 1)
         s = self.stats.summary()
         self._pub_watch.poll()
         s.update(lifecycle=self.lifecycle_state, timing=self.timing,
