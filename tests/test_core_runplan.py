@@ -292,6 +292,24 @@ def test_bash_reads_the_plan_back_as_it_is():
                       f'plant_sim|{p.status_file}')
 
 
+@pytest.mark.parametrize('argv', [[], ['--no-record'], ['--composed'],
+                                  ['--nodes', 'recorder,controller']])
+def test_bash_gets_the_stop_rounds_the_plant_log_and_the_waiting_text(argv):
+    """run_loop stops round by round from the plan: its nodes and grace per round."""
+    p = plan_of(*argv)
+    script = runplan.shell_text(p) + (
+        'for ((r = 0; r < ${#stop_rounds[@]}; r++)); do declare -n s="stop_round_$r";'
+        ' printf "%s|%s\\n" "${stop_rounds[$r]}" "${s[*]+"${s[*]}"}"; done;'
+        ' printf "%s|%s|%s|%s\\n" "$kill_grace_s" "$plant_log" "$overrides_file"'
+        ' "$progress_waiting"')
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    assert out[:-1] == [f'{int(s)}|{" ".join(nodes)}' for nodes, s in p.stop_order()]
+    plant = p.plant_process or 'plant_sim'
+    assert out[-1] == (f'{int(runplan.KILL_GRACE)}|{p.log_file(plant)}|{p.overrides_file}|'
+                       f'{runevents.progress_text(None)}')
+
+
 def test_plan_from_argv_checks_the_files_and_the_executables(tmp_path):
     with pytest.raises(runoptions.PlanError, match='recorder is missing; run .make setup'):
         runplan.plan_from_argv(['--params-dir', str(CONFIG)], str(tmp_path))

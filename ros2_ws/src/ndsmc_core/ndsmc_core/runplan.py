@@ -32,7 +32,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from . import params, topics
-from .runevents import EVENTS_NAME, STATUS_ENV
+from .runevents import EVENTS_NAME, progress_text, STATUS_ENV
 from .runoptions import (check_params_dir, CONTROLLER, EXIT_BAD_OPTIONS, NODE_ALIASES,
                          OBSERVER, PARAM_FILES, parse, PlanError, PLANT, RECORDER,
                          RunOptions, split_list, START_ORDER, update_docs, usage,
@@ -444,27 +444,31 @@ def shell_text(plan: Plan) -> str:
     """Return the plan as bash assignments, for run_loop.sh to ``eval``.
 
     ``nodes`` (the processes in start order), ``cmd_NODE`` (each one's command line),
-    ``restart_NODE`` (a respawnable node's), ``preflight`` (with ``@OVERRIDES@`` for the
-    overrides file the pre-flight reads), ``overrides``, the paths, the stop rounds'
-    grace (whole seconds), the values the messages show, and ``export`` of the nodes'
-    environment.
+    ``restart_NODE`` (a respawnable node's), ``stop_round_I`` (the nodes of stop round I)
+    and ``stop_rounds`` (each round's grace, whole seconds), ``preflight`` (with
+    ``@OVERRIDES@`` for the overrides file the pre-flight reads), ``overrides``, the
+    paths, the values the messages show, and ``export`` of the nodes' environment.
     """
     o = plan.options
     lines = [_sh('nodes', plan.nodes)]
     lines += [_sh(f'cmd_{n}', plan.command(n)) for n in plan.nodes]
     respawnable = [n for n in plan.nodes if plan.respawn_decision(n, 0) == 'restart']
     lines += [_sh(f'restart_{n}', plan.restart_command(n)) for n in respawnable]
+    lines += [_sh(f'stop_round_{i}', nodes) for i, (nodes, _) in enumerate(plan.stop_order())]
     lines += [
         _sh('preflight', plan.preflight_args(OVERRIDES_TOKEN)),
         _sh('overrides', plan.overrides),
         _sh('respawnable', ' ' + ' '.join(respawnable) + ' '),
         _sh('respawn_delay', o.respawn_delay), _sh('respawn_max', plan.respawn_max),
-        _sh('stop_others_s', int(STOP_GRACE['others'])),
-        _sh('stop_recorder_s', int(STOP_GRACE[RECORDER])),
+        _sh('stop_rounds', [int(s) for _, s in plan.stop_order()]),
+        _sh('kill_grace_s', int(KILL_GRACE)),
         _sh('bag_dir', plan.bag_dir), _sh('log_dir', plan.log_dir),
         _sh('events_file', plan.events_file), _sh('status_file', plan.status_file),
-        _sh('analyze_log', plan.analyze_log),
-        _sh('plant_name', plan.plant_process or ''), _sh('records_here', plan.records_here),
+        _sh('progress_waiting', progress_text(None)),
+        _sh('overrides_file', plan.overrides_file), _sh('analyze_log', plan.analyze_log),
+        _sh('plant_name', plan.plant_process or ''),
+        _sh('plant_log', plan.log_file(plan.plant_process or PLANT)),
+        _sh('records_here', plan.records_here),
         _sh('record', o.record), _sh('sim', o.sim), _sh('mode', o.mode),
         _sh('timing', o.timing), _sh('duration', o.duration),
         _sh('duration_f', plan.duration_f), _sh('open_ended', plan.open_ended),
