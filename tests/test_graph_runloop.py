@@ -297,3 +297,24 @@ def test_dt_sets_every_nodes_period_and_the_bag_records_it(tmp_path, ros_domain)
     t = run.signals['t']
     np.testing.assert_allclose(np.diff(t), 0.002, rtol=0, atol=1e-12)
     assert np.all(np.isfinite(run.signals['v']))
+
+
+def test_the_nodes_run_the_plan_and_the_plant_reports_its_progress(tmp_path, ros_domain):
+    """Each node's command line is the plan's (ndsmc_core.runplan), and the plant writes
+    its progress to the status file run_loop shows it from."""
+    import shutil
+    from ndsmc_core import runevents, runplan
+    bags = tmp_path / 'bags'
+    argv = ['--domain-id', str(ros_domain), '--bags-dir', str(bags), '--bag', 'pl',
+            '--mode', 'dsmc_ltro', '--timing', 'real_time', '--duration', '3',
+            '--param', 'recorder:rotate_s:=60.0']
+    res = graph_util.run_loop(ros_domain, bags, 'pl', *argv[6:])
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    plan = runplan.plan_from_argv(argv, str(graph_util.ROOT), ros2=shutil.which('ros2')
+                                  is not None)
+    logs = bags / 'pl.logs'
+    for node in plan.nodes:
+        assert (logs / f'{node}.cmd').read_text() == ' '.join(plan.command(node)) + '\n'
+    status = runevents.read_status(str(logs / 'plant_sim.status.json'))
+    assert status['total'] == 3.0 and 0 < status['t'] <= 3.0 and status['step'] >= 1, status
+    assert status['text'] == runevents.progress_text(status)
