@@ -48,7 +48,7 @@ def test_setup_py_and_package_xml_carry_the_same_version(pkg):
 
 def test_installed_executables_are_where_ros2_run_looks():
     lib = ROOT / 'ros2_ws' / 'install' / 'ndsmc' / 'lib' / 'ndsmc'
-    for exe in ('plant_sim', 'neural_observer', 'controller', 'recorder', 'replay'):
+    for exe in ('plant_sim', 'neural_observer', 'controller', 'recorder', 'replay', 'viewer'):
         assert (lib / exe).is_file(), f'{exe} missing from {lib}'
     marker = ROOT / 'ros2_ws/install/ndsmc/share/ament_index/resource_index/packages/ndsmc'
     assert marker.is_file()
@@ -63,6 +63,7 @@ PIP_KEYS = {
     'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags', 'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support', 'matplotlib': 'python3-matplotlib',
     'ruamel': 'python3-ruamel.yaml', 'distributed': 'python3-distributed',
+    'foxglove': 'python3-foxglove-sdk',
 }
 ROS_MODULES = {'rclpy', 'std_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'std_srvs',
                'rcl_interfaces', 'lifecycle_msgs', 'builtin_interfaces',

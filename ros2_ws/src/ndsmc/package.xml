@@ -19,6 +19,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <!-- rosbags: pip package, pinned in requirements/base.txt -->
   <exec_depend>python3-rosbags</exec_depend>
+  <!-- foxglove-sdk (the viewer's WebSocket server): pip package, pinned in requirements/base.txt -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

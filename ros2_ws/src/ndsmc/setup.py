@@ -32,6 +32,7 @@ setup(
             'replay = ndsmc.replay_node:main',
             'lifecycle = ndsmc.lifecycle_cli:main',
             'composed = ndsmc.composed_node:main',
+            'viewer = ndsmc.viewer_node:main',
         ],
     },
 )

@@ -9,6 +9,7 @@ The package along its jobs, everything importable from ``ndsmc_core.params``:
 - :mod:`~ndsmc_core.params.graph`: the loop nodes' graph-level settings (input gates,
   watchdog, start-up, QoS, diagnostics);
 - :mod:`~ndsmc_core.params.recorder`: the recorder's settings;
+- :mod:`~ndsmc_core.params.viewer`: the viewer's settings;
 - :mod:`~ndsmc_core.params.schedule_entries`: the text of the ``schedule`` parameter;
 - :mod:`~ndsmc_core.params.loading`: parameter files, the builders with the cross-field
   rules, live changes (:func:`apply_changes`), :func:`node_settings` and
@@ -27,8 +28,9 @@ from .paper import (ALL_NODES, check_model_params, COMMON_SECTION, COMMON_SPECS,
                     GRAPH_SPECS, LAWS, model_specs, MODELS, MODES, NODE_NAMES, OBSERVER_SPECS,
                     ObserverParams, owner_of, PAPER_MODELS, parse_schedule, PLANT_PARAM_TYPES,
                     PLANT_PREFIX, PLANT_SPECS, PlantParams, RECORDER, ROS_BUILTIN, SPECS, STARTS,
-                    SWITCHINGS, TIMINGS)
+                    SWITCHINGS, TIMINGS, VIEWER)
 from .recorder import qos_overrides_refusal, RECORDER_SPECS
+from .viewer import VIEWER_SPECS
 
 __all__ = [
     'DT', 'ParameterError', 'ParamSpec', 'CommonParams', 'PlantParams', 'ObserverParams',
@@ -40,5 +42,5 @@ __all__ = [
     'COMMON_SPECS', 'PLANT_SPECS', 'OBSERVER_SPECS', 'CONTROLLER_SPECS', 'GRAPH_SPECS',
     'AUTOSTART', 'NodeSettings', 'node_settings', 'as_ros_values', 'validate_node', 'flatten',
     'parse_schedule', 'load_texts', 'model_specs', 'check_model_params', 'declared_model_specs',
-    'PLANT_PREFIX', 'PLANT_PARAM_TYPES',
+    'PLANT_PREFIX', 'PLANT_PARAM_TYPES', 'VIEWER', 'VIEWER_SPECS',
 ]

@@ -29,7 +29,7 @@ import yaml
 from .engine import check_change, ParameterError, specs_of
 from .paper import (_CLASSES, check_model_params, COMMON_SECTION, COMMON_SPECS, CommonParams,
                     ControllerParams, defaults, GRAPH_SPECS, LTRO_RULE, ObserverParams,
-                    PLANT_PREFIX, PlantParams, RECORDER, ROS_BUILTIN, SPECS)
+                    PLANT_PREFIX, PlantParams, RECORDER, ROS_BUILTIN, SPECS, VIEWER)
 from .. import linalg
 from ..ltro import ltro_gains, LTRO_MATRICES
 
@@ -358,7 +358,7 @@ def validate_node(node_name: str, values: Optional[Mapping[str, Any]] = None,
     -------
     dict
         ``common``, ``params`` (the node's dataclass) and ``settings`` (for the
-        recorder only ``settings``; the others are None).
+        recorder and the viewer only ``settings``; the others are None).
 
     Raises
     ------
@@ -367,7 +367,7 @@ def validate_node(node_name: str, values: Optional[Mapping[str, Any]] = None,
     """
     values = ParamValues({} if values is None else values,
                          origin=getattr(values, 'origin', {}))
-    if node_name == RECORDER:       # settings only: no math, no common parameters
+    if node_name in (RECORDER, VIEWER):   # settings only: no math, no common parameters
         return {'common': None, 'params': None,
                 'settings': node_settings(node_name, values, source)}
     if node_name == 'plant_sim' and values.get('duration') == 0:

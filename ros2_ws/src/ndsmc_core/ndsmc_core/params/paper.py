@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable, Dict, Optional, Tuple
 
-from . import graph, recorder, schedule_entries
+from . import graph, recorder, schedule_entries, viewer
 from .engine import DT, ParameterError, ParamSpec, spec_dataclass
 from ..plants import BUILTIN, check_model, Plant, PlantError, resolve
 
@@ -208,20 +208,23 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
 )
 
 RECORDER = recorder.RECORDER
+VIEWER = viewer.VIEWER
 NODE_NAMES = ('plant_sim', 'neural_observer', 'controller')
-#: Every node with specs: the loop nodes, then the recorder.
-ALL_NODES = NODE_NAMES + (RECORDER,)
-#: Graph-level settings per node (the recorder's are all it has).
+#: Every node with specs: the loop nodes, then the recorder and the viewer.
+ALL_NODES = NODE_NAMES + (RECORDER, VIEWER)
+#: Graph-level settings per node (the recorder's and the viewer's are all they have).
 GRAPH_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {**graph.LOOP_GRAPH_SPECS,
-                                                 RECORDER: recorder.RECORDER_SPECS}
+                                                 RECORDER: recorder.RECORDER_SPECS,
+                                                 VIEWER: viewer.VIEWER_SPECS}
 #: Specs per node name, complete: the common ('/**') ones; a loop node's common, own and
-#: graph-level ones; the recorder's.
+#: graph-level ones; the recorder's; the viewer's.
 SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
     COMMON_SECTION: COMMON_SPECS,
     'plant_sim': COMMON_SPECS + PLANT_SPECS + GRAPH_SPECS['plant_sim'],
     'neural_observer': COMMON_SPECS + OBSERVER_SPECS + GRAPH_SPECS['neural_observer'],
     'controller': COMMON_SPECS + CONTROLLER_SPECS + GRAPH_SPECS['controller'],
     RECORDER: recorder.RECORDER_SPECS,
+    VIEWER: viewer.VIEWER_SPECS,
 }
 
 

@@ -1,0 +1,105 @@
+"""``viewer``: the loop's topics live over the Foxglove WebSocket protocol.
+
+Started beside a run (``ros2 run ndsmc viewer``), never part of it: it subscribes the
+ndsmc topics (``ndsmc_core.topics``) and serves each as a JSON channel whose schema
+names the layout's fields, with the ``foxglove-sdk`` server, on ws://HOST:PORT
+(docs/viewer.md). The callbacks only keep the newest message of each topic
+(``ndsmc_core.liveview.LiveView``); a steady timer sends the newest of each topic at
+most ``max_rate_hz`` times a second. Sending only queues the message in the server,
+which drops a slow client's oldest messages, so no client can slow the loop. A message
+with a non-finite value is refused and counted, never sent.
+
+Parameters: ``ndsmc_core.params.VIEWER_SPECS`` (host, port, max_rate_hz, topics),
+declared read-only and validated by the core like the recorder's; a bad value, or a
+port that cannot be opened, ends the viewer with status 2.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Dict
+
+import foxglove
+from ndsmc import node_support, params_ros
+from ndsmc_core import liveview, params
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+NODE_NAME = params.VIEWER
+
+#: The viewer only wants the newest message; best effort matches every publisher
+#: (reliable or not) and never asks a publisher to resend for it.
+_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                  reliability=ReliabilityPolicy.BEST_EFFORT,
+                  durability=DurabilityPolicy.VOLATILE)
+
+
+class ViewerNode(Node):
+    """Serves the ndsmc topics over the Foxglove WebSocket protocol (module docstring)."""
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        src = params_ros.source_text()
+        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
+        params_ros.check_unknown(self, NODE_NAME)
+        st = self.settings = params_ros.build(
+            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
+        self.view = liveview.LiveView(st.max_rate_hz, st.topics)
+        self.fg_context = foxglove.Context()
+        try:
+            self.server = foxglove.start_server(
+                name='ndsmc', host=st.host, port=st.port, context=self.fg_context)
+        except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
+            raise params_ros.ConfigError(
+                f"{values.origin.get('port', src)}: parameters 'host' = '{st.host}', "
+                f"'port' = {st.port}: the WebSocket server could not be opened ({exc})"
+            ) from None
+        self.channels: Dict[str, foxglove.Channel] = {}
+        self._warned: set = set()
+        self.subs = [
+            self.create_subscription(Float64MultiArray, topic,
+                                     lambda msg, topic=topic: self._on_msg(topic, msg), _QOS)
+            for topic in self.view.topics]
+        self.timer = self.create_timer(self.view.rate.period, self._flush,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'serving {len(self.view.topics)} topics on ws://{st.host}:{self.server.port} '
+            f'(Foxglove WebSocket), at most {st.max_rate_hz:g} messages/s per topic')
+
+    def _on_msg(self, topic: str, msg: Float64MultiArray) -> None:
+        dims = msg.layout.dim
+        why = self.view.offer(topic, dims[0].label if dims else '', msg.data)
+        if why is not None and topic not in self._warned:
+            self._warned.add(topic)
+            self.get_logger().warning(f'not served (and not the next ones alike): {why}')
+
+    def _flush(self) -> None:
+        for item in self.view.take(time.monotonic()):
+            topic = item.layout.topic
+            if item.new_layout:
+                old = self.channels.pop(topic, None)
+                if old is not None:
+                    old.close()
+                self.channels[topic] = foxglove.Channel(
+                    topic, schema=liveview.json_schema(item.layout), context=self.fg_context)
+            self.channels[topic].log(item.values)
+
+    def close(self) -> None:
+        """Stop the server; log what was offered, refused and sent per topic."""
+        self.server.stop()
+        counts = ', '.join(f'{t} {self.view.offered[t]}/{self.view.refused[t]}/'
+                           f'{self.view.sent[t]}' for t in self.view.topics)
+        self.get_logger().info(f'stopped; offered/refused/sent: {counts}')
+
+
+ViewerNode.node_name = NODE_NAME
+
+
+def main(args=None):
+    node_support.run_node(ViewerNode, args)
+
+
+if __name__ == '__main__':
+    main()
