@@ -11,7 +11,7 @@ MODE     ?= dsmc
 DURATION ?= 10
 TIMING   ?= real_time
 
-.PHONY: setup venv build run test test-fast test-container bench clean
+.PHONY: setup venv build browser run test test-fast test-container bench clean
 
 setup: $(STAMP) build
 
@@ -29,11 +29,22 @@ $(STAMP): $(REQS) constraints.txt
 build: $(STAMP)
 	bash scripts/build.sh
 
+# Debian's chromium, headless: the viewer's web page is tested in it
+# (tests/test_graph_viewer_page.py). Installed with apt-get when missing and run as
+# root (CI, this machine); otherwise the command to run is printed and make stops.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	  else \
+	    echo 'make: the tests need chromium: sudo apt-get install chromium' >&2; exit 1; \
+	  fi; }
+
 run: setup
 	bash scripts/run_loop.sh --mode $(MODE) --duration $(DURATION) --timing $(TIMING)
 
 # Every tier (tests/conftest.py): what CI runs; the 25 slowest tests are listed.
-test: setup
+test: setup browser
 	bash scripts/test.sh --durations=25
 
 # The loop to work in: the core and ros tiers (the library, the CLIs, the analysis of

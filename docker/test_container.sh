@@ -30,7 +30,9 @@ print(f"test-container: {sys.argv[1]}: mode dsmc, {m['samples']} samples, "
       f"{m['messages_recorded']}/{m['messages_expected']} messages recorded")
 PY
 echo "test-container: the smoke set and the graph and tools tiers inside the image"
-bash docker/run.sh -- bash scripts/test.sh -m 'smoke or graph or tools' --durations=10
+# (the image has no browser: the viewer's web page is tested on the host, `browser`)
+bash docker/run.sh -- bash scripts/test.sh -m '(smoke or graph or tools) and not browser' \
+  --durations=10
 t3=$(date +%s)
 source docker/engine.sh
 size="$("${ENGINE[@]}" image inspect ndsmc:latest --format '{{.Size}}')"

@@ -1,4 +1,4 @@
-"""A minimal Foxglove WebSocket protocol client for the tests, on the standard library.
+"""Minimal WebSocket clients for the tests, on the standard library: Foxglove, DevTools.
 
 Just what the viewer's tests need of RFC 6455 and of ``foxglove.websocket.v1``: the
 opening handshake with the subprotocol, text frames (JSON ops: serverInfo, advertise,
@@ -21,21 +21,23 @@ SUBPROTOCOL = 'foxglove.sdk.v1'
 _GUID = '258EAFA5-E914-47DA-95CA-C5AB0DC85B11'
 
 
-class FoxgloveClient:
-    """One connection to a Foxglove WebSocket server."""
+class WebSocket:
+    """One client connection (RFC 6455): the handshake and the frames."""
 
     def __init__(self, host: str, port: int, timeout: float = 10.0,
-                 rcvbuf: Optional[int] = None):
+                 rcvbuf: Optional[int] = None, path: str = '/',
+                 subprotocol: Optional[str] = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         if rcvbuf is not None:      # before connecting, so that the TCP window follows it
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
         self.sock.settimeout(timeout)
         self.sock.connect((host, port))
         key = base64.b64encode(os.urandom(16)).decode()
+        proto = f'Sec-WebSocket-Protocol: {subprotocol}\r\n' if subprotocol else ''
         self.sock.sendall((
-            f'GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
+            f'GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
             f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
-            f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n'
+            f'Sec-WebSocket-Version: 13\r\n{proto}\r\n'
         ).encode())
         head = b''
         while b'\r\n\r\n' not in head:
@@ -53,13 +55,6 @@ class FoxgloveClient:
         if headers.get('sec-websocket-accept') != want:
             raise ConnectionError('handshake: wrong Sec-WebSocket-Accept')
         self.subprotocol = headers.get('sec-websocket-protocol')
-        self.server_info: Optional[dict] = None
-        #: channel id -> the channel's advertisement (topic, encoding, schemaName, schema)
-        self.channels: Dict[int, dict] = {}
-        #: subscription id -> channel id
-        self.subscriptions: Dict[int, int] = {}
-        #: (channel id, log time ns, decoded JSON payload), in arrival order
-        self.messages: List[Tuple[int, int, dict]] = []
 
     # --- frames
     def _read_exact(self, n: int) -> bytes:
@@ -111,9 +106,30 @@ class FoxgloveClient:
             if b0 & 0x80:
                 return opcode, b''.join(parts)
 
-    # --- protocol
     def send_json(self, obj: dict) -> None:
         self._send_frame(0x1, json.dumps(obj).encode())
+
+    def close(self) -> None:
+        try:
+            self._send_frame(0x8, b'')
+        except OSError:
+            pass
+        self.sock.close()
+
+
+class FoxgloveClient(WebSocket):
+    """One connection to a Foxglove WebSocket server."""
+
+    def __init__(self, host: str, port: int, timeout: float = 10.0,
+                 rcvbuf: Optional[int] = None):
+        super().__init__(host, port, timeout, rcvbuf, subprotocol=SUBPROTOCOL)
+        self.server_info: Optional[dict] = None
+        #: channel id -> the channel's advertisement (topic, encoding, schemaName, schema)
+        self.channels: Dict[int, dict] = {}
+        #: subscription id -> channel id
+        self.subscriptions: Dict[int, int] = {}
+        #: (channel id, log time ns, decoded JSON payload), in arrival order
+        self.messages: List[Tuple[int, int, dict]] = []
 
     def subscribe(self, channel_ids) -> None:
         subs = []
@@ -157,9 +173,32 @@ class FoxgloveClient:
     def topic_of(self, cid: int) -> str:
         return self.channels[cid]['topic']
 
-    def close(self) -> None:
-        try:
-            self._send_frame(0x8, b'')
-        except OSError:
-            pass
-        self.sock.close()
+
+
+class DevTools(WebSocket):
+    """The Chrome DevTools protocol over one target's WebSocket: commands, results."""
+
+    def __init__(self, host: str, port: int, path: str, timeout: float = 30.0):
+        super().__init__(host, port, timeout, path=path)
+        self._id = 0
+
+    def call(self, method: str, **params) -> dict:
+        """Send a command and return its result (events in between are skipped)."""
+        self._id += 1
+        self.send_json({'id': self._id, 'method': method, 'params': params})
+        while True:
+            opcode, data = self._read_frame()
+            if opcode != 0x1:
+                continue
+            msg = json.loads(data)
+            if msg.get('id') == self._id:
+                if 'error' in msg:
+                    raise RuntimeError(f'{method}: {msg["error"]}')
+                return msg['result']
+
+    def evaluate(self, expression: str):
+        """Return the value of a JavaScript expression in the page."""
+        res = self.call('Runtime.evaluate', expression=expression, returnByValue=True)
+        if 'exceptionDetails' in res:
+            raise RuntimeError(f'{expression}: {res["exceptionDetails"]}')
+        return res['result'].get('value')

@@ -150,13 +150,14 @@ def test_served_topics_default_to_every_topic_and_are_checked():
 
 def test_viewer_settings_are_specs_localhost_by_default():
     got = params.node_settings(params.VIEWER)
-    assert dict(got) == {'host': '127.0.0.1', 'port': 8765, 'max_rate_hz': 50.0,
-                         'topics': ()}
+    assert dict(got) == {'host': '127.0.0.1', 'port': 8765, 'http_port': 8766,
+                         'max_rate_hz': 50.0, 'topics': ()}
     assert all(s.read_only and s.reason for s in params.SPECS[params.VIEWER])
     assert params.validate_node(params.VIEWER, {'port': 0})['settings'].port == 0
     for name, value, rule in [('host', '', 'an IP address'),
                               ('host', 'example.org', 'an IP address'),
                               ('port', 70000, '[0, 65535]'), ('port', -1, '[0, 65535]'),
+                              ('http_port', -2, '[-1, 65535]'),
                               ('max_rate_hz', 0.0, '> 0'),
                               ('max_rate_hz', math.nan, '> 0'),
                               ('topics', ['/nope'], 'ndsmc topic names')]:
@@ -164,3 +165,47 @@ def test_viewer_settings_are_specs_localhost_by_default():
             params.node_settings(params.VIEWER, {name: value}, 'cmd')
         assert name in str(exc.value) and rule in str(exc.value), (name, value, exc.value)
     assert params.node_settings(params.VIEWER, {'host': '::1'}).host == '::1'
+
+
+def test_page_server_serves_the_page_files_and_the_websocket_port_only(tmp_path):
+    import urllib.error
+    import urllib.request
+    for name in liveview.PAGE_FILES:
+        (tmp_path / name).write_text(f'content of {name}')
+    page = liveview.PageServer('127.0.0.1', 0, tmp_path, 4321)
+    try:
+        base = f'http://127.0.0.1:{page.port}/'
+
+        def get(path):
+            with urllib.request.urlopen(base + path, timeout=10) as r:
+                return r.headers['Content-Type'], r.read().decode()
+        assert get('') == ('text/html; charset=utf-8', 'content of index.html')
+        for name, ctype in liveview.PAGE_FILES.items():
+            assert get(name) == (ctype, f'content of {name}')
+        assert json.loads(get('config.json')[1]) == {'ws_port': 4321}
+        for other in ('../etc/passwd', 'nope.js', 'web/index.html'):
+            with pytest.raises(urllib.error.HTTPError) as exc:
+                get(other)
+            assert exc.value.code == 404
+    finally:
+        page.close()
+
+
+def test_page_server_refuses_a_folder_without_the_page(tmp_path):
+    with pytest.raises(FileNotFoundError, match='uPlot.iife.min.js'):
+        liveview.PageServer('127.0.0.1', 0, tmp_path, 4321)
+
+
+def test_the_shipped_page_is_complete_and_fetches_nothing_from_elsewhere():
+    import pathlib
+    import re
+    web = pathlib.Path(__file__).resolve().parents[1] / 'ros2_ws' / 'src' / 'ndsmc' / 'web'
+    assert sorted(p.name for p in web.iterdir()) == sorted(liveview.PAGE_FILES)
+    assert 'MIT License' in (web / 'uPlot.LICENSE').read_text()
+    for name in ('index.html', 'viewer.js'):
+        text = (web / name).read_text()
+        # every src/href/fetch is a file of the page itself
+        refs = re.findall(r'(?:src|href)="([^"]+)"|fetch\(\'([^\']+)\'\)', text)
+        for ref in (a or b for a, b in refs):
+            assert ref in liveview.PAGE_FILES or ref == 'config.json', (name, ref)
+        assert not re.search(r'https?://', text.replace('http://HOST', '')), name

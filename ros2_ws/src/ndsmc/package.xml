@@ -10,6 +10,7 @@
   <!-- the bag layer only: the nodes do not depend on the analysis (matplotlib) -->
   <exec_depend>ndsmc_bag</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

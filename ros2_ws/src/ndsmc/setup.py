@@ -14,6 +14,9 @@ setup(
         # The parameter files (config/ of the repository, linked into the package), so
         # that an installed ndsmc finds its defaults in share/ndsmc/config.
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        # The viewer's web page with the vendored uPlot (MIT, uPlot.LICENSE): served by
+        # the viewer itself, nothing fetched from elsewhere.
+        ('share/' + package_name + '/web', sorted(glob('web/*'))),
     ],
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},

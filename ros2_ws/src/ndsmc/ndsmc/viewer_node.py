@@ -9,16 +9,23 @@ most ``max_rate_hz`` times a second. Sending only queues the message in the serv
 which drops a slow client's oldest messages, so no client can slow the loop. A message
 with a non-finite value is refused and counted, never sent.
 
-Parameters: ``ndsmc_core.params.VIEWER_SPECS`` (host, port, max_rate_hz, topics),
+With ``http_port`` >= 0 it also serves a web page (share/ndsmc/web: the page, its
+script and the vendored uPlot) on http://HOST:HTTP_PORT/ that plots y and its
+estimate, v, s1 and s2 from the WebSocket (``ndsmc_core.liveview.PageServer``).
+
+Parameters: ``ndsmc_core.params.VIEWER_SPECS`` (host, port, http_port, max_rate_hz,
+topics),
 declared read-only and validated by the core like the recorder's; a bad value, or a
 port that cannot be opened, ends the viewer with status 2.
 """
 
 from __future__ import annotations
 
+import pathlib
 import time
-from typing import Dict
+from typing import Dict, Optional
 
+from ament_index_python.packages import get_package_share_directory
 import foxglove
 from ndsmc import node_support, params_ros
 from ndsmc_core import liveview, params
@@ -56,6 +63,16 @@ class ViewerNode(Node):
                 f"{values.origin.get('port', src)}: parameters 'host' = '{st.host}', "
                 f"'port' = {st.port}: the WebSocket server could not be opened ({exc})"
             ) from None
+        self.page: Optional[liveview.PageServer] = None
+        if st.http_port >= 0:
+            web = pathlib.Path(get_package_share_directory('ndsmc')) / 'web'
+            try:
+                self.page = liveview.PageServer(st.host, st.http_port, web, self.server.port)
+            except OSError as exc:
+                self.server.stop()
+                raise params_ros.ConfigError(
+                    f"{values.origin.get('http_port', src)}: parameter 'http_port' = "
+                    f'{st.http_port}: the web page could not be served ({exc})') from None
         self.channels: Dict[str, foxglove.Channel] = {}
         self._warned: set = set()
         self.subs = [
@@ -67,6 +84,8 @@ class ViewerNode(Node):
         self.get_logger().info(
             f'serving {len(self.view.topics)} topics on ws://{st.host}:{self.server.port} '
             f'(Foxglove WebSocket), at most {st.max_rate_hz:g} messages/s per topic')
+        if self.page is not None:
+            self.get_logger().info(f'web page on http://{st.host}:{self.page.port}/')
 
     def _on_msg(self, topic: str, msg: Float64MultiArray) -> None:
         dims = msg.layout.dim
@@ -87,7 +106,9 @@ class ViewerNode(Node):
             self.channels[topic].log(item.values)
 
     def close(self) -> None:
-        """Stop the server; log what was offered, refused and sent per topic."""
+        """Stop the servers; log what was offered, refused and sent per topic."""
+        if self.page is not None:
+            self.page.close()
         self.server.stop()
         counts = ', '.join(f'{t} {self.view.offered[t]}/{self.view.refused[t]}/'
                            f'{self.view.sent[t]}' for t in self.view.topics)

@@ -18,17 +18,27 @@ are made here, so that they are tested without ROS or a socket:
 - **the layout a message says it has**: a message is read with the layout of its
   label (``/controller/internals`` has two); a topic whose layout changes gets a new
   channel (:attr:`Outgoing.new_layout`).
+
+The viewer's web page (:class:`PageServer`, standard library only) serves the fixed
+files of the page (:data:`PAGE_FILES`, the ``web/`` folder of the ndsmc package: the
+page, its script and the vendored uPlot with its license) and ``config.json`` (the
+WebSocket port) over HTTP; nothing else, and nothing from elsewhere.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import http.server
+import json
 import math
+import pathlib
+import threading
 from typing import Dict, Iterable, List, Optional, Sequence
 
 from . import topics
 
-__all__ = ['json_schema', 'schema_name', 'message_of', 'RateLimit', 'Outgoing', 'LiveView']
+__all__ = ['json_schema', 'schema_name', 'message_of', 'RateLimit', 'Outgoing', 'LiveView',
+           'PAGE_FILES', 'PageServer']
 
 #: Prefix of the schema names (``ndsmc.plant.state`` for /plant/state).
 SCHEMA_PREFIX = 'ndsmc'
@@ -168,3 +178,67 @@ class LiveView:
             self.sent[topic] += 1
             out.append(Outgoing(item.layout, item.values, new))
         return out
+
+
+#: The files of the web page, by URL path, with their content types.
+PAGE_FILES: Dict[str, str] = {
+    'index.html': 'text/html; charset=utf-8',
+    'viewer.js': 'text/javascript; charset=utf-8',
+    'uPlot.iife.min.js': 'text/javascript; charset=utf-8',
+    'uPlot.min.css': 'text/css; charset=utf-8',
+    'uPlot.LICENSE': 'text/plain; charset=utf-8',
+}
+
+
+class PageServer:
+    """The viewer's web page over HTTP, in a thread of its own.
+
+    Parameters
+    ----------
+    host, port : str, int
+        Where to listen; port 0 takes a free one (:attr:`port` says which).
+    web_dir : path-like
+        The folder with :data:`PAGE_FILES`; every one must be there.
+    ws_port : int
+        The WebSocket server's port, given to the page as ``config.json``.
+    """
+
+    def __init__(self, host: str, port: int, web_dir, ws_port: int):
+        web = pathlib.Path(web_dir)
+        missing = [n for n in PAGE_FILES if not (web / n).is_file()]
+        if missing:
+            raise FileNotFoundError(f'{web}: the web page lacks {missing}')
+        files = {n: (t, (web / n).read_bytes()) for n, t in PAGE_FILES.items()}
+        files['config.json'] = ('application/json',
+                                json.dumps({'ws_port': int(ws_port)}).encode())
+        files[''] = files['index.html']
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):  # noqa: N802 - the name http.server calls
+                name = self.path.split('?', 1)[0].lstrip('/')
+                if name not in files:
+                    self.send_error(404)
+                    return
+                ctype, body = files[name]
+                self.send_response(200)
+                self.send_header('Content-Type', ctype)
+                self.send_header('Content-Length', str(len(body)))
+                self.send_header('Cache-Control', 'no-store')
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *_args):
+                pass
+
+        self._httpd = http.server.ThreadingHTTPServer((host, int(port)), Handler)
+        self._httpd.daemon_threads = True
+        self.port = int(self._httpd.server_address[1])
+        self._thread = threading.Thread(target=self._httpd.serve_forever,
+                                        name='ndsmc-viewer-page', daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop serving and close the socket."""
+        self._httpd.shutdown()
+        self._httpd.server_close()
+        self._thread.join(2.0)

@@ -46,6 +46,11 @@ VIEWER_SPECS: Tuple[ParamSpec, ...] = (
               'TCP port of the WebSocket server (ws://HOST:PORT); 0: any free port (the '
               'log says which).', 'an integer in [0, 65535]', nonnegative=True,
               maximum=65535, read_only=True, reason=_WHY_VIEWER),
+    ParamSpec('http_port', 'int', 8766,
+              'TCP port of the web page (http://HOST:HTTP_PORT/: y and its estimate, v, '
+              's1, s2 plotted live); 0: any free port (the log says which); -1: no page.',
+              'an integer in [-1, 65535]', minimum=-1, maximum=65535, read_only=True,
+              reason=_WHY_VIEWER),
     ParamSpec('max_rate_hz', 'float', 50.0,
               'Most messages per second sent per topic [Hz]: each period the newest '
               'message of each topic is sent, the ones in between are dropped.',
