@@ -205,13 +205,23 @@ def run_baseline(timing: str, duration: float, tmp: pathlib.Path, executor: str 
 
 
 def run_ndsmc(timing: str, duration: float, mode: str, tmp: pathlib.Path,
-              executor: str = 'events', composed: bool = False):
+              executor: str = 'events', composed: bool = False, beside=None):
+    """One run of the nodes; ``beside(did, env, tmp)``: a context manager around it.
+
+    ``beside`` starts whatever runs beside the loop on its domain (bench/bench_viewer.py:
+    the viewer and a client) before the nodes and stops it after them.
+    """
+    import contextlib
+
     import graph_util
     import rosgraph
     from ndsmc_core import topics
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         env['NDSMC_EXECUTOR'] = executor       # ndsmc.executor.make_executor
+        side = contextlib.ExitStack()
+        if beside is not None:
+            side.enter_context(beside(did, env, tmp))
         lst = graph_util.Listener(did, name='bench_listener', topics=[topics.PLANT_TIMING.topic])
         log = open(tmp / f'ndsmc_{timing}_{executor}_{composed}.log', 'w')
         sim = ['-p', 'use_sim_time:=true'] if timing == 'lockstep' else []
@@ -247,6 +257,7 @@ def run_ndsmc(timing: str, duration: float, mode: str, tmp: pathlib.Path,
                 graph_util.stop_tree(p, grace=10)
             lst.close()
             log.close()
+            side.close()
     if plant.returncode != 0:
         raise RuntimeError(f'plant_sim exited {plant.returncode}; see {tmp}')
     arr = np.asarray(rows, dtype=float).reshape(-1, topics.PLANT_TIMING.size)

@@ -36,7 +36,8 @@ RATE_HZ = 20.0
 
 def _start_viewer(env, log_dir, *params):
     """Start the viewer on a free port; return (Spawned, port) once it serves."""
-    cmd = graph_util.node_cmd('viewer', '-p', 'port:=0', *params, params=False)
+    cmd = graph_util.node_cmd('viewer', '-p', 'port:=0', '-p', 'http_port:=-1', *params,
+                              params=False)
     sp = graph_util.Spawned(cmd, env, log_dir, 'viewer').__enter__()
     end = time.monotonic() + 60
     while time.monotonic() < end:
@@ -125,18 +126,20 @@ def test_client_receives_named_fields_with_the_values_of_the_run(ros_domain, tmp
 
 def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
     env = rosgraph.ros_env(ros_domain)
-    # every message is sent (a high rate), to a client whose receive buffer is tiny
+    # every message is sent (a high rate), to a client whose receive buffer is tiny: a
+    # 30 s run is 21000 messages, some MB, more than the socket buffers and the server's
+    # queue for the client hold
     sp, port = _start_viewer(env, tmp_path / 'viewer', '-p', 'max_rate_hz:=1000.0')
     results = []
     run = threading.Thread(target=lambda: results.append(graph_util.run_loop(
-        ros_domain, tmp_path, 'stalled', '--duration', '10', '--timing', 'lockstep')))
+        ros_domain, tmp_path, 'stalled', '--duration', '30', '--timing', 'lockstep')))
     try:
         client = foxglove_client.FoxgloveClient('127.0.0.1', port, rcvbuf=4096)
         reader = _Reader(client)
         reader.start()
         run.start()
         # the channels are advertised with the run's first messages: subscribe them all,
-        # then stop reading for good while the run goes on
+        # then stop reading while the run goes on
         deadline = time.monotonic() + 60
         while (time.monotonic() < deadline and reader.is_alive()
                and len(client.subscriptions) < len(topics.LAYOUTS)):
@@ -146,7 +149,14 @@ def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
         subscribed = len(client.subscriptions)
         run.join(300)
         alive = sp.proc.poll() is None
-        client.sock.close()
+        # read again: what the server kept for the client arrives, the rest was dropped
+        while True:
+            before = len(client.messages)
+            client.poll(2.0)
+            if len(client.messages) == before:
+                break
+        received = len(client.messages)
+        client.close()
     finally:
         rc = sp.stop()
         sp.__exit__(None, None, None)
@@ -156,9 +166,14 @@ def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
     res = results[0]
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     m = graph_util.metrics(tmp_path / 'stalled')
-    assert m['samples'] == 1000
+    assert m['samples'] == 3000
     assert m['messages_recorded'] == m['messages_expected']
-    assert alive and rc == 0, sp.err_path.read_text()[-3000:]
+    err = sp.err_path.read_text()
+    assert alive and rc == 0, err[-3000:]
+    # the viewer handed the server (nearly) every message; the stalled client got fewer
+    counts = re.search(r'offered/refused/sent: (.*)', err).group(1)
+    sent = sum(int(c.split('/')[-1]) for c in counts.split(', '))
+    assert received < sent, (received, sent)
 
 
 def test_non_finite_values_are_never_forwarded(ros_domain, tmp_path):
