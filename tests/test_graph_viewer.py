@@ -8,6 +8,7 @@ beside it, and a Foxglove WebSocket client (tests/foxglove_client.py) in this pr
 - A client that subscribes and never reads does not stop the loop: the run completes
   with every state, recorded in full, and the viewer stops on SIGINT with status 0.
 - A message with a non-finite value is never forwarded (the good ones around it are).
+- SIGTERM (like SIGINT) stops the viewer with status 0 while a client is connected.
 - A bad setting ends the viewer with status 2, naming it.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 import threading
 import time
 
@@ -213,6 +215,25 @@ def test_non_finite_values_are_never_forwarded(ros_domain, tmp_path):
         assert all(math.isfinite(v) for v in m.values()), m
         assert [m['t'], m['x1'], m['x2']] == good[m['t']], m
     assert 'non-finite value' in sp.err_path.read_text()
+
+
+def test_sigterm_stops_the_viewer_with_status_0_while_a_client_is_connected(ros_domain,
+                                                                             tmp_path):
+    env = rosgraph.ros_env(ros_domain)
+    sp, port = _start_viewer(env, tmp_path / 'viewer')
+    try:
+        client = foxglove_client.FoxgloveClient('127.0.0.1', port)
+        client.poll(0.5)
+        assert client.server_info is not None and client.server_info['op'] == 'serverInfo'
+        sp.proc.send_signal(signal.SIGTERM)
+        rc = sp.wait(20)
+        client.sock.close()
+    finally:
+        sp.stop()
+        sp.__exit__(None, None, None)
+    err = sp.err_path.read_text()
+    assert rc == 0, err[-3000:]
+    assert 'stopped; offered/refused/sent' in err, err[-3000:]
 
 
 def test_a_bad_setting_ends_the_viewer_with_status_2_naming_it(ros_domain, tmp_path):
