@@ -10,6 +10,7 @@
   <!-- the bag layer only: the nodes do not depend on the analysis (matplotlib) -->
   <exec_depend>ndsmc_bag</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
@@ -19,6 +20,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <!-- rosbags: pip package, pinned in requirements/base.txt -->
   <exec_depend>python3-rosbags</exec_depend>
+  <!-- foxglove-sdk (the viewer's WebSocket server): pip package, pinned in requirements/base.txt -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
