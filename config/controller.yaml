@@ -123,3 +123,14 @@ controller:
       # by forward Euler at dt must be stable (spectral radius of I + dt (E - L G) <
       # 1, Eq. 63-67)
       mu: 1.0
+    predict:
+      # Latency predictor: 'none' (the paper) or 'observer', the law evaluated at the
+      # state predicted predict.latency_s ahead by the observer's model with the
+      # command in force (smc, dsmc; not dsmc_ltro).
+      # rule: one of none, observer; observer not with mode dsmc_ltro
+      model: none
+      # Expected command latency tau [s] the predictor looks ahead (from a sample to
+      # the arrival of its command at the plant); 0 = no prediction. Unused by
+      # predict.model none.
+      # rule: finite and >= 0
+      latency_s: 0.0

@@ -161,7 +161,8 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
     Raises
     ------
     ValueError
-        If the lengths differ or the members do not share mode, switching and dt.
+        If the lengths differ, the members do not share mode, switching and dt, or a
+        member has ``predict.model`` observer (the batch has no latency predictor).
     """
     n = len(plants)
     commons = [CommonParams()] * n if commons is None else list(commons)
@@ -174,6 +175,11 @@ def members(plants: Sequence[PlantParams], observers: Sequence[ObserverParams],
                        ('dt', [c.dt for c in commons])):
         if len(set(vals)) != 1:
             raise ValueError(f'members: one batch needs one {what} (got {sorted(set(vals))})')
+    for c in controllers:
+        if c.predict_model != 'none':
+            raise ValueError(f"members: parameter 'predict.model' = {c.predict_model!r} is "
+                             'refused by the batch engine: it has no latency predictor (rule: '
+                             'predict.model none; run the scalar loop with it)')
     mode = controllers[0].mode
     kcache: Dict[tuple, tuple] = {}
     gcache: Dict[tuple, tuple] = {}

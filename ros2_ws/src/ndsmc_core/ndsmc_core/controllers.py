@@ -9,6 +9,13 @@ v = -a1 x1 - a2 x2 + u, with the measured x.
 
 The reaching laws are s' = -h1 s - h2 sw(s) with sw = sign (the paper) or, by
 parameter, sat(s / boundary_layer) or tanh(s / boundary_layer).
+
+With ``predict.model: observer`` (smc, dsmc) the laws are evaluated at the state
+predicted for the command's expected arrival t_k + tau (tau = ``predict.latency_s``): the
+measured x and the estimate xhat are integrated over tau with the observer's model, ghat
+held, under the commands in force, each assumed to arrive tau after its own stamp
+(:func:`kernels.predict_state`; docs/method.md, "A predictor for the command latency").
+Off by default: then nothing of the step changes.
 """
 
 from __future__ import annotations
@@ -24,7 +31,21 @@ from .params import CommonParams, ControllerParams
 
 __all__ = ['Output', 'Controller', 'SMC', 'DSMC', 'DSMCLTRO', 'make_controller',
            'ltro_gains', 'LTRO_MATRICES', 'NonFiniteError', 'SwitchingController',
-           'switch_jump_bound', 'bumpless_state']
+           'switch_jump_bound', 'bumpless_state', 'PREDICT_MAX_SUBSTEPS', 'PREDICT_LIMIT',
+           'PREDICT_HISTORY']
+
+#: At most this many Euler sub-steps per piece of the predictor's horizon (a piece: an
+#: interval with one command in force; n = ceil(length / h), h the measured interval).
+PREDICT_MAX_SUBSTEPS = 4
+#: The controller's last commands kept with their stamps (what the predictor assumes in
+#: flight): enough for tau up to PREDICT_HISTORY - 1 periods.
+PREDICT_HISTORY = 8
+#: The stamp of the commands "sent" before the first one (v = 0, what the plant holds):
+#: long before any stamp, finite so that a checkpoint holds it.
+_LONG_AGO = -1e300
+#: A predicted component beyond this magnitude (or not finite) is not used: the step
+#: falls back to the unpredicted state and counts it (``Controller.predict_fallbacks``).
+PREDICT_LIMIT = 1e6
 
 
 @dataclass
@@ -79,6 +100,7 @@ class Controller:
         self._h1, self._h2 = p.h1, p.h2
         self._sw = kernels.switch_function(p.switching, p.boundary_layer, kernels.SCALAR)
         self._vmax = p.v_max
+        self._tau = p.predict_latency_s if p.predict_model == 'observer' else 0.0
 
     def retune(self, controller_params: ControllerParams) -> None:
         """Take new gains (same mode) from the next step on; the states are kept.
@@ -137,6 +159,15 @@ class Controller:
     def reset(self) -> None:
         """Back to the initial controller state (all zero), no previous stamp."""
         self._t: Optional[float] = None
+        #: The last PREDICT_HISTORY commands and their stamps, oldest first (before the
+        #: first command: v = 0 at _LONG_AGO). The predictor assumes command j in force
+        #: from t_j + tau on.
+        self._t_sent = [_LONG_AGO] * PREDICT_HISTORY
+        self._v_sent = [0.0] * PREDICT_HISTORY
+        #: Steps whose prediction was not finite or beyond PREDICT_LIMIT (unpredicted).
+        self.predict_fallbacks = 0
+        #: (t + tau, x1, x2, xhat1, xhat2) the last predicting step used, or None.
+        self.prediction: Optional[Tuple[float, float, float, float, float]] = None
 
     def reinitialize(self, v0: Optional[float] = None,
                      x: Optional[Sequence[float]] = None) -> None:
@@ -149,6 +180,8 @@ class Controller:
         (Eq. 39) and resumes from its law.
         """
         self.reset()
+        if v0 is not None and math.isfinite(float(v0)):
+            self._v_sent = [float(v0)] * PREDICT_HISTORY
         if v0 is not None and x is not None and hasattr(self, 'u'):
             u0 = float(v0) + self._a1 * float(x[0]) + self._a2 * float(x[1])
             if math.isfinite(u0):
@@ -176,6 +209,45 @@ class Controller:
         self._udot = kernels.freeze_udot(self.u, self._udot, self._u_hi, self._u_lo,
                                          kernels.SCALAR)
 
+    def _predicted(self, t: float, h: Optional[float], x1: float, x2: float, xh1: float,
+                   xh2: float, est) -> Tuple[float, float, float, float]:
+        """Return x and xhat predicted tau ahead (``predict.model: observer``, module doc).
+
+        Over [t, t + tau] the plant holds the last command j with t_j + tau <= t, then
+        each later one from t_j + tau on. Each piece with one command in force is
+        integrated by :func:`kernels.predict_state` (ghat of ``est`` held) in
+        n = min(ceil(length / h), PREDICT_MAX_SUBSTEPS) sub-steps (h the measured
+        interval, dt at a first step). A prediction that is not finite or beyond
+        PREDICT_LIMIT is not used: the inputs come back unchanged and
+        :attr:`predict_fallbacks` counts the step.
+        """
+        tau = self._tau
+        hs = self.common.dt if h is None else h
+        g1, g2 = float(est.ghat[0]), float(est.ghat[1])
+        a1, a2 = self._a1, self._a2
+        ts, vs = self._t_sent, self._v_sent
+        i = 0
+        while i + 1 < len(ts) and ts[i + 1] + tau <= t:
+            i += 1
+        s, v, end = t, vs[i], t + tau
+        p1, p2, q1, q2 = x1, x2, xh1, xh2
+        for j in range(i + 1, len(ts) + 1):
+            a = end if j == len(ts) else min(ts[j] + tau, end)
+            if a > s:
+                n = min(PREDICT_MAX_SUBSTEPS, max(1, math.ceil((a - s) / hs)))
+                p1, p2 = kernels.predict_state(p1, p2, v, g1, g2, a - s, n, a1, a2)
+                q1, q2 = kernels.predict_state(q1, q2, v, g1, g2, a - s, n, a1, a2)
+                s = a
+            if j == len(ts) or a >= end:
+                break
+            v = vs[j]
+        if not all(math.isfinite(w) and abs(w) <= PREDICT_LIMIT for w in (p1, p2, q1, q2)):
+            self.predict_fallbacks += 1
+            self.prediction = None
+            return x1, x2, xh1, xh2
+        self.prediction = (end, p1, p2, q1, q2)
+        return p1, p2, q1, q2
+
     def _interval(self, t: float) -> Optional[float]:
         if self._t is None:
             self._t = t
@@ -198,6 +270,8 @@ class Controller:
         if self._vmax > 0.0:   # kernels.SCALAR.clip written out (a call less per step)
             m = self._vmax
             v = m if v > m else (-m if v < -m else v)
+        self._t_sent = self._t_sent[1:] + [t]
+        self._v_sent = self._v_sent[1:] + [v]
         return Output(v, internals, self.mode)
 
     @atomic_step
@@ -229,7 +303,7 @@ class SMC(Controller):
     """
 
     mode = 'smc'
-    _state_attrs = ('xd2', '_xd2_dot', '_u')
+    _state_attrs = ('xd2', '_xd2_dot', '_u', '_t_sent', '_v_sent')
 
     def reset(self) -> None:
         super().reset()
@@ -265,6 +339,9 @@ class SMC(Controller):
         xh1, xh2 = float(est.xhat[0]), float(est.xhat[1])
         g1, g2 = float(est.ghat[0]), float(est.ghat[1])
         g1d = float(est.ghat_dot[0])
+        x1, x2 = float(x[0]), float(x[1])
+        if self._tau > 0.0:
+            x1, x2, xh1, xh2 = self._predicted(t, h, x1, x2, xh1, xh2, est)
         xd2 = self.xd2
         s1, xd2_dot, s2, u = kernels.smc_law(xh1, xh2, g1, g2, g1d, xd2, k1, k2, lam1, h1, h2,
                                              a1, a2, sw)
@@ -274,7 +351,6 @@ class SMC(Controller):
             udot = (u - self._u) / h
             xd2_ddot = (xd2_dot - self._xd2_dot) / h
         self._xd2_dot, self._u = xd2_dot, u
-        x1, x2 = float(x[0]), float(x[1])
         return self._output(t, x1, x2, u, {
             'u': u, 'udot': udot, 'xd2': xd2, 'xd2_dot': xd2_dot, 'xd2_ddot': xd2_ddot,
             's1': s1, 's2': s2})
@@ -287,7 +363,7 @@ class DSMC(Controller):
     """
 
     mode = 'dsmc'
-    _state_attrs = ('xd2', 'xd2_dot', 'u', '_xd2_ddot', '_udot')
+    _state_attrs = ('xd2', 'xd2_dot', 'u', '_xd2_ddot', '_udot', '_t_sent', '_v_sent')
 
     def reset(self) -> None:
         super().reset()
@@ -303,11 +379,13 @@ class DSMC(Controller):
             self.xd2_dot += h * self._xd2_ddot
             self.u += h * self._udot
         x1, x2 = float(x[0]), float(x[1])
+        xh1, xh2 = float(est.xhat[0]), float(est.xhat[1])
+        if self._tau > 0.0:
+            x1, x2, xh1, xh2 = self._predicted(t, h, x1, x2, xh1, xh2, est)
         self._clamp_u(x1, x2)
         k1, k2, k3 = self.params.dsmc_k
         lam1, lam2 = self.params.dsmc_lam
         h1, h2, sw, a1, a2 = self._h1, self._h2, self._sw, self._a1, self._a2
-        xh1, xh2 = float(est.xhat[0]), float(est.xhat[1])
         g1, g2 = float(est.ghat[0]), float(est.ghat[1])
         g1d, g2d = float(est.ghat_dot[0]), float(est.ghat_dot[1])
         g1dd = float(est.ghat_ddot[0])
@@ -335,9 +413,14 @@ class DSMCLTRO(Controller):
     mode = 'dsmc_ltro'
     _fields = topics.INTERNALS_LTRO.fields[1:]
     _state_attrs = ('xd2', 'xd2_dot', 'u', '_xd2_ddot', '_udot', 'X1hat', 'X2hat', '_X1d',
-                    '_X2d')
+                    '_X2d', '_t_sent', '_v_sent')
 
     def _set_params(self, p: ControllerParams) -> None:
+        if p.predict_model != 'none':
+            raise ValueError(f"dsmc_ltro controller: parameter 'predict.model' = "
+                             f"{p.predict_model!r} is refused: the LTRO's model is driven by "
+                             "the law's u', not by the command in force (rule: "
+                             'predict.model observer only with mode smc or dsmc)')
         old = getattr(self, 'params', None)
         if old is None or (old.ltro_phi, old.ltro_mu) != (p.ltro_phi, p.ltro_mu):
             # Riccati first: if it has no solution, nothing has changed yet.
@@ -615,9 +698,11 @@ class SwitchingController:
         saved = old.__dict__.copy()
         try:
             if prepared is not None and prepared.mode != old.mode:
+                sent = old._t_sent, old._v_sent     # the commands before this step's
                 old_out = old.step(t, x, est)
                 prepared.reset()
                 prepared.load_state(bumpless_state(prepared, old_out, x, est, self.common))
+                prepared._t_sent, prepared._v_sent = sent
                 out = prepared.step(t, x, est)
                 law = prepared
                 event = {'kind': 'switch', 'from_mode': old.mode, 'to_mode': law.mode,

@@ -28,8 +28,8 @@ import types
 
 import numpy as np
 
-__all__ = ['SCALAR', 'ARRAY', 'plant_functions', 'rk4', 'sigma', 'ghat',
-           'observer_predict', 'weight_rate', 'weight_step', 'weight_rate_diff',
+__all__ = ['SCALAR', 'ARRAY', 'plant_functions', 'rk4', 'sigma', 'ghat', 'model_rate',
+           'observer_predict', 'predict_state', 'weight_rate', 'weight_step', 'weight_rate_diff',
            'levant_step', 'ghat_derivatives', 'switch_function', 'smc_law', 'dsmc_law', 'ltro_law',
            'clamp_u', 'freeze_udot', 'plant_input']
 
@@ -124,6 +124,11 @@ def ghat(W, s0, s1, s2):
     return W[0] * s0 + W[1] * s1 + W[2] * s2, W[3] * s0 + W[4] * s1 + W[5] * s2
 
 
+def model_rate(x1, x2, u, g1, g2, a1, a2):
+    """Return the observer's model x' = A x + B u + ghat (Eq. 13): two values."""
+    return x2 + g1, -a1 * x1 - a2 * x2 + u + g2
+
+
 def observer_predict(xh1, xh2, W, sig, u, h, a1, a2, inj=None, xp1=None, xp2=None):
     """Predict xhat over h by forward Euler: xhat' = A xhat + B u + W sigma (Eq. 13).
 
@@ -131,10 +136,25 @@ def observer_predict(xh1, xh2, W, sig, u, h, a1, a2, inj=None, xp1=None, xp2=Non
     injection gain ``inj`` (None: off) the term l (x_prev - xhat) is added.
     """
     g1, g2 = ghat(W, *sig)
+    d1, d2 = model_rate(xh1, xh2, u, g1, g2, a1, a2)
     if inj is None:
-        return xh1 + h * (xh2 + g1), xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2)
-    return (xh1 + h * (xh2 + g1 + inj * (xp1 - xh1)),
-            xh2 + h * (-a1 * xh1 - a2 * xh2 + u + g2 + inj * (xp2 - xh2)))
+        return xh1 + h * d1, xh2 + h * d2
+    return (xh1 + h * (d1 + inj * (xp1 - xh1)),
+            xh2 + h * (d2 + inj * (xp2 - xh2)))
+
+
+def predict_state(x1, x2, v, g1, g2, tau, n, a1, a2):
+    """Return (x1, x2) predicted tau ahead under the command v in force (docs/method.md).
+
+    The observer's model :func:`model_rate` with ghat held at its last estimate and the
+    plant input v held (u = v + a1 x1 + a2 x2, Eq. 4), integrated by ``n`` forward Euler
+    sub-steps of tau / n: the controllers' latency predictor (``predict.model``).
+    """
+    h = tau / n
+    for _ in range(n):
+        d1, d2 = model_rate(x1, x2, v + a1 * x1 + a2 * x2, g1, g2, a1, a2)
+        x1, x2 = x1 + h * d1, x2 + h * d2
+    return x1, x2
 
 
 def weight_rate(e1, e2, sig, W, K, rho, ops):

@@ -27,8 +27,8 @@ from .paper import (ALL_NODES, check_model_params, COMMON_SECTION, COMMON_SPECS,
                     DERIVATIVES,
                     GRAPH_SPECS, LAWS, model_specs, MODELS, MODES, NODE_NAMES, OBSERVER_SPECS,
                     ObserverParams, owner_of, PAPER_MODELS, parse_schedule, PLANT_PARAM_TYPES,
-                    PLANT_PREFIX, PLANT_SPECS, PlantParams, RECORDER, ROS_BUILTIN, SPECS, STARTS,
-                    SWITCHINGS, TIMINGS)
+                    PLANT_PREFIX, PLANT_SPECS, PlantParams, PREDICTS, RECORDER, ROS_BUILTIN,
+                    SPECS, STARTS, SWITCHINGS, TIMINGS)
 from .recorder import qos_overrides_refusal, RECORDER_SPECS
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     'ControllerParams', 'SPECS', 'COMMON_SECTION', 'NODE_NAMES', 'ParamValues', 'load',
     'common_params', 'plant_params', 'observer_params', 'controller_params', 'defaults', 'MODES',
     'LAWS', 'DERIVATIVES', 'MODELS', 'PAPER_MODELS', 'TIMINGS', 'SWITCHINGS', 'STARTS',
+    'PREDICTS',
     'apply_changes',
     'check_cross', 'specs_of', 'spec_dataclass', 'owner_of', 'RECORDER', 'RECORDER_SPECS',
     'ALL_NODES', 'qos_overrides_refusal', 'check_change', 'ROS_TYPES', 'ROS_BUILTIN',

@@ -196,11 +196,21 @@ def _check_ltro(p, common, source: str) -> None:
                 f'stepped at dt is unstable (spectral radius {rad:.4g}; rule: {LTRO_RULE})')
 
 
+def _check_predict(p, common, source: str) -> None:
+    """predict.model and mode: dsmc_ltro has no predictor (its LTRO is driven by u')."""
+    if p.predict_model != 'none' and p.mode == 'dsmc_ltro':
+        raise ParameterError(
+            f"{source}: parameter 'predict.model' = {p.predict_model!r} with 'mode' = "
+            "'dsmc_ltro' is refused: the LTRO's model is driven by the law's u', not by "
+            "the command in force, so it cannot predict the state at the command's "
+            'arrival (rule: predict.model observer only with mode smc or dsmc)')
+
+
 #: Rules that involve several parameters, per node: f(params, common, source) raises.
 #: The same rules run at start-up (:func:`controller_params` ...), for every live change
 #: (:func:`apply_changes`) and for every point of a schedule.
 _CROSS: Dict[str, Tuple[Callable, ...]] = {
-    'controller': (_check_ltro,),
+    'controller': (_check_ltro, _check_predict),
     'neural_observer': (),
     'plant_sim': (),
 }

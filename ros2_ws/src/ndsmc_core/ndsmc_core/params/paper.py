@@ -32,6 +32,8 @@ MODELS = tuple(BUILTIN)
 PAPER_MODELS = ('improved', 'original')
 TIMINGS = ('real_time', 'lockstep')
 SWITCHINGS = ('sign', 'sat', 'tanh')
+#: The controllers' latency predictor: none (the paper) or the observer's model.
+PREDICTS = ('none', 'observer')
 
 #: Parameters ROS itself gives every node; accepted and ignored by the validators.
 ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
@@ -219,6 +221,16 @@ CONTROLLER_SPECS: Tuple[ParamSpec, ...] = (
               'above every paper run (peak |v| 126 smc, 97 dsmc, 37 dsmc_ltro), so the '
               "paper's results are unchanged bit for bit.",
               'finite and >= 0', nonnegative=True),
+    # Beyond the paper (docs/method.md, "A predictor for the command latency").
+    ParamSpec('predict.model', 'str', 'none',
+              "Latency predictor: 'none' (the paper) or 'observer', the law evaluated at "
+              "the state predicted predict.latency_s ahead by the observer's model with "
+              'the command in force (smc, dsmc; not dsmc_ltro).',
+              'one of none, observer; observer not with mode dsmc_ltro', choices=PREDICTS),
+    ParamSpec('predict.latency_s', 'float', 0.0,
+              'Expected command latency tau [s] the predictor looks ahead (from a sample '
+              'to the arrival of its command at the plant); 0 = no prediction. Unused by '
+              'predict.model none.', 'finite and >= 0', nonnegative=True),
 )
 
 RECORDER = recorder.RECORDER
