@@ -22,7 +22,11 @@ Usage::
 ``--derivative`` (with ``--levant-L``) and ``--ghat-ddot-max`` override the neural
 observer's ``derivative`` and bound in every configuration; ``--only-dsmc`` keeps the two neural DSMC configurations;
 ``--clips`` adds to each cell the runs in which the observer's ``ghat_ddot_max``
-clipped ghat'' and in how many samples in all. Without them the output is as before.
+clipped ghat'' and in how many samples in all. ``--predict`` adds under each observer
+input a row with the controller's latency predictor on (``predict.model: observer``,
+``predict.latency_s`` = the band's mid latency), leaves dsmc_ltro out (it refuses the
+predictor) and adds smc with the measured-start observer; ``--echoes`` keeps the
+observer inputs listed. Without them the output is as before.
 """
 
 from __future__ import annotations
@@ -90,8 +94,21 @@ class _CountingObserver(NeuralObserver):
         return est
 
 
+def _mid(band):
+    """Return the mid latency of a band's base interval [s] (the predictor's tau)."""
+    return 0.5 * (band[1][0] + band[1][1])
+
+
+def _controller(mode, predict):
+    """Return the controller of ``mode``, with the predictor at ``predict`` s (None: off)."""
+    if predict is None:
+        return params.ControllerParams(mode=mode)
+    return params.ControllerParams(mode=mode, predict_model='observer',
+                                   predict_latency_s=predict)
+
+
 def _run(job):
-    obs, mode, band, echo, seed, duration, clips = job
+    obs, mode, band, echo, seed, duration, clips, predict = job
     _label, latency, late_p, late_s = band
     if clips:
         faults.NeuralObserver = _CountingObserver
@@ -99,7 +116,7 @@ def _run(job):
     try:
         res = faults.jittered(duration, seed, jitter_s=JITTER_S, latency_s=latency,
                               late_p=late_p, late_s=late_s, echo=echo, observer=obs,
-                              controller=params.ControllerParams(mode=mode))
+                              controller=_controller(mode, predict))
     finally:
         faults.NeuralObserver = NeuralObserver
     y = faults.tail_max(res, duration - TAIL_S, duration)
@@ -138,6 +155,11 @@ def main(argv=None) -> int:
                     help='only the two neural DSMC configurations')
     ap.add_argument('--clips', action='store_true',
                     help="count where the observer's ghat_ddot_max clips ghat''")
+    ap.add_argument('--predict', action='store_true',
+                    help="add rows with the controller's latency predictor at each band's "
+                         'mid latency (smc and dsmc, both observers)')
+    ap.add_argument('--echoes', default=','.join(ECHOES),
+                    help='the observer inputs, comma-separated (default: all)')
     args = ap.parse_args(argv)
     if args.seeds < 1 or not args.duration > TAIL_S:
         ap.error(f'--seeds must be >= 1 and --duration > {TAIL_S:g} s')
@@ -145,7 +167,13 @@ def main(argv=None) -> int:
         ap.error('--levant-L must be > 0')
     if args.ghat_ddot_max is not None and not args.ghat_ddot_max >= 0.0:
         ap.error('--ghat-ddot-max must be >= 0')
+    echoes = tuple(e for e in args.echoes.split(',') if e)
+    if not echoes or any(e not in ECHOES for e in echoes):
+        ap.error(f'--echoes: a comma-separated subset of {",".join(ECHOES)}')
     configs = _configurations()
+    if args.predict:
+        configs = tuple(c for c in configs if c[2] != 'dsmc_ltro') + (
+            (configs[1][0], configs[1][1], 'smc'),)
     if args.only_dsmc:
         configs = tuple(c for c in configs if c[2] == 'dsmc')
     over = {}
@@ -158,9 +186,12 @@ def main(argv=None) -> int:
     if over:
         configs = tuple((label, dataclasses.replace(obs, **over), mode)
                         for label, obs, mode in configs)
-    cells = [(c, band, echo) for c in configs for band in BANDS for echo in ECHOES]
-    jobs = [(c[1], c[2], band, echo, seed, args.duration, args.clips)
-            for c, band, echo in cells for seed in range(args.seeds)]
+    preds = (False, True) if args.predict else (False,)
+    cells = [(c, band, echo, pr) for c in configs for band in BANDS for echo in echoes
+             for pr in preds]
+    jobs = [(c[1], c[2], band, echo, seed, args.duration, args.clips,
+             _mid(band) if pr else None)
+            for c, band, echo, pr in cells for seed in range(args.seeds)]
     began = time.monotonic()
     if args.jobs == 1:
         ys = [_run(j) for j in jobs]
@@ -169,8 +200,8 @@ def main(argv=None) -> int:
             ys = pool.map(_run, jobs, chunksize=8)
     took = time.monotonic() - began
     per = {}
-    for i, (c, band, echo) in enumerate(cells):
-        per[(c[0], c[2], band[0], echo)] = ys[i * args.seeds:(i + 1) * args.seeds]
+    for i, (c, band, echo, pr) in enumerate(cells):
+        per[(c[0], c[2], band[0], echo, pr)] = ys[i * args.seeds:(i + 1) * args.seeds]
 
     cmd = 'python scripts/latency_study.py' + (
         f' --seeds {args.seeds}' if args.seeds != 100 else '') + (
@@ -180,7 +211,9 @@ def main(argv=None) -> int:
         f' --levant-L {args.levant_L:g}' if args.levant_L is not None else '') + (
         f' --ghat-ddot-max {args.ghat_ddot_max:g}' if args.ghat_ddot_max is not None
         else '') + (
-        ' --clips' if args.clips else '')
+        ' --clips' if args.clips else '') + (
+        ' --predict' if args.predict else '') + (
+        f' --echoes {",".join(echoes)}' if echoes != ECHOES else '')
     out = ['# The loop under command latency, with and without the echo', '',
            f'Generated by `{cmd}` (do not edit by hand; {len(jobs)} runs in {took:.0f} s).',
            '', __doc__.split('\n\n')[1].replace('``--seeds``', str(args.seeds))
@@ -189,13 +222,20 @@ def main(argv=None) -> int:
            f'{TAIL_S:g} s) of the converged runs, and the runs that diverged. A driver '
            'gives the observer `piecewise` when it echoes on /plant/timing what it '
            'applied and when (docs/hardware.md).', '']
+    if args.predict:
+        out += ['Rows *+ predictor*: the controller with `predict.model: observer` and '
+                '`predict.latency_s` = the mid latency of the band (tau in the header; '
+                'for the band with late commands, the mid of its base interval).', '']
+    heads = [b[0] + (f' (tau {1e3 * _mid(b):g} ms)' if args.predict else '') for b in BANDS]
     for label, obs, mode in configs:
         out += [f'## {mode}, {label}', '',
-                '| observer input | ' + ' | '.join(b[0] for b in BANDS) + ' |',
+                '| observer input | ' + ' | '.join(heads) + ' |',
                 '| --- |' + ' --- |' * len(BANDS)]
-        for echo in ECHOES:
-            out.append(f'| `{echo}` | ' + ' | '.join(
-                _cell(per[(label, mode, b[0], echo)], args.clips) for b in BANDS) + ' |')
+        for echo in echoes:
+            for pr in preds:
+                out.append(f'| `{echo}`' + (' + predictor' if pr else '') + ' | ' + ' | '.join(
+                    _cell(per[(label, mode, b[0], echo, pr)], args.clips) for b in BANDS)
+                    + ' |')
         out.append('')
     args.out.write_text('\n'.join(out))
     print(f'{args.out}: {len(jobs)} runs in {took:.0f} s', file=sys.stderr)
