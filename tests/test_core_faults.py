@@ -176,3 +176,33 @@ def test_the_piecewise_echo_keeps_the_tight_observer_at_5_to_20_ms():
 def test_a_bad_echo_is_refused_by_name():
     with pytest.raises(ValueError, match="echo = 'yes'"):
         faults.jittered(1.0, 0, echo='yes')
+
+
+@pytest.mark.parametrize('tau', [0.006, 0.013])
+def test_the_assumed_echo_at_the_true_pure_delay_is_the_piecewise_echo(tau):
+    """Every command arriving exactly tau after its sample: assuming that latency gives
+    the observer the input the piecewise echo reports (tau > dt: two commands in flight)."""
+    import numpy as np
+    runs = [faults.jittered(3.0, 0, jitter_s=0.0, latency_s=(tau, tau), late_p=0.0,
+                            echo=echo, assumed_latency_s=tau, controller=DSMC)
+            for echo in ('piecewise', 'assumed')]
+    np.testing.assert_allclose(runs[1]['x1'], runs[0]['x1'], rtol=0, atol=1e-9)
+    off = faults.jittered(3.0, 0, jitter_s=0.0, latency_s=(tau, tau), late_p=0.0,
+                          controller=DSMC)
+    assert np.abs(off['x1'] - runs[0]['x1']).max() > 1e-6     # and that is not 'off'
+
+
+def test_the_assumed_echo_at_the_mid_latency_keeps_the_tight_observer_at_5_to_20_ms():
+    """Without an echo, the design lost at 5-20 ms (see above) converges when the observer
+    assumes each command arrives 12.5 ms (the band's mid) after its sample."""
+    design = params.ObserverParams(start='measured', eta=15.0, rho=10.0)
+    assert sum(faults.tail_max(faults.jittered(
+        15.0, s, latency_s=(0.005, 0.020), late_p=0.0, echo='assumed',
+        assumed_latency_s=0.0125, observer=design, controller=DSMC), 10.0, 15.0) <= 0.02
+        for s in range(10)) == 10
+
+
+def test_a_bad_assumed_latency_is_refused_by_name():
+    for bad in (-0.001, float('inf'), float('nan')):
+        with pytest.raises(ValueError, match='assumed_latency_s = .*finite latency >= 0'):
+            faults.jittered(1.0, 0, echo='assumed', assumed_latency_s=bad)

@@ -134,11 +134,31 @@ def tail_max(result: Dict[str, np.ndarray], t_from: float, duration: float) -> f
     return float(np.abs(y[m]).max()) if m.any() else math.inf
 
 
+def _assumed_input(sent, tau: float, t0: float, t1: float) -> Tuple[float, float]:
+    """Return the input in force at t1 and its mean over [t0, t1] (``echo='assumed'``).
+
+    Command j is taken to hold from t_j + tau on; ``sent``: (t_j, v_j) in stamp order,
+    the input 0 before the first one's arrival.
+    """
+    v, s, acc = 0.0, t0, 0.0
+    for tj, vj in sent:
+        a = tj + tau
+        if a <= t0:
+            v = vj
+            continue
+        if a >= t1:
+            break
+        acc += v * (a - s)
+        s, v = a, vj
+    acc += v * (t1 - s)
+    return v, acc / (t1 - t0)
+
+
 def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
              latency_s: Tuple[float, float] = (0.0005, 0.003), late_p: float = 0.02,
              late_s: Tuple[float, float] = (0.005, 0.025), echo: str = 'off',
-             common: CommonParams = CommonParams(), plant: PlantParams = PlantParams(),
-             observer: ObserverParams = ObserverParams(),
+             assumed_latency_s: float = 0.0, common: CommonParams = CommonParams(),
+             plant: PlantParams = PlantParams(), observer: ObserverParams = ObserverParams(),
              controller: ControllerParams = ControllerParams()) -> Dict[str, np.ndarray]:
     """Run the loop for ``duration`` s with jittered samples and late commands.
 
@@ -162,7 +182,12 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
         driver's echo of what it applied: ``held``, the input in force at the sample
         over the whole interval; ``piecewise``, the mean of the piecewise input the
         plant held over the interval (``NeuralObserver.step``'s ``v_mean``; x' and v'
-        from the input in force at the sample).
+        from the input in force at the sample). ``assumed``: no echo, the observer
+        integrates with the input that every command arriving ``assumed_latency_s``
+        after its own sample would give (the mean over the interval, and the one in
+        force at the sample), what a configured latency lets it assume.
+    assumed_latency_s : float
+        The latency ``echo='assumed'`` assumes [s], finite and >= 0; unused otherwise.
     common, plant, observer, controller
         The parameters of the run (defaults: the paper's).
 
@@ -176,11 +201,15 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
     ------
     ValueError
         A jitter outside [0, dt / 2), a negative or inverted latency band, a
-        probability outside [0, 1], or another ``echo``.
+        probability outside [0, 1], another ``echo`` or a negative assumed latency.
     """
     dt = common.dt
-    if echo not in ('off', 'held', 'piecewise'):
-        raise ValueError(f"echo = {echo!r}: expected 'off', 'held' or 'piecewise'")
+    if echo not in ('off', 'held', 'piecewise', 'assumed'):
+        raise ValueError(f"echo = {echo!r}: expected 'off', 'held', 'piecewise' or "
+                         "'assumed'")
+    if not (0.0 <= assumed_latency_s and math.isfinite(assumed_latency_s)):
+        raise ValueError(f'assumed_latency_s = {assumed_latency_s!r}: expected a finite '
+                         'latency >= 0')
     if not 0.0 <= jitter_s < dt / 2:
         raise ValueError(f'jitter_s = {jitter_s!r}: expected 0 <= jitter_s < dt / 2 = '
                          f'{dt / 2!r} (samples in order)')
@@ -201,6 +230,7 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
     rows = []
     held_integral = 0.0        # integral of the held input since the previous sample
     t_sample = None
+    sent = []                  # (stamp, command) for echo = 'assumed'
 
     def advance(t_end):
         nonlocal t_pl, x1, x2, held_integral
@@ -222,12 +252,19 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
             t, x = t_pl, (x1, x2)
             if echo == 'off' or t_sample is None:
                 est = obs.step(t, x, v_prev)
+            elif echo == 'assumed':
+                est = obs.step(t, x, *_assumed_input(sent, assumed_latency_s, t_sample, t))
             else:
                 est = obs.step(t, x, held, held_integral / (t - t_sample)
                                if echo == 'piecewise' else None)
             t_sample, held_integral = t, 0.0
             v = ctrl.step(t, x, est).v
             v_prev = v
+            if echo == 'assumed':   # keep the command in force at t and those after it
+                i = 0
+                while i + 1 < len(sent) and sent[i + 1][0] + assumed_latency_s <= t:
+                    i += 1
+                sent = sent[i:] + [(t, v)]
             lat = rng.uniform(*latency_s)
             if rng.random() < late_p:
                 lat += rng.uniform(*late_s)
