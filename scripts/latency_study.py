@@ -26,7 +26,9 @@ clipped ghat'' and in how many samples in all. ``--predict`` adds under each obs
 input a row with the controller's latency predictor on (``predict.model: observer``,
 ``predict.latency_s`` = the band's mid latency), leaves dsmc_ltro out (it refuses the
 predictor) and adds smc with the measured-start observer; ``--echoes`` keeps the
-observer inputs listed. Without them the output is as before.
+observer inputs listed, and may add ``assumed`` (no echo: the observer assumes every
+command arrives the band's mid latency after its sample). Without them the output is as
+before.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ BANDS = (
     ('2-8 ms, 5 % 20-60 ms later', (0.002, 0.008), 0.05, (0.020, 0.060)),
 )
 ECHOES = ('off', 'held', 'piecewise')
+#: What --echoes may list: ECHOES and ``assumed`` (faults.jittered, at the band's mid).
+ECHO_CHOICES = ECHOES + ('assumed',)
 
 
 def _configurations():
@@ -116,6 +120,7 @@ def _run(job):
     try:
         res = faults.jittered(duration, seed, jitter_s=JITTER_S, latency_s=latency,
                               late_p=late_p, late_s=late_s, echo=echo, observer=obs,
+                              assumed_latency_s=_mid(band) if echo == 'assumed' else 0.0,
                               controller=_controller(mode, predict))
     finally:
         faults.NeuralObserver = NeuralObserver
@@ -159,7 +164,8 @@ def main(argv=None) -> int:
                     help="add rows with the controller's latency predictor at each band's "
                          'mid latency (smc and dsmc, both observers)')
     ap.add_argument('--echoes', default=','.join(ECHOES),
-                    help='the observer inputs, comma-separated (default: all)')
+                    help='the observer inputs, comma-separated, of '
+                         f'{",".join(ECHO_CHOICES)} (default: {",".join(ECHOES)})')
     args = ap.parse_args(argv)
     if args.seeds < 1 or not args.duration > TAIL_S:
         ap.error(f'--seeds must be >= 1 and --duration > {TAIL_S:g} s')
@@ -168,8 +174,8 @@ def main(argv=None) -> int:
     if args.ghat_ddot_max is not None and not args.ghat_ddot_max >= 0.0:
         ap.error('--ghat-ddot-max must be >= 0')
     echoes = tuple(e for e in args.echoes.split(',') if e)
-    if not echoes or any(e not in ECHOES for e in echoes):
-        ap.error(f'--echoes: a comma-separated subset of {",".join(ECHOES)}')
+    if not echoes or any(e not in ECHO_CHOICES for e in echoes):
+        ap.error(f'--echoes: a comma-separated subset of {",".join(ECHO_CHOICES)}')
     configs = _configurations()
     if args.predict:
         configs = tuple(c for c in configs if c[2] != 'dsmc_ltro') + (
@@ -222,11 +228,16 @@ def main(argv=None) -> int:
            f'{TAIL_S:g} s) of the converged runs, and the runs that diverged. A driver '
            'gives the observer `piecewise` when it echoes on /plant/timing what it '
            'applied and when (docs/hardware.md).', '']
+    if 'assumed' in echoes:
+        out += ['Rows `assumed`: no echo; the observer integrates each interval with the '
+                'input that every command arriving the mid latency of the band after its '
+                'sample would give (tau in the header).', '']
     if args.predict:
         out += ['Rows *+ predictor*: the controller with `predict.model: observer` and '
                 '`predict.latency_s` = the mid latency of the band (tau in the header; '
                 'for the band with late commands, the mid of its base interval).', '']
-    heads = [b[0] + (f' (tau {1e3 * _mid(b):g} ms)' if args.predict else '') for b in BANDS]
+    show_tau = args.predict or 'assumed' in echoes
+    heads = [b[0] + (f' (tau {1e3 * _mid(b):g} ms)' if show_tau else '') for b in BANDS]
     for label, obs, mode in configs:
         out += [f'## {mode}, {label}', '',
                 '| observer input | ' + ' | '.join(heads) + ' |',
