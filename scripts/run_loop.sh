@@ -72,6 +72,7 @@ for name in "${nodes[@]}"; do
 done
 alive() { kill -0 "$1" 2>/dev/null; }
 
+[ -z "$view_text" ] || echo "run_loop: $view_text"
 [ -z "$host_nodes" ] || echo "run_loop: on this host: $host_nodes; discovery $ROS_AUTOMATIC_DISCOVERY_RANGE${ROS_STATIC_PEERS:+, static peers $ROS_STATIC_PEERS}"
 if [ "$manual_lc" = 1 ]; then
   echo "run_loop: --manual-lifecycle: unconfigured:${lifecycle_nodes:+ $lifecycle_nodes}. Drive each with"

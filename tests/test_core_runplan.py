@@ -55,6 +55,11 @@ def files(*names):
                                    "not 'h1,,h2'"),
     (['--nodes', 'plant'], '--nodes takes plant_sim, neural_observer, controller, recorder '
                            "(comma-separated), not 'plant'"),
+    (['--nodes', 'viewer'], '--nodes takes plant_sim, neural_observer, controller, recorder '
+                            "(comma-separated), not 'viewer'"),
+    (['--view', '65535'], "--view takes a TCP port 0..65534 (the page is on PORT+1), not "
+                          "'65535'"),
+    (['--view', 'web'], "--view takes a TCP port 0..65534 (the page is on PORT+1), not 'web'"),
     (['--mode'], '--mode needs a value (smc|dsmc|dsmc_ltro)'),
     (['--bag', ''], '--bag needs a value (NAME)'),
 ])
@@ -219,6 +224,27 @@ def test_nodes_starts_only_the_named_here_in_start_order():
     assert p.nodes == ('neural_observer', 'plant_sim') and not p.records_here
     assert plan_of('--nodes', 'recorder', '--no-sim').nodes == ('recorder',)
     assert plan_of('--nodes', 'plant_sim', '--no-sim').nodes == ()
+
+
+@pytest.mark.parametrize('argv, port, http', [
+    (['--view'], 8765, 8766), (['--view', '--mode', 'smc'], 8765, 8766),
+    (['--view', '9000'], 9000, 9001), (['--view', '0'], 0, 0)])
+def test_view_starts_the_viewer_beside_the_run(argv, port, http):
+    p = plan_of(*argv)
+    assert p.nodes == ('recorder', 'viewer', 'controller', 'neural_observer', 'plant_sim')
+    assert p.command('viewer') == ['ros2_ws/install/ndsmc/lib/ndsmc/viewer', '--ros-args',
+                                   '-p', f'viewer:port:={port}', '-p',
+                                   f'viewer:http_port:={http}']
+    # the plant does not wait for it; it stops with the loop nodes, before the recorder
+    assert 'viewer' not in ' '.join(p.ros_args('plant_sim'))
+    assert p.stop_order()[0][0][-1] == 'viewer' and p.stop_order()[1][0] == ('recorder',)
+    assert p.preflight_args()[-len(p.ros_args('viewer')) - 2:] == (
+        ['--node', 'viewer'] + p.ros_args('viewer'))
+    assert p.respawn_decision('viewer', 0) == 'end'
+    assert str(port or 'free ports') in p.view_text() and p.log_file('viewer') in p.view_text()
+    assert plan_of('--view', '--nodes', 'controller').nodes == ('viewer', 'controller')
+    assert plan_of('--view', '--composed').nodes == ('recorder', 'viewer', 'composed')
+    assert plan_of().view_text() == '' and 'viewer' not in plan_of().nodes
 
 
 def test_preflight_args_cover_every_node_to_be_started():

@@ -1,5 +1,6 @@
 """scripts/run_loop.sh as a user meets it: bad arguments, a node dying mid-run."""
 
+import re
 import subprocess
 import time
 
@@ -300,14 +301,14 @@ def test_dt_sets_every_nodes_period_and_the_bag_records_it(tmp_path, ros_domain)
 
 
 def test_the_nodes_run_the_plan_and_the_plant_reports_its_progress(tmp_path, ros_domain):
-    """Each node's command line is the plan's (ndsmc_core.runplan), and the plant writes
-    its progress to the status file run_loop shows it from."""
+    """Each node's command line is the plan's (ndsmc_core.runplan), the plant writes its
+    progress to the status file run_loop shows it from, and ``--view`` serves the run."""
     import shutil
     from ndsmc_core import runevents, runplan
     bags = tmp_path / 'bags'
     argv = ['--domain-id', str(ros_domain), '--bags-dir', str(bags), '--bag', 'pl',
             '--mode', 'dsmc_ltro', '--timing', 'real_time', '--duration', '3',
-            '--param', 'recorder:rotate_s:=60.0']
+            '--param', 'recorder:rotate_s:=60.0', '--view', '0']
     res = graph_util.run_loop(ros_domain, bags, 'pl', *argv[6:])
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     plan = runplan.plan_from_argv(argv, str(graph_util.ROOT), ros2=shutil.which('ros2')
@@ -318,3 +319,9 @@ def test_the_nodes_run_the_plan_and_the_plant_reports_its_progress(tmp_path, ros
     status = runevents.read_status(str(logs / 'plant_sim.status.json'))
     assert status['total'] == 3.0 and 0 < status['t'] <= 3.0 and status['step'] >= 1, status
     assert status['text'] == runevents.progress_text(status)
+    # --view: the viewer served the run's topics and stopped with it
+    assert 'viewer' in plan.nodes and 'run_loop: live view on free ports' in res.stdout
+    viewer = (logs / 'viewer.log').read_text()
+    assert re.search(r'serving \d+ topics on ws://127\.0\.0\.1:\d+', viewer), viewer
+    offered = re.search(r'offered/refused/sent: .*/plant/state (\d+)/0/', viewer)
+    assert offered and int(offered.group(1)) > 0, viewer[-2000:]

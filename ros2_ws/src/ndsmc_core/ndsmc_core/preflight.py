@@ -52,7 +52,7 @@ ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
 #: Exit status of a refused pre-flight (that of a node refusing its parameters).
 EXIT_BAD_PARAMETERS = 2
 
-_NODES = ('plant_sim', 'neural_observer', 'controller', 'recorder')
+_NODES = params.ALL_NODES
 
 #: Spec type -> the ROS type name a node's refusal uses (rclpy's names).
 _TYPE_WORDS = {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',

@@ -24,8 +24,14 @@ PLANT = params.NODE_NAMES[0]
 OBSERVER = params.NODE_NAMES[1]
 CONTROLLER = params.NODE_NAMES[2]
 RECORDER = params.RECORDER
-#: Every node run_loop starts, in start order (the recorder first, the plant last).
-START_ORDER = (RECORDER, CONTROLLER, OBSERVER, PLANT)
+VIEWER = params.VIEWER
+#: Every node run_loop starts, in start order (the recorder and the viewer first, the
+#: plant last); the viewer only with ``--view``.
+START_ORDER = (RECORDER, VIEWER, CONTROLLER, OBSERVER, PLANT)
+#: The nodes ``--nodes`` places on this host (the viewer follows ``--view``).
+HOST_NODES = params.NODE_NAMES + (RECORDER,)
+#: ``--view`` without a port: the viewer's default WebSocket port.
+VIEW_PORT = str(next(s.default for s in params.VIEWER_SPECS if s.name == 'port'))
 #: The parameter files of ``--params-dir``, in ROS's order.
 PARAM_FILES = ('common',) + params.NODE_NAMES
 DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT')
@@ -92,6 +98,10 @@ OPTIONS: Tuple[Option, ...] = (
     Option('--manual-lifecycle', None, 'manual_lifecycle', False,
            'the managed nodes start unconfigured for an operator (docs/nodes.md, '
            '"Lifecycle")'),
+    Option('--view', '[PORT]', 'view', '',
+           'serve the loop live on this machine: the Foxglove app connects to '
+           'ws://127.0.0.1:PORT, a browser opens the web page on http://127.0.0.1:PORT+1 '
+           '(docs/viewer.md); PORT 0: any free ports (the viewer log says which)', 'off'),
     Option('--composed', None, 'composed', False,
            'plant_sim, neural_observer and controller as nodes of one process and one '
            'executor (`composed`, log `composed.log`), each with its own parameters; not '
@@ -123,6 +133,7 @@ class RunOptions:
     nodes: str = ''
     manual_lifecycle: bool = False
     composed: bool = False
+    view: str = ''
 
 
 def usage() -> str:
@@ -197,6 +208,10 @@ def parse(argv: Sequence[str], root: str = '.',
             values[o.field] = not o.default
             i += 1
             continue
+        if o.field == 'view' and (i + 1 >= len(argv) or argv[i + 1].startswith('-')):
+            values['view'] = VIEW_PORT   # --view without its optional PORT
+            i += 1
+            continue
         if i + 1 >= len(argv) or argv[i + 1] == '':
             raise PlanError(f'{flag} needs a value ({o.metavar})')
         if o.field == 'params':
@@ -256,6 +271,9 @@ def check(o: RunOptions) -> None:
     if o.static_peers and not all(_ADDRESS.fullmatch(a) for a in split_list(o.static_peers)):
         raise PlanError('--static-peers takes addresses separated by commas, not '
                         f"'{o.static_peers}'")
+    if o.view and not (_WHOLE.fullmatch(o.view) and int(o.view) <= 65534):
+        raise PlanError('--view takes a TCP port 0..65534 (the page is on PORT+1), not '
+                        f"'{o.view}'")
     wanted_nodes(o)
 
 
@@ -266,17 +284,18 @@ def _one_of(choices: Sequence[str]) -> str:
 def wanted_nodes(o: RunOptions) -> Tuple[str, ...]:
     """Return the nodes started on this host, in :data:`START_ORDER`.
 
-    ``--nodes``; all four without it.
+    ``--nodes`` (all four of :data:`HOST_NODES` without it), and the viewer with
+    ``--view``.
     """
-    if not o.nodes:
-        return START_ORDER
-    named = set()
+    named = set(HOST_NODES if not o.nodes else ())
     for n in split_list(o.nodes):
         n = NODE_ALIASES.get(n, n)
-        if n not in START_ORDER:
-            raise PlanError(f'--nodes takes {", ".join(params.ALL_NODES)} '
+        if n not in HOST_NODES:
+            raise PlanError(f'--nodes takes {", ".join(HOST_NODES)} '
                             f"(comma-separated), not '{n}'")
         named.add(n)
+    if o.view:
+        named.add(VIEWER)
     return tuple(n for n in START_ORDER if n in named)
 
 

@@ -33,10 +33,10 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from . import params, topics
 from .runevents import EVENTS_NAME, progress_text, STATUS_ENV
-from .runoptions import (check_params_dir, CONTROLLER, EXIT_BAD_OPTIONS, NODE_ALIASES,
-                         OBSERVER, PARAM_FILES, parse, PlanError, PLANT, RECORDER,
-                         RunOptions, split_list, START_ORDER, update_docs, usage,
-                         wanted_nodes)
+from .runoptions import (check_params_dir, CONTROLLER, EXIT_BAD_OPTIONS, HOST_NODES,
+                         NODE_ALIASES, OBSERVER, PARAM_FILES, parse, PlanError, PLANT,
+                         RECORDER, RunOptions, split_list, START_ORDER, update_docs, usage,
+                         VIEWER, wanted_nodes)
 
 #: The executable that runs the three loop nodes in one process (``--composed``).
 COMPOSED = 'composed'
@@ -118,11 +118,12 @@ class Plan:
         """Return the processes started on this host, in start order.
 
         ``composed`` for the three loop nodes with ``--composed``; no plant with
-        ``--no-sim``.
+        ``--no-sim``; the viewer with ``--view``.
         """
         o = self.options
         if o.composed:
-            return ((RECORDER,) if o.record else ()) + (COMPOSED,)
+            return (((RECORDER,) if o.record else ()) + ((VIEWER,) if o.view else ())
+                    + (COMPOSED,))
         want = wanted_nodes(o)
         return tuple(n for n in START_ORDER if n in want
                      and (n != RECORDER or o.record) and (n != PLANT or o.sim))
@@ -292,6 +293,11 @@ class Plan:
             return (['--ros-args', '-p', f'custom_data:={_list(custom)}',
                      '-p', f'period_s:={self.run_dt}', '-p', f'params_files:={_list(files)}']
                     + self._sim_time() + self._user())
+        if node == VIEWER:
+            port = int(o.view or 0)
+            http = port + 1 if port else 0
+            return (['--ros-args', '-p', f'{node}:port:={port}', '-p', f'{node}:http_port:={http}']
+                    + self._sim_time() + self._user())
         raise ValueError(f'no such node {node!r}; one of {", ".join(START_ORDER)}')
 
     def command(self, node: str, overrides_file: Optional[str] = None) -> List[str]:
@@ -324,8 +330,17 @@ class Plan:
         """
         o = self.options
         nodes = [CONTROLLER, OBSERVER] + ([PLANT] if o.sim else []) + (
-            [RECORDER] if o.record else [])
+            [RECORDER] if o.record else []) + ([VIEWER] if o.view else [])
         return [a for n in nodes for a in ['--node', n] + self.ros_args(n, overrides_file)]
+
+    def view_text(self) -> str:
+        """Return where ``--view`` serves the loop ('' without it), as run_loop says it."""
+        if not self.options.view:
+            return ''
+        port = int(self.options.view)
+        where = (f'ws://127.0.0.1:{port} (Foxglove app), http://127.0.0.1:{port + 1}/ (web page)'
+                 if port else 'on free ports')
+        return f'live view {where}; the addresses are in {self.log_file(VIEWER)}'
 
     def lifecycle_nodes(self) -> List[str]:
         """Return the managed nodes an operator drives here under ``--manual-lifecycle``."""
@@ -475,6 +490,7 @@ def shell_text(plan: Plan) -> str:
         _sh('manual_lc', o.manual_lifecycle),
         _sh('lifecycle_nodes', ' '.join(plan.lifecycle_nodes())),
         _sh('bags_dir', o.bags_dir), _sh('host_nodes', _host_nodes(o)),
+        _sh('view_text', plan.view_text()),
         _sh('prefix', plan.prefix)]
     lines += ['export ' + _sh(k, v) for k, v in plan.env().items()]
     return '\n'.join(lines) + '\n'
@@ -483,7 +499,7 @@ def shell_text(plan: Plan) -> str:
 def _host_nodes(o: RunOptions) -> str:
     """``--nodes`` as given (run_loop says so), '' where it names all four in order."""
     named = ' '.join(NODE_ALIASES.get(n, n) for n in split_list(o.nodes))
-    return '' if named == ' '.join(params.ALL_NODES) else named
+    return '' if named == ' '.join(HOST_NODES) else named
 
 
 #: Stands for the overrides file in :func:`shell_text`'s ``preflight``.
