@@ -267,3 +267,23 @@ def build(builder, values: Dict[str, object], source: Optional[str] = None):
         return builder(values, source)
     except ParameterError as exc:
         raise ConfigError(str(exc)) from exc
+
+
+def declare_settings(node, node_name: str):
+    """Declare the specs of a settings-only node (recorder, viewer).
+
+    Each read-only with its rule, unknown names refused, the values validated by the
+    core (``params.node_settings``); a bad one raises :class:`ConfigError` naming it.
+
+    Returns
+    -------
+    (settings, origin)
+        The validated settings, and ``origin(name)``: where ``name`` was set (for a
+        refusal the node makes itself).
+    """
+    from ndsmc_core import params
+    src = source_text()
+    values = declare_specs(node, params.SPECS[node_name], src)
+    check_unknown(node, node_name)
+    settings = build(lambda v, s: params.node_settings(node_name, v, s), values, src)
+    return settings, lambda name: values.origin.get(name, src)

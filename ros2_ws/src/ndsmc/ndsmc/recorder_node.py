@@ -118,11 +118,8 @@ class Recorder(Node):
         super().__init__(NODE_NAME)
         # The settings are specs (ndsmc_core.params.RECORDER_SPECS): declared read-only
         # with their rules, validated by the core; a bad one is refused by name.
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
-        params_ros.check_unknown(self, NODE_NAME)
-        st = self.settings = params_ros.build(
-            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
+        st, origin = params_ros.declare_settings(self, NODE_NAME)
+        self.settings = st
         stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y_%m_%d-%H_%M_%S')
         self.output = Path(st.output or f'bags/rosbag2_{stamp}')
         self.topic_list = list(st.topics)
@@ -137,7 +134,7 @@ class Recorder(Node):
         self.skipped_paused = 0
         if self.output.exists():
             raise params_ros.ConfigError(
-                f"{values.origin.get('output', src)}: parameter 'output' = "
+                f"{origin('output')}: parameter 'output' = "
                 f"'{self.output}' is refused: it exists already, not overwriting "
                 '(rule: a path that does not exist yet, or empty)')
         self.custom_data = self._custom_data(list(st.custom_data), list(st.params_files))

@@ -48,11 +48,8 @@ class ViewerNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        src = params_ros.source_text()
-        values = params_ros.declare_specs(self, params.SPECS[NODE_NAME], src)
-        params_ros.check_unknown(self, NODE_NAME)
-        st = self.settings = params_ros.build(
-            lambda v, s: params.node_settings(NODE_NAME, v, s), values, src)
+        st, origin = params_ros.declare_settings(self, NODE_NAME)
+        self.settings = st
         self.view = liveview.LiveView(st.max_rate_hz, st.topics)
         self.fg_context = foxglove.Context()
         try:
@@ -60,7 +57,7 @@ class ViewerNode(Node):
                 name='ndsmc', host=st.host, port=st.port, context=self.fg_context)
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
             raise params_ros.ConfigError(
-                f"{values.origin.get('port', src)}: parameters 'host' = '{st.host}', "
+                f"{origin('port')}: parameters 'host' = '{st.host}', "
                 f"'port' = {st.port}: the WebSocket server could not be opened ({exc})"
             ) from None
         self.page: Optional[liveview.PageServer] = None
@@ -71,7 +68,7 @@ class ViewerNode(Node):
             except OSError as exc:
                 self.server.stop()
                 raise params_ros.ConfigError(
-                    f"{values.origin.get('http_port', src)}: parameter 'http_port' = "
+                    f"{origin('http_port')}: parameter 'http_port' = "
                     f'{st.http_port}: the web page could not be served ({exc})') from None
         self.channels: Dict[str, foxglove.Channel] = {}
         self._warned: set = set()

@@ -25,7 +25,7 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from . import kernels, topics
-from .errors import atomic_step, check_finite, checked_state, NonFiniteError
+from .errors import atomic_step, check_finite, load_checked_state, NonFiniteError
 from .ltro import ltro_gains, LTRO_MATRICES
 from .params import CommonParams, ControllerParams
 
@@ -149,12 +149,8 @@ class Controller:
         """
         if state.get('mode', self.mode) != self.mode:
             raise ValueError(f'{self.mode} controller: state of mode {state["mode"]!r}')
-        new = checked_state(f'{self.mode} controller', self, self._state_attrs, state,
-                            skip=('mode', 't'))
-        t = state.get('t', self._t)
-        self._t = None if t is None else float(t)
-        for name, value in new.items():
-            setattr(self, name, value)
+        load_checked_state(f'{self.mode} controller', self, self._state_attrs, state,
+                           skip=('mode', 't'))
 
     def reset(self) -> None:
         """Back to the initial controller state (all zero), no previous stamp."""

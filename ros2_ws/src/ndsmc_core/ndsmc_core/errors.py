@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, Iterable, Mapping, Sequence
 
-__all__ = ['NonFiniteError', 'check_finite', 'atomic_step', 'checked_state']
+__all__ = ['NonFiniteError', 'check_finite', 'atomic_step', 'checked_state',
+           'load_checked_state']
 
 
 class NonFiniteError(ValueError):
@@ -109,3 +110,17 @@ def checked_state(where: str, obj: Any, attrs: Sequence[str], state: Mapping[str
         check_finite(f'{where} state', [key] * len(vals), vals)
         new[names[key]] = value
     return new
+
+
+def load_checked_state(where: str, obj: Any, attrs: Sequence[str], state: Mapping[str, Any],
+                       skip: Sequence[str] = ('t',), nullable: Sequence[str] = ()) -> None:
+    """Set the checkpoint ``state`` on ``obj``: checked by :func:`checked_state` first.
+
+    Its stamp ``t`` (kept where ``state`` has none) goes to ``obj._t``; a refused
+    checkpoint sets nothing.
+    """
+    new = checked_state(where, obj, attrs, state, skip, nullable)
+    t = state.get('t', obj._t)
+    obj._t = None if t is None else float(t)
+    for name, value in new.items():
+        setattr(obj, name, value)

@@ -58,7 +58,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import kernels, linalg, topics
-from .errors import atomic_step, check_finite, checked_state, NonFiniteError
+from .errors import atomic_step, check_finite, load_checked_state, NonFiniteError
 from .params import CommonParams, ObserverParams
 
 __all__ = ['Estimate', 'NeuralObserver', 'OracleObserver', 'NonFiniteError', 'sigma',
@@ -266,12 +266,8 @@ class NeuralObserver:
         ValueError
             On an unknown entry, a wrong length or a non-finite value.
         """
-        new = checked_state('neural observer', self, self._state_attrs, state,
-                            nullable=('vprev', 'hprev'))
-        t = state.get('t', self._t)
-        self._t = None if t is None else float(t)
-        for name, value in new.items():
-            setattr(self, name, value)
+        load_checked_state('neural observer', self, self._state_attrs, state,
+                           nullable=('vprev', 'hprev'))
 
     def reset(self) -> None:
         """Back to xhat = xhat0, W = 0, no previous stamp."""
