@@ -1,22 +1,22 @@
 """``viewer``: the loop's topics live over the Foxglove WebSocket protocol.
 
-Started beside a run (``ros2 run ndsmc viewer``), never part of it: it subscribes the
-ndsmc topics (``ndsmc_core.topics``) and serves each as a JSON channel whose schema
-names the layout's fields, with the ``foxglove-sdk`` server, on ws://HOST:PORT
-(docs/viewer.md). The callbacks only keep the newest message of each topic
-(``ndsmc_core.liveview.LiveView``); a steady timer sends the newest of each topic at
-most ``max_rate_hz`` times a second. Sending only queues the message in the server,
-which drops a slow client's oldest messages, so no client can slow the loop. A message
-with a non-finite value is refused and counted, never sent.
+Started with a run (``run_loop.sh --view``) or beside one (``ros2 run ndsmc viewer``),
+never part of it: it subscribes the ndsmc topics (``ndsmc_core.topics``) and serves
+each as a JSON channel whose schema names the layout's fields, with the
+``foxglove-sdk`` server, on ws://HOST:PORT (docs/viewer.md). The callbacks only keep
+the newest message of each topic (``ndsmc_core.liveview.LiveView``); a steady timer
+sends the newest of each topic at most ``max_rate_hz`` times a second. Sending only
+queues the message in the server, which drops a slow client's oldest messages, so no
+client can slow the loop. A message with a non-finite value is refused and counted,
+never sent.
 
 With ``http_port`` >= 0 it also serves a web page (share/ndsmc/web: the page, its
 script and the vendored uPlot) on http://HOST:HTTP_PORT/ that plots y and its
 estimate, v, s1 and s2 from the WebSocket (``ndsmc_core.liveview.PageServer``).
 
 Parameters: ``ndsmc_core.params.VIEWER_SPECS`` (host, port, http_port, max_rate_hz,
-topics),
-declared read-only and validated by the core like the recorder's; a bad value, or a
-port that cannot be opened, ends the viewer with status 2.
+topics), declared read-only and validated by the core like the recorder's; a bad
+value, or a port that cannot be opened, ends the viewer with status 2.
 """
 
 from __future__ import annotations

@@ -142,12 +142,12 @@ def timing_from_log_times(t: np.ndarray, state_log_ns: np.ndarray,
     """Rebuild /plant/timing columns from receive times (bags without /plant/timing).
 
     The state's receive time stands for its publication, the command's receive time
-    (same stamp) for its arrival at the plant (design.md, "Timing and metrics"). Both
-    are the recorder's take-up times (docs/bags.md), not the plant's: a recorder that
-    was descheduled logs a burst of messages at one time, which makes a latency too
-    small or too large, and the jitter includes the recorder's own. A command received
-    after the next state is a missed deadline for ``compute_metrics`` (it compares
-    against the next state's time).
+    (same stamp) for its arrival at the plant (docs/design.md, "8. Timing and metrics
+    from a ROS run"). Both are the recorder's take-up times (docs/bags.md), not the
+    plant's: a recorder that was descheduled logs a burst of messages at one time,
+    which makes a latency too small or too large, and the jitter includes the
+    recorder's own. A command received after the next state is a missed deadline for
+    ``compute_metrics`` (it compares against the next state's time).
 
     Parameters
     ----------

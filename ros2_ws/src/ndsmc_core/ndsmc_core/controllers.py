@@ -4,8 +4,8 @@ Each controller is a small class with explicit state (x_d2, and for the dynamic 
 x_d2', u, and the LTRO estimates) and one :meth:`Controller.step` per stamp. A step
 first advances the states by forward Euler over the actual interval h = t_k - t_{k-1}
 with the derivatives computed at the previous step, then evaluates the laws at t_k
-(docs/design.md, step 3). Every law outputs the plant input of Eq. 4,
-v = -a1 x1 - a2 x2 + u, with the measured x.
+(docs/design.md, "3. The sample path", step 3). Every law outputs the plant input of
+Eq. 4, v = -a1 x1 - a2 x2 + u, with the measured x.
 
 The reaching laws are s' = -h1 s - h2 sw(s) with sw = sign (the paper) or, by
 parameter, sat(s / boundary_layer) or tanh(s / boundary_layer).

@@ -18,7 +18,7 @@ of ``inputs.IntervalRule`` out (one long Euler step over a gap, a restarted obse
 from xhat0), to measure what they buy. For any other fault, timing and output, use a
 scenario (``ndsmc_core.scenario``, ``ndsmc-sim --scenario``, docs/scenarios.md).
 
-Used by ``scripts/recovery_study.py`` (the figures of docs/nodes.md) and
+Used by ``scripts/recovery_study.py`` (its figures: docs/notes/recovery-2026-12.md) and
 tests/test_core_faults.py.
 
 :func:`jittered` is the other case of hardware: a driver whose sampling instants jitter

@@ -1,4 +1,4 @@
-"""What the viewer sends to a live client, and when: no ROS, no network here.
+"""What the viewer sends to a live client, and when; its web page. No ROS here.
 
 The viewer node (``ndsmc.viewer_node``, docs/viewer.md) subscribes the loop's topics
 and serves them over the Foxglove WebSocket protocol as JSON channels. The decisions
