@@ -75,16 +75,14 @@ def _state(t, x1=1.0, x2=2.0):
     return [t, x1, x2]
 
 
-def test_take_hands_out_the_newest_message_of_each_topic_at_the_limited_rate():
+def test_take_hands_out_one_message_per_topic_at_the_limited_rate():
     view = liveview.LiveView(10.0)          # period 0.1 s
     for k in range(5):
         assert view.offer(topics.STATE.topic, topics.STATE.label, _state(k * 0.01, k)) is None
-    view.offer(topics.COMMAND.topic, topics.COMMAND.label, [0.03, -4.5])
     out = view.take(100.0)
-    assert [o.layout for o in out] == [topics.STATE, topics.COMMAND]   # topics' order
-    assert out[0].values == {'t': 0.04, 'x1': 4.0, 'x2': 2.0}         # the newest only
-    assert out[1].values == {'t': 0.03, 'v': -4.5}
-    assert all(o.new_layout for o in out)                             # first on its topic
+    assert [(o.layout, o.values) for o in out] == [
+        (topics.STATE, {'t': 0.04, 'x1': 4.0, 'x2': 2.0})]            # the newest only
+    assert out[0].new_layout                                          # first on its topic
     # within the period: nothing, even with a new message; it waits for the next period
     view.offer(topics.STATE.topic, topics.STATE.label, _state(0.05))
     assert view.take(100.03) == []
@@ -94,7 +92,55 @@ def test_take_hands_out_the_newest_message_of_each_topic_at_the_limited_rate():
     # nothing new: nothing sent, however long it has been
     assert view.take(200.0) == []
     assert view.offered[topics.STATE.topic] == 6 and view.sent[topics.STATE.topic] == 2
-    assert view.sent[topics.COMMAND.topic] == 1
+
+
+def test_take_gives_the_topics_one_stamp_where_they_have_it():
+    """The state, its estimate and its command of one instant: a client can subtract."""
+    view = liveview.LiveView(10.0)
+    est = [0.0] * topics.ESTIMATE.size
+    for k in range(6):           # the estimate lags the state by one step, the command two
+        view.offer(topics.STATE.topic, '', _state(k * 0.01, k))
+        if k >= 1:
+            view.offer(topics.ESTIMATE.topic, '', [(k - 1) * 0.01, k - 1.0] + est[2:])
+        if k >= 2:
+            view.offer(topics.COMMAND.topic, '', [(k - 2) * 0.01, -float(k)])
+    out = view.take(0.0)
+    assert [(o.layout, o.values['t']) for o in out] == [
+        (topics.STATE, 0.03), (topics.ESTIMATE, 0.03), (topics.COMMAND, 0.03)]
+    assert out[0].values['x1'] == 3.0 and out[1].values['x1hat'] == 3.0
+    # a topic without that stamp (its news is older than the others' newest): its newest
+    view.offer(topics.STATE.topic, '', _state(0.50, 50))
+    view.offer(topics.COMMAND.topic, '', [0.10, 1.0])
+    out = view.take(1.0)
+    assert [(o.layout, o.values['t']) for o in out] == [
+        (topics.STATE, 0.50), (topics.COMMAND, 0.10)]
+
+
+def test_take_never_steps_back_on_a_topic_but_follows_a_new_run():
+    view = liveview.LiveView(10.0)
+    view.offer(topics.STATE.topic, '', _state(0.50, 50))
+    assert [o.values['t'] for o in view.take(0.0)] == [0.50]
+    # a lagging topic's stamp is older than what the state gave: the state gives its newest
+    view.offer(topics.STATE.topic, '', _state(0.40, 40))
+    view.offer(topics.STATE.topic, '', _state(0.60, 60))
+    view.offer(topics.COMMAND.topic, '', [0.40, 1.0])
+    out = view.take(1.0)
+    assert [(o.layout, o.values['t']) for o in out] == [
+        (topics.STATE, 0.60), (topics.COMMAND, 0.40)]
+    # the stamps start again (a new run, the viewer left running): followed at once
+    view.offer(topics.STATE.topic, '', _state(0.0, 0))
+    view.offer(topics.STATE.topic, '', _state(0.01, 1))
+    assert [o.values['t'] for o in view.take(2.0)] == [0.01]
+
+
+def test_a_stamp_offered_again_keeps_the_newer_message_and_only_recent_ones_are_kept():
+    view = liveview.LiveView(10.0, [topics.STATE.topic])
+    view.offer(topics.STATE.topic, '', _state(0.0, 1))
+    view.offer(topics.STATE.topic, '', _state(0.0, 2))
+    assert view.take(0.0)[0].values['x1'] == 2.0
+    for k in range(1, 2 * liveview.LiveView.RECENT):
+        view.offer(topics.STATE.topic, '', _state(k * 0.01, k))
+    assert len(view._pending[topics.STATE.topic]) == liveview.LiveView.RECENT
 
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
@@ -209,3 +255,73 @@ def test_the_shipped_page_is_complete_and_fetches_nothing_from_elsewhere():
         for ref in (a or b for a, b in refs):
             assert ref in liveview.PAGE_FILES or ref == 'config.json', (name, ref)
         assert not re.search(r'https?://', text.replace('http://HOST', '')), name
+
+
+# ------------------------------------------------------------------ the change log
+def test_change_log_events_go_out_as_markers_with_the_mode_after_a_switch():
+    from ndsmc_core import events
+    view = liveview.LiveView(50.0)
+    switch = {'kind': 'switch', 'node': 'controller', 't': 2.0, 'from_mode': 'dsmc',
+              'to_mode': 'smc', 'changes': {'mode': 'smc'}}
+    retune = {'kind': 'retune', 'node': 'neural_observer', 't': 3.5, 'changes': {'eta': 5.0}}
+    life = {'kind': 'lifecycle', 'node': 'plant_sim', 't': None, 'transition': 'activate',
+            'state': 'active'}
+    for ev in (switch, retune, life):
+        assert view.offer_event(events.encode(ev)) is None
+    view.offer_mode('dsmc_ltro')
+    got = view.take_events()
+    assert got == [
+        {'kind': 'switch', 'node': 'controller', 't': 2.0, 'label': '-> smc', 'mode': 'smc'},
+        {'kind': 'retune', 'node': 'neural_observer', 't': 3.5, 'label': 'eta=5',
+         'mode': None},
+        {'kind': 'lifecycle', 'node': 'plant_sim', 't': None,
+         'label': 'plant_sim: activate', 'mode': None},
+        {'kind': 'mode', 'node': 'controller', 't': None, 'label': 'mode dsmc_ltro',
+         'mode': 'dsmc_ltro'}]
+    assert view.take_events() == []
+    # every marker has exactly the schema's fields
+    schema = liveview.EVENTS_SCHEMA
+    for m in got:
+        assert set(m) == set(schema['properties']) == set(schema['required'])
+        json.dumps(m, allow_nan=False)
+
+
+@pytest.mark.parametrize('text', ['not json', '[1, 2]', '{"kind": "explode", "node": "c"}',
+                                  '{"kind": "retune", "node": "c", "t": 1e999}',
+                                  '{"kind": "retune", "node": "c", "t": "soon"}'])
+def test_a_bad_change_log_message_is_refused_and_counted(text):
+    view = liveview.LiveView(50.0)
+    why = view.offer_event(text)
+    assert why and 'change-log' in why
+    assert (view.events_offered, view.events_refused) == (1, 1)
+    assert view.take_events() == []
+
+
+def test_at_most_max_pending_events_wait_the_oldest_dropped():
+    from ndsmc_core import events
+    view = liveview.LiveView(50.0)
+    n = liveview.MAX_PENDING_EVENTS + 7
+    for i in range(n):
+        view.offer_event(events.encode({'kind': 'retune', 'node': 'controller',
+                                        't': float(i), 'changes': {'smc.k': float(i)}}))
+    got = view.take_events()
+    assert len(got) == liveview.MAX_PENDING_EVENTS and view.events_dropped == 7
+    assert [m['t'] for m in got] == [float(i) for i in range(7, n)]
+
+
+def test_the_mode_is_asked_at_the_start_and_again_after_the_controller_configures():
+    from ndsmc_core import events
+    view = liveview.LiveView(50.0)
+    assert view.mode_wanted
+    view.offer_mode('dsmc')
+    assert not view.mode_wanted
+
+    def life(node, transition):
+        return events.encode({'kind': 'lifecycle', 'node': node, 't': None,
+                              'transition': transition, 'state': 'inactive'})
+    view.offer_event(life('neural_observer', 'configure'))
+    view.offer_event(life('controller', 'activate'))
+    assert not view.mode_wanted
+    view.offer_event(life('controller', 'configure'))     # e.g. a respawned controller
+    assert view.mode_wanted
+    assert liveview.EVENT_TOPICS == tuple(events.topic_of(n) for n in params.NODE_NAMES)

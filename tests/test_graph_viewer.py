@@ -26,7 +26,7 @@ import pytest
 import foxglove_client
 import graph_util
 from ndsmc_bag import bagread
-from ndsmc_core import topics
+from ndsmc_core import liveview, topics
 import rosgraph
 
 pytestmark = pytest.mark.graph
@@ -98,9 +98,11 @@ def test_client_receives_named_fields_with_the_values_of_the_run(ros_domain, tmp
     assert reader.error is None, reader.error
     assert rc == 0, sp.err_path.read_text()[-3000:]
 
-    # one JSON channel per topic of the contract, its schema naming the layout's fields
+    # one JSON channel per topic of the contract, its schema naming the layout's fields,
+    # and the change-log channel
     by_topic = {ch['topic']: ch for ch in client.channels.values()}
-    assert set(by_topic) == set(topics.LAYOUTS)
+    assert set(by_topic) == set(topics.LAYOUTS) | {liveview.EVENTS_CHANNEL}
+    assert json.loads(by_topic.pop(liveview.EVENTS_CHANNEL)['schema']) == liveview.EVENTS_SCHEMA
     for topic, ch in by_topic.items():
         layout = topics.LAYOUTS[topic]
         assert ch['encoding'] == 'json' and ch['schemaEncoding'] == 'jsonschema'
@@ -108,9 +110,17 @@ def test_client_receives_named_fields_with_the_values_of_the_run(ros_domain, tmp
         assert list(schema['properties']) == list(layout.fields), topic
         assert schema['required'] == list(layout.fields)
 
+    # the change log: every loop node's activation, and the mode asked of the controller
+    cid_of = {ch['topic']: cid for cid, ch in client.channels.items()}
+    marks = [m for cid, _, m in client.messages if cid == cid_of[liveview.EVENTS_CHANNEL]]
+    assert {'kind': 'mode', 'node': 'controller', 't': None, 'label': 'mode dsmc',
+            'mode': 'dsmc'} in marks, marks
+    activated = {m['node'] for m in marks
+                 if m['kind'] == 'lifecycle' and m['label'].endswith(': activate')}
+    assert activated == {'plant_sim', 'neural_observer', 'controller'}, marks
+
     # the values are the bag's for the same stamps, to the bit (JSON keeps a float's repr)
     bag = bagread.read_bag(tmp_path / 'viewed', [lay.topic for lay in LOOP_TOPICS])
-    cid_of = {ch['topic']: cid for cid, ch in client.channels.items()}
     for layout in LOOP_TOPICS:
         rows = {float(r[0]): r for r in bag.topics[layout.topic].rows}
         assert len(rows) == 500
@@ -144,7 +154,7 @@ def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
         # then stop reading while the run goes on
         deadline = time.monotonic() + 60
         while (time.monotonic() < deadline and reader.is_alive()
-               and len(client.subscriptions) < len(topics.LAYOUTS)):
+               and len(client.subscriptions) < len(topics.LAYOUTS) + 1):
             time.sleep(0.01)
         reader.stop.set()
         reader.join(10)
@@ -163,7 +173,7 @@ def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
         rc = sp.stop()
         sp.__exit__(None, None, None)
     assert reader.error is None, reader.error
-    assert subscribed == len(topics.LAYOUTS), subscribed
+    assert subscribed == len(topics.LAYOUTS) + 1, subscribed    # and the change log
     assert results, 'run_loop.sh did not finish'
     res = results[0]
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]

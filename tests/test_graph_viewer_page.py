@@ -1,11 +1,13 @@
-"""The viewer's web page in a real headless chromium, beside a lockstep run.
+"""The viewer's web page in a real headless chromium, beside a real-time run.
 
 The viewer serves its page (http_port) next to its WebSocket server; chromium (Debian's,
 ``make test`` installs it with apt-get; not in the container image: marked ``browser``) loads it with no network but
-localhost, the page connects to the WebSocket, and a lockstep run of the real graph
-(scripts/run_loop.sh) goes by. Read through the DevTools protocol: the page plotted
-y and its estimate, v, s1 and s2, every plotted value is the bag's for its stamp, and
-a screenshot of it is taken (kept in the test's folder).
+localhost, the page connects to the WebSocket, and a real-time run of the real graph
+(scripts/run_loop.sh) with a mode switch at 2 s goes by. Read through the DevTools
+protocol: the page plotted y and its estimate, v, s1, s2 and the estimate errors, every
+plotted value is the bag's for its stamp (an error: the difference of the bag's two
+values), it showed the mode the controller reported and then the one it switched to,
+and it got the switch with its stamp; a screenshot is taken (kept in the test's folder).
 """
 
 from __future__ import annotations
@@ -30,12 +32,16 @@ pytestmark = [pytest.mark.graph, pytest.mark.browser]
 CHROMIUM_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
                   '--no-first-run', '--disable-background-networking',
                   '--disable-component-update', '--disable-sync',
-                  '--remote-debugging-port=0', '--window-size=1000,900')
+                  '--remote-debugging-port=0', '--window-size=1000,1400')
 
-#: plot index -> the (topic, field) of each of its series, as web/viewer.js plots them
-PLOTS = [[(topics.STATE.topic, 'x1'), (topics.ESTIMATE.topic, 'x1hat')],
-         [(topics.COMMAND.topic, 'v')],
-         [(topics.INTERNALS.topic, 's1'), (topics.INTERNALS.topic, 's2')]]
+#: plot index -> the (topic, field) of each of its series, as web/viewer.js plots them;
+#: a series of two pairs is their difference (the estimate errors)
+PLOTS = [[((topics.STATE.topic, 'x1'),), ((topics.ESTIMATE.topic, 'x1hat'),)],
+         [((topics.COMMAND.topic, 'v'),)],
+         [((topics.INTERNALS.topic, 's1'),), ((topics.INTERNALS.topic, 's2'),)],
+         [((topics.STATE.topic, 'x1'), (topics.ESTIMATE.topic, 'x1hat')),
+          ((topics.STATE.topic, 'x2'), (topics.ESTIMATE.topic, 'x2hat'))]]
+SWITCH_AT = 2.0
 
 
 def _wait_for(what, until, timeout=60.0):
@@ -75,9 +81,13 @@ def test_page_plots_the_runs_values_in_headless_chromium(ros_domain, tmp_path):
             page = foxglove_client.DevTools('127.0.0.1', dport, path)
             _wait_for('the page to connect', lambda: page.evaluate(
                 'Boolean(window.ndsmcView && window.ndsmcView.connected)'))
-            res = graph_util.run_loop(ros_domain, tmp_path, 'paged', '--duration', '5',
-                                      '--timing', 'lockstep')
+            res = graph_util.run_loop(
+                ros_domain, tmp_path, 'paged', '--duration', '4', '--timing', 'real_time',
+                '--param', f"controller:schedule:=['{SWITCH_AT}: mode=smc']")
             time.sleep(1.5)                 # the last messages, and a redraw (5 Hz)
+            marks = page.evaluate('JSON.stringify(window.ndsmcView.events)')
+            mode = page.evaluate('window.ndsmcView.mode')
+            shown = page.evaluate("document.getElementById('mode').textContent")
             rows = page.evaluate('JSON.stringify(window.ndsmcView.rows.map('
                                  '(m) => Array.from(m.entries())))')
             plotted = page.evaluate('window.ndsmcView.plots.map((u) => u.data[0].length)')
@@ -99,9 +109,17 @@ def test_page_plots_the_runs_values_in_headless_chromium(ros_domain, tmp_path):
     assert refused == 0
     for i, (series, plot_rows) in enumerate(zip(PLOTS, json.loads(rows))):
         assert plotted[i] == len(plot_rows) >= 10, (i, plotted[i], len(plot_rows))
-        for j, (topic, field) in enumerate(series):
+        for j, pairs in enumerate(series):
             values = [(t, row[j]) for t, row in plot_rows if row[j] is not None]
-            assert len(values) >= 10, (topic, field, len(values))
-            col = layouts[topic].index(field)
+            assert len(values) >= 10, (pairs, len(values))
             for t, v in values:
-                assert v == by_t[topic][t][col], (topic, field, t, v)
+                got = [by_t[tp][t][layouts[tp].index(f)] for tp, f in pairs]
+                assert v == (got[0] if len(got) == 1 else got[0] - got[1]), (pairs, t, v)
+
+    # the mode the controller reported, then the switch at its stamp, shown and marked
+    marks = json.loads(marks)
+    kinds = [(m['kind'], m['mode']) for m in marks if m['mode']]
+    assert kinds[:1] == [('mode', 'dsmc')] and ('switch', 'smc') in kinds, marks
+    (switch,) = [m for m in marks if m['kind'] == 'switch']
+    assert switch['label'] == '-> smc' and SWITCH_AT <= switch['t'] < SWITCH_AT + 0.05
+    assert mode == shown == 'smc'

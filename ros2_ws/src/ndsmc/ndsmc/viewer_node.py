@@ -4,11 +4,17 @@ Started with a run (``run_loop.sh --view``) or beside one (``ros2 run ndsmc view
 never part of it: it subscribes the ndsmc topics (``ndsmc_core.topics``) and serves
 each as a JSON channel whose schema names the layout's fields, with the
 ``foxglove-sdk`` server, on ws://HOST:PORT (docs/viewer.md). The callbacks only keep
-the newest message of each topic (``ndsmc_core.liveview.LiveView``); a steady timer
-sends the newest of each topic at most ``max_rate_hz`` times a second. Sending only
+the last messages of each topic (``ndsmc_core.liveview.LiveView``); a steady timer
+sends one of each topic, of one stamp where they have it, at most ``max_rate_hz``
+times a second. Sending only
 queues the message in the server, which drops a slow client's oldest messages, so no
 client can slow the loop. A message with a non-finite value is refused and counted,
 never sent.
+
+The nodes' change logs (``/plant_sim/events``, ``/neural_observer/events``,
+``/controller/events``) and the controller's mode (asked of its parameter service at
+the start and after each configure of the controller) go out on one more channel,
+``/ndsmc/events`` (``ndsmc_core.liveview.marker``), every one.
 
 With ``http_port`` >= 0 it also serves a web page (share/ndsmc/web: the page, its
 script and the vendored uPlot) on http://HOST:HTTP_PORT/ that plots y and its
@@ -29,10 +35,12 @@ from ament_index_python.packages import get_package_share_directory
 import foxglove
 from ndsmc import node_support, params_ros
 from ndsmc_core import liveview, params
+from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 NODE_NAME = params.VIEWER
 
@@ -41,6 +49,11 @@ NODE_NAME = params.VIEWER
 _QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                   reliability=ReliabilityPolicy.BEST_EFFORT,
                   durability=DurabilityPolicy.VOLATILE)
+#: The change logs are reliable and transient-local (node_support.EventLog): a viewer
+#: started late still gets every event.
+_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ViewerNode(Node):
@@ -76,6 +89,14 @@ class ViewerNode(Node):
             self.create_subscription(Float64MultiArray, topic,
                                      lambda msg, topic=topic: self._on_msg(topic, msg), _QOS)
             for topic in self.view.topics]
+        self.subs += [self.create_subscription(String, topic, self._on_event, _EVENTS_QOS)
+                      for topic in liveview.EVENT_TOPICS]
+        self.events_channel = foxglove.Channel(liveview.EVENTS_CHANNEL,
+                                               schema=liveview.EVENTS_SCHEMA,
+                                               context=self.fg_context)
+        # the controller's mode, asked of its parameter service (liveview.mode_wanted)
+        self._mode_client = AsyncParameterClient(self, liveview.CONTROLLER)
+        self._asked_at: Optional[float] = None      # steady time of the pending ask
         self.timer = self.create_timer(self.view.rate.period, self._flush,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -91,8 +112,31 @@ class ViewerNode(Node):
             self._warned.add(topic)
             self.get_logger().warning(f'not served (and not the next ones alike): {why}')
 
+    def _on_event(self, msg: String) -> None:
+        why = self.view.offer_event(msg.data)
+        if why is not None and 'events' not in self._warned:
+            self._warned.add('events')
+            self.get_logger().warning(f'change-log message not served (and not the next '
+                                      f'ones alike): {why}')
+
+    def _on_mode(self, future) -> None:
+        self._asked_at = None
+        try:
+            values = future.result().values
+        except Exception:  # noqa: BLE001 - the controller went away: asked again later
+            return
+        if values and values[0].type == ParameterType.PARAMETER_STRING:
+            self.view.offer_mode(values[0].string_value)
+
     def _flush(self) -> None:
-        for item in self.view.take(time.monotonic()):
+        now = time.monotonic()
+        if (self.view.mode_wanted and (self._asked_at is None or now - self._asked_at > 2.0)
+                and self._mode_client.services_are_ready()):
+            self._asked_at = now       # an answer that never comes is asked again in 2 s
+            self._mode_client.get_parameters(['mode'], callback=self._on_mode)
+        for m in self.view.take_events():
+            self.events_channel.log(m)
+        for item in self.view.take(now):
             topic = item.layout.topic
             if item.new_layout:
                 old = self.channels.pop(topic, None)
@@ -110,6 +154,9 @@ class ViewerNode(Node):
         counts = ', '.join(f'{t} {self.view.offered[t]}/{self.view.refused[t]}/'
                            f'{self.view.sent[t]}' for t in self.view.topics)
         self.get_logger().info(f'stopped; offered/refused/sent: {counts}')
+        v = self.view
+        self.get_logger().info(f'change-log messages offered/refused/dropped: '
+                               f'{v.events_offered}/{v.events_refused}/{v.events_dropped}')
 
 
 ViewerNode.node_name = NODE_NAME

@@ -10,14 +10,20 @@ are made here, so that they are tested without ROS or a socket:
 - **newest message only**: a ROS callback only hands its message to
   :meth:`LiveView.offer`, which keeps the newest per topic (nothing queues up behind
   a slow client, and the loop's callbacks never wait for the network);
-- **a limited rate**: :meth:`LiveView.take` gives, at most once per slot of
-  ``1 / max_rate_hz`` seconds (:class:`RateLimit`), the newest message of each topic
-  that has a new one; the ones in between are dropped;
+- **a limited rate, one stamp**: :meth:`LiveView.take` gives, at most once per slot of
+  ``1 / max_rate_hz`` seconds (:class:`RateLimit`), one message of each topic that has
+  a new one, all of the same stamp where they can be (the newest stamp every such
+  topic has: the state, its estimate and its command together, so that a client can
+  take differences); the ones in between are dropped;
 - **never a non-finite value**: a message with NaN or inf (which JSON cannot carry)
   or of the wrong size is refused by :meth:`LiveView.offer` and counted, never sent;
 - **the layout a message says it has**: a message is read with the layout of its
   label (``/controller/internals`` has two); a topic whose layout changes gets a new
-  channel (:attr:`Outgoing.new_layout`).
+  channel (:attr:`Outgoing.new_layout`);
+- **the change log and the mode**: the nodes' change-log events (``ndsmc_core.events``)
+  and the controller's mode go out on one more channel, :data:`EVENTS_CHANNEL`, every
+  one (they are rare), each as a :func:`marker` with a short label; at most
+  :data:`MAX_PENDING_EVENTS` wait between two sends, the oldest dropped first.
 
 The viewer's web page (:class:`PageServer`, standard library only) serves the fixed
 files of the page (:data:`PAGE_FILES`, the ``web/`` folder of the ndsmc package: the
@@ -27,6 +33,7 @@ WebSocket port) over HTTP; nothing else, and nothing from elsewhere.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import http.server
 import json
@@ -35,10 +42,11 @@ import pathlib
 import threading
 from typing import Dict, Iterable, List, Optional, Sequence
 
-from . import topics
+from . import events, params, topics
 
 __all__ = ['json_schema', 'schema_name', 'message_of', 'RateLimit', 'Outgoing', 'LiveView',
-           'PAGE_FILES', 'PageServer']
+           'CONTROLLER', 'EVENT_TOPICS', 'EVENTS_CHANNEL', 'EVENTS_SCHEMA',
+           'MAX_PENDING_EVENTS', 'marker', 'mode_marker', 'PAGE_FILES', 'PageServer']
 
 #: Prefix of the schema names (``ndsmc.plant.state`` for /plant/state).
 SCHEMA_PREFIX = 'ndsmc'
@@ -104,6 +112,47 @@ class RateLimit:
         return True
 
 
+#: The node whose mode the viewer reports.
+CONTROLLER = params.NODE_NAMES[2]
+#: The change-log topics the viewer serves (one per loop node).
+EVENT_TOPICS = tuple(events.topic_of(n) for n in params.NODE_NAMES)
+#: The viewer's channel of change-log events and mode reports (not a ROS topic).
+EVENTS_CHANNEL = '/ndsmc/events'
+#: Most events kept between two sends; older ones are dropped (and counted).
+MAX_PENDING_EVENTS = 100
+#: The JSON schema of :data:`EVENTS_CHANNEL`'s messages (:func:`marker`).
+EVENTS_SCHEMA = {
+    'type': 'object', 'title': f'{SCHEMA_PREFIX}.events',
+    'description': 'A change-log event of a loop node (ndsmc_core.events) or the '
+                   "controller's mode, with a short label to mark it by.",
+    'properties': {
+        'kind': {'type': 'string', 'description': 'retune, switch, lifecycle, refused, or '
+                                                  "mode (the controller's mode, reported)"},
+        'node': {'type': 'string', 'description': 'the node it happened in'},
+        't': {'type': ['number', 'null'],
+              'description': 'step time it took effect [s]; null outside the steps'},
+        'label': {'type': 'string', 'description': 'a short marker label'},
+        'mode': {'type': ['string', 'null'],
+                 'description': "the controller's mode from then on (switch, mode), else "
+                                'null'},
+    },
+    'required': ['kind', 'node', 't', 'label', 'mode'], 'additionalProperties': False}
+
+
+def marker(event) -> Dict[str, object]:
+    """Return a change-log event (a dict of ``ndsmc_core.events``) as sent to a client."""
+    t = event.get('t')
+    return {'kind': event['kind'], 'node': str(event.get('node', '')),
+            't': None if t is None else float(t), 'label': events.label(event),
+            'mode': event.get('to_mode') if event['kind'] == 'switch' else None}
+
+
+def mode_marker(mode: str) -> Dict[str, object]:
+    """Return the report of the controller's mode (asked of the controller) as sent."""
+    return {'kind': 'mode', 'node': CONTROLLER, 't': None, 'label': f'mode {mode}',
+            'mode': str(mode)}
+
+
 @dataclass(frozen=True)
 class Outgoing:
     """One message to send: its topic's layout and the named values.
@@ -118,7 +167,7 @@ class Outgoing:
 
 
 class LiveView:
-    """The newest message of each served topic, handed out at a limited rate.
+    """The recent messages of each served topic, one stamp handed out at a limited rate.
 
     Parameters
     ----------
@@ -128,13 +177,18 @@ class LiveView:
         The topics served; default every topic of :data:`ndsmc_core.topics.LAYOUTS`.
     """
 
+    #: Messages kept per topic between two takes (the newest ones).
+    RECENT = 32
+
     def __init__(self, max_rate_hz: float, served: Optional[Iterable[str]] = None):
         self.rate = RateLimit(max_rate_hz)
         self.topics = tuple(served) if served else tuple(topics.LAYOUTS)
         unknown = [t for t in self.topics if t not in topics.LAYOUTS]
         if unknown:
             raise ValueError(f'not ndsmc topics: {unknown}')
-        self._pending: Dict[str, Outgoing] = {}
+        #: topic -> the last RECENT accepted messages since the last take, by stamp
+        self._pending: Dict[str, Dict[float, Outgoing]] = {}
+        self._last_t: Dict[str, float] = {}
         self._sent_layout: Dict[str, topics.Layout] = {}
         #: topic -> messages offered (accepted or not)
         self.offered: Dict[str, int] = {t: 0 for t in self.topics}
@@ -142,6 +196,12 @@ class LiveView:
         self.refused: Dict[str, int] = {t: 0 for t in self.topics}
         #: topic -> messages handed out by take()
         self.sent: Dict[str, int] = {t: 0 for t in self.topics}
+        self._events: deque = deque(maxlen=MAX_PENDING_EVENTS)
+        #: True while the controller's mode should be asked of it (at the start, and
+        #: after the controller configured again: a restart may run another mode)
+        self.mode_wanted = True
+        #: change-log messages offered, refused (not an event), dropped (too many waiting)
+        self.events_offered = self.events_refused = self.events_dropped = 0
 
     def offer(self, topic: str, label: str, data: Sequence[float]) -> Optional[str]:
         """Keep ``data`` as the newest message of ``topic``; return why not, or None.
@@ -157,22 +217,67 @@ class LiveView:
         except topics.LayoutError as exc:
             self.refused[topic] += 1
             return str(exc)
-        self._pending[topic] = Outgoing(layout, values, False)
+        recent = self._pending.setdefault(topic, {})
+        recent.pop(values['t'], None)           # a stamp again: the newer message wins
+        recent[values['t']] = Outgoing(layout, values, False)
+        if len(recent) > self.RECENT:
+            del recent[next(iter(recent))]
         return None
+
+    def offer_event(self, text: str) -> Optional[str]:
+        """Queue a change-log message (its JSON text); return why not, or None."""
+        self.events_offered += 1
+        try:
+            ev = events.decode(text)
+        except events.EventError as exc:
+            self.events_refused += 1
+            return str(exc)
+        if (ev['kind'] == 'lifecycle' and ev.get('node') == CONTROLLER
+                and ev.get('transition') == 'configure'):
+            self.mode_wanted = True
+        self._queue(marker(ev))
+        return None
+
+    def offer_mode(self, mode: str) -> None:
+        """Queue the controller's mode, as asked of it (:func:`mode_marker`)."""
+        self.mode_wanted = False
+        self._queue(mode_marker(mode))
+
+    def _queue(self, item) -> None:
+        if len(self._events) == self._events.maxlen:
+            self.events_dropped += 1
+        self._events.append(item)
+
+    def take_events(self) -> List[Dict[str, object]]:
+        """Return the queued events and mode reports, oldest first, and clear them."""
+        out = list(self._events)
+        self._events.clear()
+        return out
 
     def take(self, now: float) -> List[Outgoing]:
         """Return the messages to send now (empty unless a period has passed).
 
-        Each topic with a message newer than the last one taken gives its newest, in
-        the order of :attr:`topics`; the pending messages are then cleared.
+        Each topic with news since the last take gives one message, in the order of
+        :attr:`topics`: the one stamped t*, the oldest of the newest stamps of these
+        topics, if it has it (so they show one instant), else its newest; its newest
+        too where t* is not after the last it gave (unless all its news is older: the
+        stamps started again, a new run). The pending messages are then cleared.
         """
         if not self._pending or not self.rate.due(now):
             return []
+        newest = {tp: max(r) for tp, r in self._pending.items()}
+        t_star = min(newest.values())
         out = []
         for topic in self.topics:
-            item = self._pending.pop(topic, None)
-            if item is None:
+            recent = self._pending.pop(topic, None)
+            if recent is None:
                 continue
+            t = t_star if t_star in recent else newest[topic]
+            last = self._last_t.get(topic)
+            if last is not None and t <= last < newest[topic]:
+                t = newest[topic]           # no step back in time on a topic
+            self._last_t[topic] = t
+            item = recent[t]
             new = self._sent_layout.get(topic) != item.layout
             self._sent_layout[topic] = item.layout
             self.sent[topic] += 1

@@ -52,8 +52,9 @@ VIEWER_SPECS: Tuple[ParamSpec, ...] = (
               'an integer in [-1, 65535]', minimum=-1, maximum=65535, read_only=True,
               reason=_WHY_VIEWER),
     ParamSpec('max_rate_hz', 'float', 50.0,
-              'Most messages per second sent per topic [Hz]: each period the newest '
-              'message of each topic is sent, the ones in between are dropped.',
+              'Most messages per second sent per topic [Hz]: each period one message '
+              'of each topic with news is sent (of one stamp where the topics have it, '
+              'else the newest), the ones in between are dropped.',
               'finite and > 0', positive=True, read_only=True, reason=_WHY_VIEWER),
     ParamSpec('topics', 'str_array', [],
               'Serve these ndsmc topics only; empty: every topic of ndsmc_core.topics.',
