@@ -43,17 +43,17 @@ browser:
 run: setup
 	bash scripts/run_loop.sh --mode $(MODE) --duration $(DURATION) --timing $(TIMING)
 
-# Every tier (tests/conftest.py): what CI runs; the 25 slowest tests are listed. The
-# core and ros tiers on one worker per core (pytest-xdist), then the node-process and
-# tools tiers one test at a time (the real-time runs need the machine to themselves).
+# Every tier (tests/conftest.py): what CI runs, in three stages (scripts/test_stages.sh):
+# the core and ros tiers on one worker per core (pytest-xdist), the graph and tools tiers
+# on two per core, then the real-time runs one at a time (they need the machine to
+# themselves). The 25 slowest tests of each stage are listed.
 test: setup browser
-	bash scripts/test.sh -m 'core or ros' -n auto --durations=25
-	bash scripts/test.sh -m 'not (core or ros)' --durations=25
+	bash scripts/test_stages.sh '' --durations=25
 
 # The loop to work in: the core and ros tiers (the library, the CLIs, the analysis of
 # synthetic bags, rclpy in-process); no node process, no wall-clock run.
 test-fast: setup
-	bash scripts/test.sh -m 'core or ros' -n auto --durations=10
+	bash scripts/test.sh -m 'core or ros' -n auto --dist loadgroup --durations=10
 
 bench: setup
 	bash scripts/bench.sh

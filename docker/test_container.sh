@@ -31,7 +31,7 @@ print(f"test-container: {sys.argv[1]}: mode dsmc, {m['samples']} samples, "
 PY
 echo "test-container: the smoke set and the graph and tools tiers inside the image"
 # (the image has no browser: the viewer's web page is tested on the host, `browser`)
-bash docker/run.sh -- bash scripts/test.sh -m '(smoke or graph or tools) and not browser' \
+bash docker/run.sh -- bash scripts/test_stages.sh '(smoke or graph or tools) and not browser' \
   --durations=10
 t3=$(date +%s)
 source docker/engine.sh

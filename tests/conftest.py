@@ -54,14 +54,45 @@ def tier_of(item) -> str:
 def pytest_configure(config):
     for name in TIERS[:2] + TIERS[3:]:     # `graph` is registered in pytest.ini
         config.addinivalue_line('markers', f'{name}: a test of the {name} tier (conftest.py)')
+    config.addinivalue_line('markers', 'serial: run with the machine to itself, after the '
+                            'parallel stages (conftest.py, stages)')
+
+
+# ---------------------------------------------------------------------------------------
+# Stages (scripts/test_stages.sh, what `make test` runs): the core and ros tiers on one
+# worker per core; the graph and tools tiers on two workers per core, since a graph test
+# mostly waits on its node processes and on DDS; then the `serial` tests one at a time.
+#   shared    the tests that take a module-scoped fixture of their module share one
+#             worker (xdist_group: the fixture's runs are made once, not once per worker)
+#   serial    a real-time test, and every test that shares a fixture with one (its runs
+#             are real-time runs): they need the machine to themselves
+def shared_fixture(item):
+    """``module::fixture`` for the module-scoped fixture of its own module that the test
+    takes, or None."""
+    for name in item.fixturenames:
+        defs = item._fixtureinfo.name2fixturedefs.get(name, ())
+        if defs and defs[-1].scope == 'module' and \
+                getattr(defs[-1].func, '__module__', None) == item.module.__name__:
+            return f'{item.module.__name__}::{name}'
+    return None
 
 
 def pytest_collection_modifyitems(config, items):
+    groups = {}
     for item in items:
         item.ndsmc_tier = tier_of(item)
         item.add_marker(item.ndsmc_tier)
         if item.ndsmc_tier == 'realtime':       # a real-time test is a graph test too
             item.add_marker('graph')
+        group = shared_fixture(item)
+        if group:
+            item.add_marker(pytest.mark.xdist_group(group))
+            groups.setdefault(group, []).append(item)
+    real_time_groups = {g for g, its in groups.items()
+                        if any(i.ndsmc_tier == 'realtime' for i in its)}
+    for item in items:
+        if item.ndsmc_tier == 'realtime' or shared_fixture(item) in real_time_groups:
+            item.add_marker('serial')
 
 
 @pytest.fixture(autouse=True)

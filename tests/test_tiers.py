@@ -1,6 +1,7 @@
 """The test tiers of tests/conftest.py: one tier per test by rule, no node process outside
 the graph tiers, and the real-time stage's count of judged tests, which fails a run in
-which real-time tests ran and none was judged.
+which real-time tests ran and none was judged; the stages of make test: the tests that
+share a module fixture on one worker, and those of a real-time run serially.
 
 The summary is checked on an inner pytest session (a subprocess with this suite's
 conftest as its plugin) over real-time tests made up here, whose bags say whether the
@@ -94,3 +95,56 @@ def test_a_run_without_real_time_tests_says_nothing_of_them(tmp_path):
     rc, out = _inner(tmp_path, 'def test_plain():\n    pass\n')
     assert rc == 0, out
     assert 'real-time tests' not in out
+
+
+STAGES = '''
+import pytest
+
+pytestmark = pytest.mark.graph
+
+
+@pytest.fixture(scope='module')
+def real_time_run():
+    return 'made once'
+
+
+@pytest.fixture(scope='module')
+def lockstep_run():
+    return 'made once'
+
+
+@pytest.fixture
+def per_test():
+    return 'made for each test'
+
+
+def _marks(request):
+    return {m.name: m.args for m in request.node.iter_markers()}
+
+
+@graph_util.real_time(attempts=1)
+def test_real_time(real_time_run, request, tmp_path):
+    with graph_util.judged_in_real_time(_bag(tmp_path / 'bag', 10)):
+        assert 'serial' in _marks(request)
+
+
+def test_sharing_the_real_time_run(real_time_run, request):
+    m = _marks(request)
+    assert 'serial' in m and m['xdist_group'] == ('test_inner::real_time_run',)
+
+
+def test_sharing_a_lockstep_run(lockstep_run, per_test, request):
+    m = _marks(request)
+    assert 'serial' not in m and m['xdist_group'] == ('test_inner::lockstep_run',)
+
+
+def test_on_its_own(per_test, request):
+    m = _marks(request)
+    assert 'serial' not in m and 'xdist_group' not in m
+'''
+
+
+def test_stages_group_shared_fixtures_and_run_real_time_runs_serially(tmp_path):
+    rc, out = _inner(tmp_path, _tests() + STAGES)
+    assert rc == 0, out
+    assert '4 passed' in out
