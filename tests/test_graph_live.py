@@ -221,6 +221,10 @@ def test_real_time_switching_through_the_parameter_service(live_run):
         k = int(np.flatnonzero(t == e['t'])[0])
         assert v[k] == e['v_new']              # the recorded command is the new law's
     m = graph_util.metrics(live_run['bag'])
+    # the plain real-time run of run_loop.sh too (the first segment is the default DSMC):
+    # every period sampled, the loop latency measured
+    assert m['samples'] >= 0.99 * DURATION / params.DT
+    assert m['loop_latency_ms_p50'] is not None
     segs = m['segments']
     assert [s['mode'] for s in segs] == ['dsmc', 'dsmc_ltro', 'smc', 'dsmc', 'dsmc']
     y = np.abs(sig['x1'])

@@ -76,18 +76,6 @@ def test_lockstep_signals_equal_offline_simulation(lockstep_runs, mode, tmp_path
         np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)
 
 
-@graph_util.real_time()
-def test_real_time_run_converges(tmp_path):
-    with rosgraph.domain_id() as did:
-        res = graph_util.run_loop(did, tmp_path, 'dsmc_rt', '--mode', 'dsmc',
-                                  '--duration', '10', '--timing', 'real_time')
-    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-4000:]
-    m = graph_util.metrics(tmp_path / 'dsmc_rt')
-    assert m['samples'] >= 990
-    assert m['loop_latency_ms_p50'] is not None
-    graph_util.assert_converged(tmp_path / 'dsmc_rt')
-
-
 def test_composed_lockstep_run_equals_offline_simulation(tmp_path):
     """--composed: the three loop nodes in one process and one executor, same results."""
     bags = tmp_path / 'bags'
