@@ -110,30 +110,23 @@ OPTIONS: Tuple[Option, ...] = (
 _BY_FLAG = {o.flag: o for o in OPTIONS}
 
 
-@dataclasses.dataclass(frozen=True)
-class RunOptions:
-    """run_loop's options as given (strings where run_loop passes them on as text)."""
+#: What :class:`RunOptions` holds for an option whose default :func:`parse` computes
+#: (None in :data:`OPTIONS`): the value relative to the repository and without
+#: ``$ROS_DOMAIN_ID``.
+_COMPUTED_FALLBACK = {'params_dir': 'config', 'bags_dir': 'bags', 'domain_id': '0'}
 
-    mode: str = 'dsmc'
-    duration: str = '10'
-    timing: str = 'real_time'
-    dt: str = ''
-    params_dir: str = 'config'
-    sim: bool = True
-    domain_id: str = '0'
-    record: bool = True
-    bag: str = ''
-    bags_dir: str = 'bags'
-    params: Tuple[str, ...] = ()
-    respawn: bool = False
-    respawn_delay: str = '1.0'
-    respawn_max: str = '3'
-    discovery: str = 'LOCALHOST'
-    static_peers: str = ''
-    nodes: str = ''
-    manual_lifecycle: bool = False
-    composed: bool = False
-    view: str = ''
+
+def _field(o: Option):
+    default = _COMPUTED_FALLBACK[o.field] if o.default is None else o.default
+    kind = type(default) if not isinstance(default, tuple) else Tuple[str, ...]
+    return o.field, kind, dataclasses.field(default=default)
+
+
+RunOptions = dataclasses.make_dataclass('RunOptions', [_field(o) for o in OPTIONS],
+                                        frozen=True)
+RunOptions.__module__ = __name__
+RunOptions.__doc__ = ("run_loop's options as given (strings where run_loop passes them on "
+                      'as text); one field per option of OPTIONS, with its default.')
 
 
 def usage() -> str:
