@@ -14,7 +14,7 @@ plant went without a new command) p50 / max.
 
 Usage::
 
-    python scripts/scenario_study.py --out docs/scenarios.md   # 200 seeds per class (~18 min)
+    python scripts/scenario_study.py --out docs/scenarios.md   # 1000 seeds per class (~31 min)
     python scripts/scenario_study.py --seeds 20 --only 'kill controller'
 """
 
@@ -37,6 +37,8 @@ from ndsmc_core import params, scenario, simgraph
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.002, 0.008],
           'late': {'p': 0.05, 'extra_s': [0.02, 0.06]}}
+#: Seeds per fault class of docs/scenarios.md's table.
+SEEDS = 1000
 MARK_BEGIN = '<!-- scenario_study: begin -->'
 MARK_END = '<!-- scenario_study: end -->'
 
@@ -107,7 +109,7 @@ def table(results, seeds, classes) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--seeds', type=int, default=200)
+    ap.add_argument('--seeds', type=int, default=SEEDS)
     ap.add_argument('--duration', type=float, default=20.0)
     ap.add_argument('--at', type=float, default=5.0)
     ap.add_argument('--mode', default='dsmc', choices=params.MODES)
@@ -134,7 +136,8 @@ def main(argv=None) -> int:
     with multiprocessing.Pool(a.jobs) as pool:
         results = pool.map(_run, jobs, chunksize=4)
     text = table(results, a.seeds, classes)
-    extra = ''.join(f' --setting {x}' for x in a.setting)
+    extra = f' --seeds {a.seeds}' if a.seeds != SEEDS else ''
+    extra += ''.join(f' --setting {x}' for x in a.setting)
     extra += f' --out {a.out}' if a.out else ''
     note = (f'\n\n{a.seeds} seeds per class, {a.duration:g} s runs of `{a.mode}`, the fault '
             f'at {a.at:g} s ({len(jobs)} runs, {time.time() - t0:.0f} s on {a.jobs} '

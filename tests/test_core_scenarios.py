@@ -97,8 +97,9 @@ def test_junk_of_every_class_on_every_topic_leaves_the_run_unchanged():
             or topic == '/controller/command'
 
 
-# Each fault class once, with its invariants. The bound on the recovery is what
-# scripts/scenario_study.py measured over 200 seeds (docs/scenarios.md), with margin.
+# Each fault class once (one seed of it), with its invariants. The bound on the recovery
+# is the class's median in scripts/scenario_study.py's table (docs/scenarios.md, 1000
+# seeds per class), with margin.
 @pytest.mark.parametrize('fault,recovery_bound', [
     ({'at': 5.0, 'kill': 'controller', 'restart_after_s': 1.0, 'startup_s': 0.5}, 6.0),
     ({'at': 5.0, 'kill': 'neural_observer', 'restart_after_s': 1.0, 'startup_s': 0.5}, 6.0),
