@@ -18,9 +18,10 @@ into the run, as a driver that was restarted does; the physics goes on.
 (a driver process descheduled or blocked), while the physics goes on under the held
 input; sampling then resumes on the same clock.
 ``--latency-ms LO,HI`` applies each command a further U(LO, HI) ms after it arrives (in
-order: a rig with a slow actuator path or link), and ``--echo`` publishes
-/plant/timing with ``applied_from`` as examples/hardware_driver.py does (its
-``AppliedEcho``), with the times at which the rig applied each command.
+order: a rig with a slow actuator path or link), ``--late P,LO,HI`` a share P of them
+a further U(LO, HI) ms later still (a descheduled process, another host), and
+``--echo`` publishes /plant/timing with ``applied_from`` as examples/hardware_driver.py
+does (its ``AppliedEcho``), with the times at which the rig applied each command.
 """
 
 from __future__ import annotations
@@ -105,6 +106,9 @@ def main(argv=None):
     ap.add_argument('--stall-for', type=float, default=0.3, metavar='D')
     ap.add_argument('--latency-ms', default='0,0', metavar='LO,HI',
                     help='apply each command U(LO, HI) ms after its arrival (default 0,0)')
+    ap.add_argument('--late', default='0,0,0', metavar='P,LO,HI',
+                    help='a share P of the commands a further U(LO, HI) ms later still, '
+                         'in order (default none)')
     ap.add_argument('--echo', action='store_true',
                     help='publish /plant/timing with applied_from (the applied-command echo)')
     args = ap.parse_args(argv)
@@ -114,10 +118,18 @@ def main(argv=None):
         ap.error(f'--latency-ms {args.latency_ms!r}: expected LO,HI in ms')
     if not 0.0 <= lat_lo <= lat_hi:
         ap.error(f'--latency-ms {args.latency_ms!r}: expected 0 <= LO <= HI')
+    try:
+        late_p, late_lo, late_hi = (float(v) for v in args.late.split(','))
+    except ValueError:
+        ap.error(f'--late {args.late!r}: expected P,LO,HI (a share, then ms)')
+    if not (0.0 <= late_p <= 1.0 and 0.0 <= late_lo <= late_hi):
+        ap.error(f'--late {args.late!r}: expected 0 <= P <= 1 and 0 <= LO <= HI')
+    late_lo, late_hi = late_lo * 1e-3, late_hi * 1e-3
     if args.echo and args.restart_clock_at is not None:
         ap.error('--echo with --restart-clock-at: the echo names stamps of one clock')
     rng = random.Random(args.seed)
     lat_rng = random.Random(args.seed + 1)
+    late_rng = random.Random(args.seed + 2)     # drawn only with --late
 
     rclpy.init()
     node = Node('hardware_standin')
@@ -144,6 +156,8 @@ def main(argv=None):
         if state['t0'] is None or len(msg.data) != 2 or not all(map(math.isfinite, msg.data)):
             return
         t_apply = now() + lat_rng.uniform(lat_lo, lat_hi)
+        if late_p > 0.0 and late_rng.random() < late_p:
+            t_apply += late_rng.uniform(late_lo, late_hi)
         queue.append((max(t_apply, queue[-1][0] if queue else 0.0), float(msg.data[0]),
                       float(msg.data[1])))
         state['commands'] += 1
