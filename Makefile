@@ -48,7 +48,7 @@ run: setup
 # on two per core, then the real-time runs one at a time (they need the machine to
 # themselves). The 25 slowest tests of each stage are listed.
 test: setup browser
-	bash scripts/test_stages.sh '' --durations=25
+	bash scripts/test_stages.sh --durations=25
 
 # The loop to work in: the core and ros tiers (the library, the CLIs, the analysis of
 # synthetic bags, rclpy in-process); no node process, no wall-clock run.

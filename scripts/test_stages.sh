@@ -2,7 +2,7 @@
 # The test suite in its three stages (tests/conftest.py, "Stages"): what `make test` and
 # the image's tests (docker/test_container.sh) run.
 #
-#   scripts/test_stages.sh [SELECTION] [PYTEST ARGS]
+#   scripts/test_stages.sh [SELECTION] [PYTEST ARGS]     (SELECTION: '' or not starting with -)
 #
 # SELECTION (a pytest -m expression, default: every test) narrows all three stages:
 #   1. the core and ros tiers, one worker per core
@@ -12,8 +12,8 @@
 # A stage that selects no test is skipped; the first stage that fails stops the suite.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-sel="${1:-}"
-[ $# -gt 0 ] && shift
+sel=''
+if [ $# -gt 0 ] && [ "${1:0:1}" != - ]; then sel="$1"; shift; fi
 and() { if [ -n "$sel" ]; then echo "($sel) and ($1)"; else echo "$1"; fi; }
 cores="$(nproc)"
 stage() {
