@@ -141,6 +141,40 @@ def test_a_stalled_node_works_off_its_queue_with_each_messages_own_receive_time(
     assert 0.3 - 0.02 - 0.008 <= m['faults'][0]['outage_s'] <= 0.3 + 0.02 + 0.068
 
 
+# The driver-stall test of tests/test_graph_hardware.py on the simulated graph: the
+# stand-in's timing (samples at k dt +- 3 ms, 1-4 ms from a sample to its command applied:
+# the DDS hops and the nodes) and a 0.3 s stall, judged as that test judges its real run
+# (over the second half, median |y| <= 0.01 and peak <= 0.1). With the stall at 3 s of a
+# 10 s run, a real run failed CI with a peak of 0.113: the tail began 1.7 s after the
+# stall, and the loop takes 1-2.6 s to be back below 0.1 for good after it. These seeds
+# replay that (6 of 200 seeds fail so:
+#   python scripts/standin_sim.py --latency-ms 1,4 --stall-at 3.0 --runs 200
+# ). The test now stalls at 2.5 s of a 12 s run, which none of 1000 seeds fails:
+#   python scripts/standin_sim.py --latency-ms 1,4 --stall-at 2.5 --duration 12 --runs 1000
+STANDIN_TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.001, 0.004]}
+STANDIN_STALL_SEEDS = (162, 175, 186)
+
+
+def _standin_stall_tail(seed, at, duration):
+    _sc, res, _m = _run([{'at': at, 'stall': 'plant', 'for_s': 0.3}], seed=seed,
+                        duration=duration, timing=STANDIN_TIMING)
+    s = res['samples']
+    y = np.abs(s['x1'][s['t'] >= duration / 2])
+    return float(np.median(y)), float(y.max())
+
+
+@pytest.mark.parametrize('seed', STANDIN_STALL_SEEDS)
+def test_a_stall_at_3_s_of_a_10_s_run_leaves_its_tail_inside_the_recovery(seed):
+    median, peak = _standin_stall_tail(seed, 3.0, 10.0)
+    assert median <= 0.01 and peak > 0.1, (median, peak)
+
+
+@pytest.mark.parametrize('seed', STANDIN_STALL_SEEDS)
+def test_the_stall_tests_run_leaves_the_recovery_its_time(seed):
+    median, peak = _standin_stall_tail(seed, 2.5, 12.0)
+    assert median <= 0.01 and peak <= 0.1, (median, peak)
+
+
 def test_the_lockstep_scenario_runs_the_lockstep_graph():
     sc = scenario.parse({'duration': 3.0, 'faults': [
         {'at': 1.0, 'junk': '/plant/state', 'kind': 'stamp_far_future', 'count': 3}]})

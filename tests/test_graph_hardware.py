@@ -56,9 +56,13 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
 
 @graph_util.real_time()
 def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path, ros_domain):
-    """The stand-in publishes nothing for 0.3 s at t = 3 s, the physics going on under
+    """The stand-in publishes nothing for 0.3 s at t = 2.5 s, the physics going on under
     the held command: the observer and the controller each restart at the gap
     (max_interval_s) instead of one long Euler step, and the loop converges again.
+
+    The run lasts 12 s, so its tail (t >= 6 s) begins 3.2 s after the stall: the loop
+    takes up to 2.6 s to be back below 0.1 for good (with the stall at 3 s of 10 s the
+    tail began inside that recovery; tests/test_core_scenarios.py replays it by seed).
 
     This proves the wiring; that the restart is what keeps the loop is shown offline in
     tests/test_core_faults.py (a stall in the transient, with and without the rule).
@@ -69,8 +73,8 @@ def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
                 '--bags-dir', str(tmp_path), '--bag', 'stall']
     standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
-                   '--duration', '10', '--jitter-ms', '3', '--subscribers', '3',
-                   '--stall-at', '3.0', '--stall-for', '0.3']
+                   '--duration', '12', '--jitter-ms', '3', '--subscribers', '3',
+                   '--stall-at', '2.5', '--stall-for', '0.3']
     logs = tmp_path / 'test_logs'
     with graph_util.Spawned(loop_cmd, env, logs, 'run_loop') as loop, \
             graph_util.Spawned(standin_cmd, env, logs, 'standin') as standin:
@@ -84,7 +88,7 @@ def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path
     sig = graph_util.read_signals(bag)
     t = np.asarray(sig['t'])
     gaps = t[:-1][np.diff(t) > 0.25]
-    assert gaps.size == 1 and 2.9 <= gaps[0] <= 3.1, gaps     # the stall, in the bag
+    assert gaps.size == 1 and 2.4 <= gaps[0] <= 2.6, gaps     # the stall, in the bag
     obs_log = (tmp_path / 'stall.logs' / 'neural_observer.log').read_text()
     ctrl_log = (tmp_path / 'stall.logs' / 'controller.log').read_text()
     assert 'observer restarted at t=' in obs_log, obs_log[-3000:]
