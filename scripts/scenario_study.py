@@ -43,37 +43,9 @@ MARK_BEGIN = '<!-- scenario_study: begin -->'
 MARK_END = '<!-- scenario_study: end -->'
 
 
-def _classes(at):
-    """Fault class -> (description, draw(rng) -> fault entry)."""
-    return {
-        'none (baseline)': ('one empty message on /plant/state, dropped: changes nothing',
-                            lambda r: {'at': at, 'junk': '/plant/state', 'kind': 'empty'}),
-        'kill controller': ('respawn after 0.5-2 s, start-up 0-1.5 s', lambda r: {
-            'at': at, 'kill': 'controller', 'restart_after_s': r.uniform(0.5, 2.0),
-            'startup_s': r.uniform(0.0, 1.5)}),
-        'kill neural_observer': ('respawn after 0.5-2 s, start-up 0-1.5 s', lambda r: {
-            'at': at, 'kill': 'neural_observer', 'restart_after_s': r.uniform(0.5, 2.0),
-            'startup_s': r.uniform(0.0, 1.5)}),
-        'stall neural_observer': ('descheduled 0.1-1.5 s', lambda r: {
-            'at': at, 'stall': 'neural_observer', 'for_s': r.uniform(0.1, 1.5)}),
-        'stall controller': ('descheduled 0.1-1.5 s', lambda r: {
-            'at': at, 'stall': 'controller', 'for_s': r.uniform(0.1, 1.5)}),
-        'stall plant': ('driver publishes nothing 0.1-1.5 s', lambda r: {
-            'at': at, 'stall': 'plant', 'for_s': r.uniform(0.1, 1.5)}),
-        'clock_restart plant': ('driver clock back to 0', lambda r: {
-            'at': at, 'clock_restart': 'plant'}),
-        'junk': ('1-20 bad messages of one class on one topic', lambda r: {
-            'at': at, 'junk': r.choice(['/plant/state', '/observer/estimate',
-                                        '/controller/command']),
-            'kind': r.choice(sorted(scenario.JUNK_KINDS)), 'count': r.randint(1, 20)}),
-        'second_publisher': ('a stray /plant/state stream from stamp 0, 0.1-2 s', lambda r: {
-            'at': at, 'second_publisher': '/plant/state', 'for_s': r.uniform(0.1, 2.0)}),
-    }
-
-
 def _run(job):
     name, seed, duration, at, mode, settings = job
-    fault = _classes(at)[name][1](random.Random(f'{name} {seed}'))
+    fault = scenario.fault_classes(at)[name][1](random.Random(f'{name} {seed}'))
     sc = scenario.parse({'mode': mode, 'duration': duration, 'seed': seed,
                          'timing': TIMING, 'faults': [fault]})
     ctrl = params.ControllerParams(mode=mode)
@@ -122,7 +94,7 @@ def main(argv=None) -> int:
                     help='markdown file whose marked table is replaced (or written), e.g. '
                          'docs/scenarios.md (default: print only)')
     a = ap.parse_args(argv)
-    classes = _classes(a.at)
+    classes = scenario.fault_classes(a.at)
     if a.only:
         classes = {k: v for k, v in classes.items() if k in a.only}
     settings = {}
@@ -138,6 +110,7 @@ def main(argv=None) -> int:
     text = table(results, a.seeds, classes)
     extra = f' --seeds {a.seeds}' if a.seeds != SEEDS else ''
     extra += ''.join(f' --setting {x}' for x in a.setting)
+    extra += (' --only ' + ' '.join(f"'{c}'" for c in a.only)) if a.only else ''
     extra += f' --out {a.out}' if a.out else ''
     note = (f'\n\n{a.seeds} seeds per class, {a.duration:g} s runs of `{a.mode}`, the fault '
             f'at {a.at:g} s ({len(jobs)} runs, {time.time() - t0:.0f} s on {a.jobs} '

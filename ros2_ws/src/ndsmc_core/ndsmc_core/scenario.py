@@ -20,7 +20,8 @@ A scenario is a YAML mapping::
 :func:`load` / :func:`parse` check every key and value and raise
 ``params.ParameterError`` naming the file, the key, the value and what was expected.
 :data:`JUNK_KINDS` is the one list of the bad-input classes (the DDS test's stray
-publisher uses it too).
+publisher uses it too); :func:`fault_classes` the one fault space of the recovery study
+and of the search for a scenario that breaks an invariant.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ import yaml
 
 from .params import MODES, ParameterError
 
-__all__ = ['JUNK_KINDS', 'NODES', 'Timing', 'Fault', 'Scenario', 'parse', 'load']
+__all__ = ['JUNK_KINDS', 'NODES', 'Timing', 'Fault', 'Scenario', 'parse', 'load',
+           'fault_classes']
 
 #: Bad-input class -> (the reason it is dropped for, builder(t, n) -> (data, label or
 #: None)); t is the newest real stamp, n the number of fields after t. Every message
@@ -55,6 +57,40 @@ JUNK_KINDS: Dict[str, Tuple[str, Callable]] = {
 #: The simulated graph's nodes (a fault names one).
 NODES = ('plant', 'neural_observer', 'controller')
 _JUNK_TOPICS = ('/plant/state', '/observer/estimate', '/controller/command')
+
+
+def fault_classes(at: float) -> Dict[str, Tuple[str, Callable[[Any], Dict[str, Any]]]]:
+    """Return the fault space: class -> (what, draw), each fault at ``at`` seconds.
+
+    ``draw(r)`` is the class's fault entry with its parameters drawn by ``r``, anything
+    with ``random.Random``'s ``uniform``, ``choice`` and ``randint`` (the recovery study
+    passes a seeded ``random.Random``, the property search hypothesis's draws).
+    """
+    return {
+        'none (baseline)': ('one empty message on /plant/state, dropped: changes nothing',
+                            lambda r: {'at': at, 'junk': '/plant/state', 'kind': 'empty'}),
+        'kill controller': ('respawn after 0.5-2 s, start-up 0-1.5 s', lambda r: {
+            'at': at, 'kill': 'controller', 'restart_after_s': r.uniform(0.5, 2.0),
+            'startup_s': r.uniform(0.0, 1.5)}),
+        'kill neural_observer': ('respawn after 0.5-2 s, start-up 0-1.5 s', lambda r: {
+            'at': at, 'kill': 'neural_observer', 'restart_after_s': r.uniform(0.5, 2.0),
+            'startup_s': r.uniform(0.0, 1.5)}),
+        'stall neural_observer': ('descheduled 0.1-1.5 s', lambda r: {
+            'at': at, 'stall': 'neural_observer', 'for_s': r.uniform(0.1, 1.5)}),
+        'stall controller': ('descheduled 0.1-1.5 s', lambda r: {
+            'at': at, 'stall': 'controller', 'for_s': r.uniform(0.1, 1.5)}),
+        'stall plant': ('driver publishes nothing 0.1-1.5 s', lambda r: {
+            'at': at, 'stall': 'plant', 'for_s': r.uniform(0.1, 1.5)}),
+        'clock_restart plant': ('driver clock back to 0', lambda r: {
+            'at': at, 'clock_restart': 'plant'}),
+        'junk': ('1-20 bad messages of one class on one topic', lambda r: {
+            'at': at, 'junk': r.choice(list(_JUNK_TOPICS)),
+            'kind': r.choice(sorted(JUNK_KINDS)), 'count': r.randint(1, 20)}),
+        'second_publisher': ('a stray /plant/state stream from stamp 0, 0.1-2 s', lambda r: {
+            'at': at, 'second_publisher': '/plant/state', 'for_s': r.uniform(0.1, 2.0)}),
+    }
+
+
 _FAULT_KEYS = {
     'kill': {'restart_after_s': 1.0, 'startup_s': 0.0},
     'stall': {'for_s': None},
