@@ -50,7 +50,9 @@ def _busy(fraction: float) -> None:
         time.sleep(0.01 * (1.0 - fraction))
 
 
-def one_run(out: pathlib.Path, param, seed: int, standin_args=()) -> dict:
+def one_run(out: pathlib.Path, param, seed: int, standin_args=(), duration: float = 10.0
+            ) -> dict:
+    """Run once: the tail's median and peak of |y|, misses, loop latency, t and x1."""
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
@@ -58,9 +60,9 @@ def one_run(out: pathlib.Path, param, seed: int, standin_args=()) -> dict:
                '--bags-dir', str(out), '--bag', 'hw']
         for one in (param or '').split():
             cmd += ['--param', one]
-        standin = ['python', str(ROOT / 'tests' / 'hardware_standin.py'), '--duration', '10',
-                   '--jitter-ms', '3', '--subscribers', '3', '--seed', str(seed)
-                   ] + list(standin_args)
+        standin = ['python', str(ROOT / 'tests' / 'hardware_standin.py'),
+                   '--duration', f'{duration:g}', '--jitter-ms', '3', '--subscribers', '3',
+                   '--seed', str(seed)] + list(standin_args)
         with graph_util.Spawned(cmd, env, out / 'logs', 'run_loop') as loop, \
                 graph_util.Spawned(standin, env, out / 'logs', 'standin') as sc:
             sc.wait(120)
@@ -75,7 +77,9 @@ def one_run(out: pathlib.Path, param, seed: int, standin_args=()) -> dict:
     tail = t >= t[0] + (t[-1] - t[0]) / 2
     return {'median': float(np.median(y[tail])), 'peak': float(y[tail].max()),
             'deadline_misses': m.get('deadline_misses'),
-            'loop_latency_ms_p99': m.get('loop_latency_ms_p99')}
+            'loop_latency_ms_p99': m.get('loop_latency_ms_p99'),
+            'loop_latency_ms_p50': m.get('loop_latency_ms_p50'),
+            't': t, 'x1': np.asarray(sig['x1'])}
 
 
 def main(argv=None) -> int:

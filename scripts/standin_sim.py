@@ -4,9 +4,10 @@
 ``standin_ab.py`` runs the real graph against the hardware stand-in
 (tests/hardware_standin.py: samples every 10 ms +- 3 ms, each command applied a further
 LO-HI ms after it arrives, a share of them later still with ``--late``, with or without
-its echo, a driver stall with ``--stall-at``). This runs the same timing as a scenario (``ndsmc_core.simgraph``; the DDS hop
-itself is not modelled) over many seeds and judges each run by the same rule: converged
-when the median |y| over the second half is at most 0.01 and its peak at most 0.1.
+its echo, a driver stall with ``--stall-at``). This runs the same timing as a scenario
+(``ndsmc_core.simgraph``; the DDS hop itself is not modelled) over many seeds and judges
+each run by the same rule: converged when the median |y| over the second half is at
+most 0.01 and its peak at most 0.1.
 
     python scripts/standin_sim.py --latency-ms 5,20 [--late 0.05,20,60] [--echo] \
         [--stall-at 2.5 --stall-for 0.3] [--param neural_observer:eta:=15.0 ...]
@@ -26,15 +27,21 @@ import yaml
 from ndsmc_core import params, scenario, simgraph
 
 
-def _run(job):
-    seed, duration, lo, hi, late, echo, stall, obs = job
+def samples(seed, duration, lo, hi, late=None, echo=False, stall=None,
+            obs=params.ObserverParams()):
+    """Return the samples of one simulated run of the stand-in's timing (simgraph's columns)."""
     timing = {'sample_jitter_s': 0.003, 'command_latency_s': [lo, hi], 'echo': echo}
     if late:
         timing['late'] = late
     faults = [{'at': stall[0], 'stall': 'plant', 'for_s': stall[1]}] if stall else []
     sc = scenario.parse({'mode': 'dsmc', 'duration': duration, 'seed': seed,
                          'timing': timing, 'faults': faults})
-    s = simgraph.run_scenario(sc, observer=obs)['samples']
+    return simgraph.run_scenario(sc, observer=obs)['samples']
+
+
+def _run(job):
+    seed, duration, lo, hi, late, echo, stall, obs = job
+    s = samples(seed, duration, lo, hi, late, echo, stall, obs)
     y = np.abs(s['x1'][s['t'] >= duration / 2])
     med, peak = float(np.median(y)), float(y.max())
     return med <= 0.01 and peak <= 0.1, med
