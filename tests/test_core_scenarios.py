@@ -141,6 +141,18 @@ def test_a_stalled_node_works_off_its_queue_with_each_messages_own_receive_time(
     assert 0.3 - 0.02 - 0.008 <= m['faults'][0]['outage_s'] <= 0.3 + 0.02 + 0.068
 
 
+def test_a_strays_junk_is_not_taken_for_what_the_nodes_published():
+    # Found by tests/test_core_scenario_search.py (shrunk to this): a stray's 'inf'
+    # estimate was among the run's estimate rows, as if the observer had sent it. The
+    # junk still reaches the controller, which drops it; the rows are the nodes' own.
+    _sc, res, _m = _run([{'at': 1.0, 'junk': '/observer/estimate', 'kind': 'inf'}],
+                        seed=0, mode='smc', timing={'sample_jitter_s': 0.0,
+                                                    'command_latency_s': [0.0, 0.0]})
+    assert np.all(np.isfinite(res['estimate'])) and np.all(np.isfinite(res['command']))
+    assert res['estimate'].shape[0] >= 1100
+    assert any('dropped' in text for _t, node, text in res['log'] if node == 'controller')
+
+
 # The driver-stall test of tests/test_graph_hardware.py on the simulated graph: the
 # stand-in's timing (samples at k dt +- 3 ms, 1-4 ms from a sample to its command applied:
 # the DDS hops and the nodes) and a 0.3 s stall, judged as that test judges its real run

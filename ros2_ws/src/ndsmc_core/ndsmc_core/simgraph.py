@@ -49,7 +49,9 @@ class Bus:
     message on ``topic``, at its delivery time (:attr:`now` then).
     ``publish(topic, data, label)`` at the bus time :attr:`now` schedules the
     deliveries; :meth:`run_until` carries out every event up to a time, in time order
-    (publication order for equal times).
+    (publication order for equal times). A stray publisher's messages (``stray=True``:
+    junk, a second publisher) are delivered alike but recorded apart, in
+    :attr:`strays`, so that :attr:`published` holds what the graph's own nodes sent.
     """
 
     def __init__(self):
@@ -57,8 +59,10 @@ class Bus:
         self._subs: Dict[str, List[Tuple[Callable, float]]] = defaultdict(list)
         self._queue: List[tuple] = []
         self._seq = 0
-        #: topic -> every message published on it, as (time, data).
+        #: topic -> every message the graph's nodes published on it, as (time, data).
         self.published: Dict[str, List[Tuple[float, list]]] = defaultdict(list)
+        #: topic -> every message a stray publisher sent on it, as (time, data).
+        self.strays: Dict[str, List[Tuple[float, list]]] = defaultdict(list)
 
     def subscribe(self, topic: str, fn: Callable, latency: float = 0.0) -> None:
         """Deliver ``topic`` to ``fn(data, label)`` ``latency`` s after each publication."""
@@ -69,10 +73,11 @@ class Bus:
         heapq.heappush(self._queue, (max(float(t), self.now), self._seq, fn, args))
         self._seq += 1
 
-    def publish(self, topic: str, data, label: Optional[str] = None) -> None:
+    def publish(self, topic: str, data, label: Optional[str] = None,
+                stray: bool = False) -> None:
         """Publish at the bus time: one delivery per subscriber, after its latency."""
         data = [float(v) for v in data]
-        self.published[topic].append((self.now, data))
+        (self.strays if stray else self.published)[topic].append((self.now, data))
         for fn, latency in self._subs[topic]:
             self.at(self.now + latency, _deliver, fn, data, label)
 
@@ -244,7 +249,7 @@ class Graph:
             t = k * dt
             self.bus.run_until(t)
             for topic, data, label in inject.get(k, ()):
-                self.bus.publish(topic, data, label)
+                self.bus.publish(topic, data, label, stray=True)
             states.append((t, x1, x2))
             self.bus.publish(topics.STATE.topic, [t, x1, x2], topics.STATE.label)
             self.bus.run_until(t)
@@ -438,7 +443,7 @@ class RealTimeGraph:
             _reason, build = JUNK_KINDS[f.options['kind']]
             for _ in range(f.options['count']):
                 data, label = build(t, layout.size - 1)
-                self.bus.publish(f.target, data, label)
+                self.bus.publish(f.target, data, label, stray=True)
         elif f.kind == 'second_publisher':
             self._stray(f, 0)
 
@@ -448,7 +453,7 @@ class RealTimeGraph:
         layout = topics.LAYOUTS[f.target]
         x0 = [float(v) for v in self.plant.params.x0]
         values = (x0 + [0.0] * layout.size)[:layout.size - 1]
-        self.bus.publish(f.target, [k * self.common.dt] + values, layout.label)
+        self.bus.publish(f.target, [k * self.common.dt] + values, layout.label, stray=True)
         self.bus.at(self.bus.now + self.common.dt, self._stray, f, k + 1)
 
     # -------------------------------------------------------------------- run
