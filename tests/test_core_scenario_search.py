@@ -26,8 +26,6 @@ import yaml
 
 from ndsmc_core import params, scenario, simgraph
 
-pytestmark = pytest.mark.core
-
 SEARCH = os.environ.get('NDSMC_SEARCH_EXAMPLES')
 EXAMPLES = int(SEARCH or 4)
 PHASES = [Phase.explicit, Phase.generate] + ([Phase.shrink] if SEARCH else [])
