@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The loop under command latency and sampling jitter, with and without the echo.
+r"""The loop under command latency and sampling jitter, with and without the echo.
 
 Offline, on ``ndsmc_core.faults.jittered``: the plant in continuous time (RK4 sub-steps
 of at most 1 ms), the state sampled every dt +- 3 ms and stamped with its sampling time,
@@ -16,11 +16,12 @@ Usage::
 
     python scripts/latency_study.py            # 100 seeds: docs/latency.md (4800 runs, ~20 min)
     python scripts/latency_study.py --seeds 10 --out /tmp/latency.md
-    python scripts/latency_study.py --seeds 10 --only-dsmc --derivative levant --clips \\
+    python scripts/latency_study.py --seeds 10 --only-dsmc --derivative levant --clips \
         --jobs 1 --out /tmp/latency_levant.md
 
 ``--derivative`` (with ``--levant-L``) and ``--ghat-ddot-max`` override the neural
-observer's ``derivative`` and bound in every configuration; ``--only-dsmc`` keeps the two neural DSMC configurations;
+observer's ``derivative`` and bound in every configuration; ``--only-dsmc`` keeps the two
+neural DSMC configurations;
 ``--clips`` adds to each cell the runs in which the observer's ``ghat_ddot_max``
 clipped ghat'' and in how many samples in all. ``--predict`` adds under each observer
 input a row with the controller's latency predictor on (``predict.model: observer``,
@@ -42,10 +43,9 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 from ndsmc_core import faults, params
 from ndsmc_core.observer import NeuralObserver
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = sorted(str(p) for p in (ROOT / 'config').glob('*.yaml'))

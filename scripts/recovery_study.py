@@ -21,8 +21,8 @@ and docs/method.md)
 
 import itertools
 
-import numpy as np
 from ndsmc_core import faults, params
+import numpy as np
 
 BOUND = 0.01
 DSMC = params.controller_params({'mode': 'dsmc'})

@@ -34,7 +34,7 @@ def run(out: pathlib.Path, name: str, args, figures=True):
     if rc != 0:
         raise SystemExit(f'robustness: sweep {name} failed ({rc})')
     print(f'robustness: {name} done in {time.perf_counter() - t0:.1f} s', file=sys.stderr)
-    shown = ['ndsmc-sweep'] + [a for a in args] + ['--out', f'out/robustness/{name}']
+    shown = ['ndsmc-sweep'] + list(args) + ['--out', f'out/robustness/{name}']
     return ' '.join(shlex.quote(a) for a in shown), json.loads((d / 'summary.json').read_text())
 
 
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         'the paper observer configuration of `config/` (xhat(0) = 0, eta = 2, rho = 3);',
         f'"measured start" adds `{DESIGN}`',
         '(start = measured, eta = 15, rho = 10; docs/method.md). s1 / s2 true: the',
-        'surfaces on the plant\'s true state (docs/metrics.md). Worst y_tail is over the runs',
+        "surfaces on the plant's true state (docs/metrics.md). Worst y_tail is over the runs",
         'that did not diverge. Maps: filled square converged, ring not converged, cross',
         'diverged, colour log10 y_tail_max. DSMC-LTRO does not use the neural observer, so its',
         'rows do not change with it.',

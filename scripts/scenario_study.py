@@ -29,10 +29,9 @@ import random
 import sys
 import time
 
+from ndsmc_core import params, scenario, simgraph
 import numpy as np
 import yaml
-
-from ndsmc_core import params, scenario, simgraph
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.002, 0.008],

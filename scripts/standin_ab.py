@@ -38,7 +38,8 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'tests'))
 
-import graph_util  # noqa: E402
+# from tests/, once it is on the path
+import graph_util  # noqa: E402, I100
 import rosgraph  # noqa: E402
 
 

@@ -21,10 +21,9 @@ import os
 import statistics
 import sys
 
+from ndsmc_core import params, scenario, simgraph
 import numpy as np
 import yaml
-
-from ndsmc_core import params, scenario, simgraph
 
 
 def samples(seed, duration, lo, hi, late=None, echo=False, stall=None,

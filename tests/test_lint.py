@@ -1,4 +1,4 @@
-"""The ament linters the ROS 2 examples carry, over every package of ros2_ws/src.
+"""The ament linters the ROS 2 examples carry, over every package of ros2_ws/src and scripts/.
 
 ament_flake8 with its own configuration (max line 99, single quotes, Google import
 order, flake8-docstrings, -builtins, -comprehensions); ament_pep257 with the numpy
@@ -14,7 +14,8 @@ from ament_pep257.main import main as pep257_main
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = sorted(p.parent for p in (ROOT / 'ros2_ws' / 'src').glob('*/package.xml'))
+PACKAGES = sorted(p.parent for p in (ROOT / 'ros2_ws' / 'src').glob('*/package.xml')) + [
+    ROOT / 'scripts']
 
 
 @pytest.mark.parametrize('pkg', PACKAGES, ids=lambda p: p.name)
