@@ -1,5 +1,6 @@
 """scripts/run_loop.sh as a user meets it: bad arguments, a node dying mid-run."""
 
+import os
 import re
 import subprocess
 import time
@@ -44,9 +45,8 @@ def test_a_node_that_dies_is_reported_and_fails_the_run(tmp_path, ros_domain):
         while time.monotonic() < end and 'progress' not in (
                 log.read_text() if log.exists() else ''):
             time.sleep(0.2)
-        victims = [p for p in psutil.Process(sp.proc.pid).children()
-                   if any(a.endswith('/controller') for a in p.cmdline())]
-        assert len(victims) == 1, [p.cmdline() for p in psutil.Process(sp.proc.pid).children()]
+        victims = _node_proc(sp.proc.pid, 'controller')
+        assert len(victims) == 1, victims
         victims[0].kill()
         rc = sp.wait(60)
         err = sp.stderr
@@ -152,6 +152,21 @@ def _node_proc(run_loop_pid, exe):
         except psutil.Error:
             pass
     return out
+
+
+def test_a_child_that_exited_unreaped_is_not_a_node_and_breaks_no_listing():
+    # Seen in CI: run_loop.sh had a short-lived child that had exited and was not yet
+    # reaped when the test listed its children, and reading a zombie's command line
+    # raised psutil.ZombieProcess. Replayed here with a child of this process.
+    child = subprocess.Popen(['true'])
+    end = time.monotonic() + 10
+    while psutil.Process(child.pid).status() != psutil.STATUS_ZOMBIE:
+        assert time.monotonic() < end, 'the child did not exit'
+        time.sleep(0.01)
+    with pytest.raises(psutil.ZombieProcess):
+        psutil.Process(child.pid).cmdline()
+    assert _node_proc(os.getpid(), 'true') == []
+    child.wait()
 
 
 @pytest.mark.slow
