@@ -219,6 +219,33 @@ def test_composed_runs_the_three_loop_nodes_in_one_process():
     assert plan_of('--composed', '--no-record').nodes == ('composed',)
 
 
+def test_params_files_lay_over_each_nodes_file_in_order_and_are_recorded():
+    p = plan_of('--params', 'a.yaml', '--params', 'b.yaml')
+    over = ['--params-file', 'a.yaml', '--params-file', 'b.yaml']
+    assert p.ros_args('controller')[:9] == ['--ros-args'] + files('common', 'controller') + over
+    assert p.ros_args('neural_observer') == ['--ros-args'] + files(
+        'common', 'neural_observer') + over
+    assert p.ros_args('plant_sim')[:9] == ['--ros-args'] + files('common', 'plant_sim') + over
+    rec = p.ros_args('recorder')
+    pf = ','.join([f"'{P}/{n}.yaml'" for n in ('common',) + params.NODE_NAMES]
+                  + ["'a.yaml'", "'b.yaml'"])
+    assert f'params_files:=[{pf}]' in rec
+    composed = plan_of('--composed', '--params', 'a.yaml').command('composed')
+    assert composed[2:12] == files('common', 'plant_sim', 'neural_observer', 'controller') + [
+        '--params-file', 'a.yaml']
+    assert composed.count('a.yaml') == 1 and composed[12:14] == ['-p', 'controller:mode:=dsmc']
+
+
+def test_a_params_file_that_does_not_exist_is_refused(tmp_path):
+    with pytest.raises(runoptions.PlanError, match='--params nope.yaml: no such parameter file'):
+        runplan.plan_from_argv(['--params-dir', str(CONFIG), '--params', 'nope.yaml'],
+                               str(tmp_path), ros2=True)
+    p = runplan.plan_from_argv(['--params-dir', str(CONFIG), '--params',
+                                str(CONFIG / 'variants' / 'paper.yaml')], str(tmp_path),
+                               ros2=True, stamp='x')
+    assert p.options.param_files == (str(CONFIG / 'variants' / 'paper.yaml'),)
+
+
 def test_nodes_starts_only_the_named_here_in_start_order():
     p = plan_of('--nodes', 'plant_sim,observer')
     assert p.nodes == ('neural_observer', 'plant_sim') and not p.records_here

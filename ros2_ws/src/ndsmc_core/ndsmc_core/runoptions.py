@@ -68,10 +68,13 @@ OPTIONS: Tuple[Option, ...] = (
     Option('--dt', 'S', 'dt', '',
            'sampling period of every node (the `/**` dt; e.g. 0.001 for 1 kHz); the '
            'settings counted in periods (`max_stamp_gap`, `max_interval_s`, '
-           "`command_timeout_s`, the recorder's `period_s`) follow it unless set; stored "
-           'in the bag', "common.yaml's"),
+           "`command_timeout_s`, `no_echo_latency_s`, the recorder's `period_s`) follow it "
+           'unless set; stored in the bag', "common.yaml's"),
     Option('--params-dir', 'DIR', 'params_dir', None,
            '`common.yaml` + one YAML per node', '`config/`'),
+    Option('--params', 'FILE', 'param_files', (),
+           'a parameter file laid over those of the parameters directory, repeatable, '
+           "e.g. `config/variants/paper.yaml` (the paper's exact configuration)"),
     Option('--no-sim', None, 'sim', True,
            'no plant_sim: a driver publishes `/plant/state`, takes `/controller/command` '
            '(real time only)'),
@@ -134,7 +137,7 @@ def usage() -> str:
     parts = []
     for o in OPTIONS:
         arg = o.flag if o.metavar is None else f'{o.flag} {o.metavar}'
-        parts.append(f'[{arg}{" ..." if o.field == "params" else ""}]')
+        parts.append(f'[{arg}{" ..." if isinstance(o.default, tuple) else ""}]')
     lines, line = [], 'scripts/run_loop.sh'
     for p in parts:
         if len(line) + 1 + len(p) > 92:
@@ -188,7 +191,7 @@ def parse(argv: Sequence[str], root: str = '.',
         'params_dir': str(pathlib.Path(root) / 'config'),
         'bags_dir': str(pathlib.Path(root) / 'bags'),
         'domain_id': env.get('ROS_DOMAIN_ID') or '0'}
-    extra: List[str] = []
+    extra: Dict[str, List[str]] = {}
     i = 0
     while i < len(argv):
         flag = argv[i]
@@ -207,12 +210,12 @@ def parse(argv: Sequence[str], root: str = '.',
             continue
         if i + 1 >= len(argv) or argv[i + 1] == '':
             raise PlanError(f'{flag} needs a value ({o.metavar})')
-        if o.field == 'params':
-            extra.append(argv[i + 1])
+        if isinstance(o.default, tuple):
+            extra.setdefault(o.field, []).append(argv[i + 1])
         else:
             values[o.field] = argv[i + 1]
         i += 2
-    opts = RunOptions(**values, params=tuple(extra))
+    opts = RunOptions(**values, **{k: tuple(v) for k, v in extra.items()})
     check(opts)
     return opts
 
@@ -290,6 +293,13 @@ def wanted_nodes(o: RunOptions) -> Tuple[str, ...]:
     if o.view:
         named.add(VIEWER)
     return tuple(n for n in START_ORDER if n in named)
+
+
+def check_param_files(files: Sequence[str]) -> None:
+    """Refuse a ``--params`` file that does not exist."""
+    for f in files:
+        if not os.path.isfile(f):
+            raise PlanError(f'--params {f}: no such parameter file')
 
 
 def check_params_dir(params_dir: str) -> None:

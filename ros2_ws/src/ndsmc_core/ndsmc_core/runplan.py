@@ -33,8 +33,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from . import params, topics
 from .runevents import EVENTS_NAME, progress_text, STATUS_ENV
-from .runoptions import (check_params_dir, CONTROLLER, EXIT_BAD_OPTIONS, HOST_NODES,
-                         NODE_ALIASES, OBSERVER, PARAM_FILES, parse, PlanError, PLANT,
+from .runoptions import (check_param_files, check_params_dir, CONTROLLER, EXIT_BAD_OPTIONS,
+                         HOST_NODES, NODE_ALIASES, OBSERVER, PARAM_FILES, parse, PlanError, PLANT,
                          RECORDER, RunOptions, split_list, START_ORDER, update_docs, usage,
                          VIEWER, wanted_nodes)
 
@@ -237,6 +237,11 @@ class Plan:
     def _common(self) -> List[str]:
         return ['--params-file', self._pfile('common')]
 
+    def _node_files(self, node: str) -> List[str]:
+        """Return ``--params-file`` of the node's file, then of each ``--params`` file."""
+        return ['--params-file', self._pfile(node)] + [
+            a for f in self.options.param_files for a in ('--params-file', f)]
+
     def _sim_time(self) -> List[str]:
         return ['-p', 'use_sim_time:=true'] if self.options.timing == 'lockstep' else []
 
@@ -263,17 +268,15 @@ class Plan:
         """
         o = self.options
         if node == CONTROLLER:
-            return (['--ros-args'] + self._common() + ['--params-file', self._pfile(node),
-                                                       '-p', f'{node}:mode:={o.mode}']
-                    + self._sim_time() + self._user())
+            return (['--ros-args'] + self._common() + self._node_files(node)
+                    + ['-p', f'{node}:mode:={o.mode}'] + self._sim_time() + self._user())
         if node == OBSERVER:
-            return (['--ros-args'] + self._common() + ['--params-file', self._pfile(node)]
+            return (['--ros-args'] + self._common() + self._node_files(node)
                     + self._sim_time() + self._user())
         if node == PLANT:
             wait_for = [OBSERVER, CONTROLLER] + ([RECORDER] if o.record else [])
             recorder = RECORDER if o.record else "''"
-            out = ['--ros-args'] + self._common() + [
-                '--params-file', self._pfile(node),
+            out = ['--ros-args'] + self._common() + self._node_files(node) + [
                 '-p', f'{node}:timing:={o.timing}', '-p', f'{node}:duration:={self.duration_f}',
                 '-p', f'{node}:wait_for:={_list(wait_for)}',
                 '-p', f'{node}:wait_for_recorder:={recorder}']
@@ -284,7 +287,7 @@ class Plan:
                               f'{_list([topics.COMMAND.topic, topics.ESTIMATE.topic])}']
             return out + self._sim_time() + self._user()
         if node == RECORDER:
-            files = [self._pfile(f) for f in PARAM_FILES]
+            files = [self._pfile(f) for f in PARAM_FILES] + list(o.param_files)
             if self.overrides:
                 files.append(overrides_file or self.overrides_file)
             custom = [f'mode={o.mode}', f'timing={o.timing}', f'duration={self.duration_f}',
@@ -306,11 +309,13 @@ class Plan:
             return (self.executable(node) + self.ros_args(node, overrides_file)
                     + ['-p', f'output:={self.bag_dir}'])
         if node == COMPOSED:
-            # One process: the three nodes' files (a section per node), their
-            # node-qualified -p as when alone, after --ros-args and their two files.
+            # One process: the three nodes' files (a section per node), the --params
+            # files, their node-qualified -p as when alone, after --ros-args and the files.
+            head = len(['--ros-args'] + self._common() + self._node_files(CONTROLLER))
             return (self.executable(COMPOSED) + ['--ros-args'] + self._common()
                     + [a for n in params.NODE_NAMES for a in ('--params-file', self._pfile(n))]
-                    + self.ros_args(CONTROLLER)[5:] + self.ros_args(PLANT)[5:]
+                    + self._node_files(CONTROLLER)[2:]
+                    + self.ros_args(CONTROLLER)[head:] + self.ros_args(PLANT)[head:]
                     + self.lifecycle_args(CONTROLLER) + self.lifecycle_args(OBSERVER)
                     + self.lifecycle_args(PLANT))
         return self.executable(node) + self.ros_args(node) + self.lifecycle_args(node)
@@ -366,9 +371,13 @@ def _maybe(text: str, fn) -> str:
     return text if text.startswith('${') else fn(text)
 
 
-def common_dt(params_dir: str) -> str:
-    """Return the dt of ``params_dir/common.yaml`` (the paper's without one) as text."""
-    values = params.load([os.path.join(params_dir, 'common.yaml')], params.COMMON_SECTION)
+def common_dt(params_dir: str, param_files: Sequence[str] = ()) -> str:
+    """Return the dt of ``params_dir/common.yaml`` and the ``--params`` files as text.
+
+    The paper's without one.
+    """
+    values = params.load([os.path.join(params_dir, 'common.yaml')] + list(param_files),
+                         params.COMMON_SECTION)
     return repr(float(values.get('dt', params.DT)))
 
 
@@ -532,15 +541,17 @@ def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
     if o is None:
         return None
     check_params_dir(o.params_dir)
+    check_param_files(o.param_files)
     o = dataclasses.replace(o, params_dir=os.path.abspath(o.params_dir),
-                            bags_dir=os.path.abspath(o.bags_dir))
+                            bags_dir=os.path.abspath(o.bags_dir),
+                            param_files=tuple(os.path.abspath(f) for f in o.param_files))
     prefix = os.path.join(os.path.abspath(root), str(PREFIX))
     if not ros2:
         for exe in START_ORDER + (COMPOSED,):
             if not os.access(os.path.join(prefix, exe), os.X_OK):
                 raise PlanError(f"{prefix}/{exe} is missing; run 'make setup' "
                                 '(or scripts/build.sh)')
-    run_dt = ros_double(o.dt, '%.9g') if o.dt else common_dt(o.params_dir)
+    run_dt = ros_double(o.dt, '%.9g') if o.dt else common_dt(o.params_dir, o.param_files)
     return Plan(o, run_dt=run_dt, launcher=('ros2', 'run', 'ndsmc') if ros2 else (),
                 prefix=prefix, stamp=stamp or time.strftime('%Y%m%d-%H%M%S', time.gmtime()))
 
