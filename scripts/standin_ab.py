@@ -20,7 +20,8 @@ command applied 5-20 ms after its arrival, without and with the echo)::
     python scripts/standin_ab.py --runs 5 --param "$D" --standin-args "--latency-ms 5,20 --echo"
 
 Each --param is one setting (NODE:NAME:=VALUE, as run_loop.sh takes it); the defaults
-are always the other. Needs the built workspace (source scripts/env.sh). About 25 s a run.
+are the other unless ``--no-defaults``. Needs the built workspace (source
+scripts/env.sh). About 25 s a run.
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ def main(argv=None) -> int:
                     help='extra arguments of tests/hardware_standin.py, e.g. '
                          '"--latency-ms 5,20 --echo"')
     ap.add_argument('--busy', default='', help='comma-separated busy fractions in (0, 1)')
+    ap.add_argument('--no-defaults', action='store_true',
+                    help='run only the --param settings, not the defaults beside them')
     ap.add_argument('--out', type=pathlib.Path, default=None,
                     help='where the bags go (default: a temporary directory)')
     args = ap.parse_args(argv)
@@ -106,7 +109,9 @@ def main(argv=None) -> int:
     burners = [multiprocessing.Process(target=_busy, args=(f,), daemon=True) for f in busy]
     for b in burners:
         b.start()
-    settings = [None] + args.param
+    settings = ([] if args.no_defaults else [None]) + args.param
+    if not settings:
+        ap.error('--no-defaults needs a --param')
     held = {s: 0 for s in settings}
     try:
         for i in range(args.runs):
