@@ -1,6 +1,8 @@
-# ndsmc parameters (ROS 2 --params-file layout). Values are the paper defaults of
-# ndsmc_core.params (the single source of truth); units and equations in the
-# comments. Regenerate with `python -m ndsmc_core.configgen config`.
+# ndsmc parameters (ROS 2 --params-file layout). Values are the defaults of
+# ndsmc_core.params (the single source of truth): the paper's, except the
+# observer design that config/variants/paper.yaml sets back; units and
+# equations in the comments. Regenerate with
+# `python -m ndsmc_core.configgen config`.
 # Shared by every node (dt, state feedback v = -a1 x1 - a2 x2 + u).
 /**:
   ros__parameters:

@@ -1,6 +1,8 @@
-# ndsmc parameters (ROS 2 --params-file layout). Values are the paper defaults of
-# ndsmc_core.params (the single source of truth); units and equations in the
-# comments. Regenerate with `python -m ndsmc_core.configgen config`.
+# ndsmc parameters (ROS 2 --params-file layout). Values are the defaults of
+# ndsmc_core.params (the single source of truth): the paper's, except the
+# observer design that config/variants/paper.yaml sets back; units and
+# equations in the comments. Regenerate with
+# `python -m ndsmc_core.configgen config`.
 # neural_observer: the neural observer (Eq. 8-17).
 neural_observer:
   ros__parameters:
@@ -9,21 +11,20 @@ neural_observer:
     # rule: one of lyapunov, paper
     law: lyapunov
     # Learning rate eta of the update law (Eq. 17; not given in the paper).
-    # Chosen by measurement (ndsmc-sim, paper settings otherwise, 10 s, lyapunov law;
-    # y = y_tail_max, thresholds 0.01): eta 1.5-2.5 with rho 2-5 meets every threshold
-    # in smc and dsmc (y 0.0031-0.0063); eta = 3 fails dsmc for rho 2 (y 0.030) and 4
-    # (y 0.011); eta >= 5 diverges for small rho (the 100 Hz adaptation loop). eta =
-    # 2, rho = 3 is the middle of the safe region: smc y 0.0050, dsmc y 0.0060, peak
-    # |v| 126 / 97. With start = measured eta = 15, rho = 10 converge from every x0 of
-    # [-2.5, 2.5]^2 (config/variants/measured_start_observer.yaml, docs/method.md).
+    # The default design (docs/method.md, "The default observer"): start = measured,
+    # eta = 10, rho = 10 converges from every x0 of [-2.5, 2.5]^2 on both plant models
+    # tighter than DSMC-LTRO and, with no_echo_latency_s, under every command latency
+    # band of docs/latency.md with and without the echo. The paper's configuration
+    # (config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed, chosen by
+    # measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from the
+    # paper's x0; eta >= 5 diverges for small rho with start = fixed.
     # rule: finite and > 0
-    eta: 2.0
+    eta: 10.0
     # Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the
     # paper).
-    # Chosen with eta (see there): rho = 0 drifts (dsmc fails for eta >= 2), rho >= 1
-    # bounds W; 3 sits in the middle of the region where both loops pass.
+    # Chosen with eta (see there): rho = 0 drifts, rho >= 1 bounds W.
     # rule: finite and >= 0
-    rho: 3.0
+    rho: 10.0
     # Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq. 80); P enters the lyapunov law.
     # rule: two finite numbers > 0 (Q positive definite)
     Q: [20.0, 30.0]
@@ -34,13 +35,10 @@ neural_observer:
     # xhat(0) = the first measured x, so the weight law starts without the initial
     # error x(0) - xhat0.
     # measured removes the start-up transient x(0) - xhat0 that makes the neural dsmc
-    # diverge from a third of the initial states of [-2.5, 2.5]^2
-    # (config/variants/measured_start_observer.yaml, docs/method.md,
-    # docs/robustness.md). Not the default: with eta = 15 the real-time graph with the
-    # jittered hardware stand-in (tests/test_graph_hardware.py) diverged in 3 of 4
-    # runs under machine load, against 1 of 3 with the paper configuration.
+    # of the paper's configuration diverge from a sixth of the initial states of
+    # [-2.5, 2.5]^2 (docs/robustness.md), and admits the higher eta and rho.
     # rule: one of fixed, measured
-    start: fixed
+    start: measured
     # Output injection l of xhat' = A xhat + B u + W sigma + l (x - xhat); 0 = off
     # (the paper). With it the lyapunov law uses P of A - l I.
     # rule: finite and >= 0
@@ -71,6 +69,14 @@ neural_observer:
     # use_sim_time is true (the lockstep plant is the sim-time source).
     # rule: one of auto, real_time, lockstep
     sync: auto
+    # Real time, a driver that does not echo what it applied on /plant/timing: the
+    # observer takes each command to hold from this long after the stamp of the state
+    # it answers, and integrates each interval with that piecewise input [s] (default
+    # 2 periods of dt; docs/method.md, "Without the echo"). 0: the command from its
+    # stamp on, as in the discrete model of the paper. Unused once the plant has
+    # echoed (plant_sim always does) and in lockstep.
+    # rule: finite, >= 0 and < 1 s
+    # no_echo_latency_s: 0.02  # unset: 2 periods of dt
     # Stamp gate: a stamp may advance by at most this plus the steady time elapsed
     # since the last accepted message [s] (default 5 periods of dt); a bigger forward
     # jump (e.g. a stamp of 1e12) is dropped and never becomes the reference.

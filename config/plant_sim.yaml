@@ -1,6 +1,8 @@
-# ndsmc parameters (ROS 2 --params-file layout). Values are the paper defaults of
-# ndsmc_core.params (the single source of truth); units and equations in the
-# comments. Regenerate with `python -m ndsmc_core.configgen config`.
+# ndsmc parameters (ROS 2 --params-file layout). Values are the defaults of
+# ndsmc_core.params (the single source of truth): the paper's, except the
+# observer design that config/variants/paper.yaml sets back; units and
+# equations in the comments. Regenerate with
+# `python -m ndsmc_core.configgen config`.
 # plant_sim: Duffing-Holmes plant (Eq. 78/79), its start gate, schedulers and command
 # gates (docs/nodes.md). QoS options (qos_depth, ...) are documented in docs/nodes.md.
 plant_sim:

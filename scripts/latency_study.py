@@ -50,6 +50,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = sorted(str(p) for p in (ROOT / 'config').glob('*.yaml'))
 DESIGN = ROOT / 'config' / 'variants' / 'measured_start_observer.yaml'
+PAPER = ROOT / 'config' / 'variants' / 'paper.yaml'
 BOUND = 0.02
 TAIL_S = 5.0
 JITTER_S = 0.003
@@ -67,7 +68,7 @@ ECHO_CHOICES = ECHOES + ('assumed',)
 
 def _configurations():
     """(label, observer params, mode): the paper observer with each law, and the design."""
-    paper = params.observer_params(params.load(CONFIG, 'neural_observer'))
+    paper = params.observer_params(params.load(CONFIG + [str(PAPER)], 'neural_observer'))
     design = params.observer_params(params.load(CONFIG + [str(DESIGN)], 'neural_observer'))
     return (('paper observer', paper, 'dsmc'),
             (f'`{DESIGN.relative_to(ROOT)}`', design, 'dsmc'),

@@ -1,7 +1,8 @@
 """The paper's claims on its own settings: the thresholds of docs/metrics.md per mode.
 
-Runs the real simulator (``ndsmc-sim --mode all`` on config/, the paper settings, 10 s)
-and reads back the metrics.json files it wrote.
+Runs the real simulator (``ndsmc-sim --mode all`` on config/ with
+config/variants/paper.yaml, the paper's exact configuration, 10 s) and reads back the
+metrics.json files it wrote.
 """
 
 import json
@@ -14,12 +15,13 @@ from ndsmc_core import cli, loop, metrics, params
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CONFIG = sorted(str(p) for p in (ROOT / 'config').glob('*.yaml'))
+PAPER = str(ROOT / 'config' / 'variants' / 'paper.yaml')
 
 
 @pytest.fixture(scope='module')
 def paper_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp('sim')
-    assert cli.main(['--mode', 'all', '--params', *CONFIG, '--out', str(out)]) == 0
+    assert cli.main(['--mode', 'all', '--params', *CONFIG, PAPER, '--out', str(out)]) == 0
     return {mode: json.loads((out / mode / 'metrics.json').read_text())
             for mode in params.MODES}
 

@@ -1,12 +1,15 @@
 """The recovery rules of the nodes, offline (ndsmc_core.faults): a driver stall, a
 respawned observer, and jittered samples with late commands. Each case is shown to lose
-the loop without the rule (or the bound), so the test can fail.
+the loop without the rule (or the bound), so the test can fail. Measured on the paper's
+observer configuration (config/variants/paper.yaml), which these rules were built for;
+the default observer survives most of these cases even without them.
 
 ``faults.run`` is the nodes' own runners on the simulated graph (ndsmc_core.simgraph).
 A lost loop stays bounded there (the observer's ``estimate_limit`` restart), far off:
 LOST is a tail max |y| a hundred times the bound of a converged run.
 """
 
+import dataclasses
 import math
 
 import pytest
@@ -14,11 +17,12 @@ from ndsmc_core import faults, inputs, params
 
 DSMC = params.controller_params({'mode': 'dsmc'})
 LOST = 1.0
+PAPER = params.paper_params('neural_observer', params.ObserverParams())
 
 
-def _tail(duration, tail, **kw):
-    return faults.tail_max(faults.run(duration, controller=DSMC, **kw), duration - tail,
-                           duration)
+def _tail(duration, tail, observer=PAPER, **kw):
+    return faults.tail_max(faults.run(duration, controller=DSMC, observer=observer, **kw),
+                           duration - tail, duration)
 
 
 def test_no_fault_is_the_closed_loop():
@@ -34,10 +38,13 @@ def test_no_fault_is_the_closed_loop():
     ref = loop.build(controller=DSMC).run(5.0)
     got = faults.run(5.0, controller=DSMC)
     np.testing.assert_allclose(got['x1'], ref['x1'], rtol=0, atol=1e-9)
+    ref = loop.build(observer=PAPER, controller=DSMC).run(5.0)
+    got = faults.run(5.0, observer=PAPER, controller=DSMC)
+    np.testing.assert_allclose(got['x1'], ref['x1'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(got['v'], ref['v'], rtol=0, atol=1e-9)
 
 
-NO_BOUND = params.ObserverParams(ghat_ddot_max=0.0)
+NO_BOUND = dataclasses.replace(PAPER, ghat_ddot_max=0.0)
 
 
 @pytest.mark.parametrize('t_stall', [0.3, 0.6, 1.0])
@@ -52,7 +59,7 @@ def test_a_driver_stall_is_a_restart_and_the_loop_converges(t_stall):
 
 @pytest.mark.parametrize('t_stall', [0.3, 0.9, 1.3])
 def test_a_long_stall_needs_the_restart_with_the_default_bound(t_stall):
-    """With the defaults (the ghat'' bound on) a 0.3 s stall is survived even without the
+    """With the default bound on ghat'' a 0.3 s stall is survived even without the
     restart, a 0.5 s one is not (seen at these three times): the restart keeps it."""
     assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)], recover=False) > LOST
     assert _tail(12.0, 3.0, stalls=[(t_stall, 0.5)]) < 0.01
@@ -108,8 +115,8 @@ def test_jittered_samples_keep_dsmc_with_the_default_ghat_ddot_bound():
     the one-step difference W'' turns the jitter into spikes of ghat'' that DSMC divides
     by k3; without the bound the loop is lost in about one run of five (seen: 10 of the
     first 30 seeds), with the default bound in none of 100."""
-    default = params.ObserverParams()
-    assert default.ghat_ddot_max > 0
+    default = PAPER
+    assert default.ghat_ddot_max == params.ObserverParams().ghat_ddot_max > 0
     off = _jittered_lost(NO_BOUND, range(30))
     assert len(off) >= 5, off
     assert _jittered_lost(default, range(100)) == []

@@ -333,6 +333,64 @@ def test_command_pairing_takes_the_command_the_plant_held():
         assert not p.add_applied(0.0, 0.0)           # an interval already integrated
 
 
+def _step(p, t):
+    p.add_state(t, [0, 0])
+    r = p.pop_ready()
+    if r is not None:
+        p.commit(r[0], r[2])
+    return r
+
+
+def test_without_an_echo_the_pairing_assumes_the_latency_in_real_time():
+    """A driver that never echoes: command s holds from s + no_echo_latency on; the
+    input in force at t and the mean of the piecewise input over the interval."""
+    p = inputs.CommandPairing('real_time', no_echo_latency=0.004)
+    _step(p, 0.0)
+    p.add_command(0.0, 1.0)
+    r = _step(p, 0.01)
+    assert r[2] == 1.0 and p.v_mean == pytest.approx(0.6)       # 0 for 4 ms, then 1
+    p.add_command(0.01, 2.0)
+    r = _step(p, 0.02)
+    assert r[2] == 2.0 and p.v_mean == pytest.approx(1.6)       # 1 for 4 ms, then 2
+    # a latency above the interval: the command of the previous sample holds throughout
+    q = inputs.CommandPairing('real_time', no_echo_latency=0.012)
+    _step(q, 0.0)
+    q.add_command(0.0, 1.0)
+    r = _step(q, 0.01)
+    assert r[2] == 0.0 and q.v_mean == 0.0
+    q.add_command(0.01, 2.0)
+    r = _step(q, 0.02)
+    assert r[2] == 1.0 and q.v_mean == pytest.approx(0.8)       # 0 for 2 ms, then 1
+    assert inputs.assumed_input([(0.0, 1.0), (0.01, 2.0)], 0.012, 0.01, 0.02) == (
+        r[2], q.v_mean)
+
+
+def test_the_assumed_latency_is_unused_in_lockstep_and_while_the_plant_echoes():
+    lock = inputs.CommandPairing('lockstep', no_echo_latency=0.004)
+    _step(lock, 0.0)
+    lock.add_command(0.0, 1.0)
+    r = _step(lock, 0.01)
+    assert r[2] == 1.0 and lock.v_mean is None                  # the stamp rule
+    p = inputs.CommandPairing('real_time', no_echo_latency=0.004)
+    _step(p, 0.0)
+    for k in range(1, 300):
+        p.add_command((k - 1) * DT, float(k))
+        if k < 100:
+            p.add_applied((k - 1) * DT, (k - 1) * DT)          # echoed for 1 s
+        r = _step(p, k * DT)
+        assert r[2] == float(k)
+        if k <= 195:                 # echoed, or its last word less than 1 s ago
+            assert p.echoing and p.v_mean is None, k
+        elif k >= 205:               # the echo stopped over 1 s ago: the assumed latency
+            assert not p.echoing and p.v_mean == pytest.approx(k - 0.4), k
+
+
+@pytest.mark.parametrize('bad', [-0.001, math.nan, math.inf, 1e300, 1.0])
+def test_a_bad_assumed_latency_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match='no_echo_latency'):
+        inputs.CommandPairing('real_time', no_echo_latency=bad)
+
+
 def test_pairing_gives_the_mean_of_the_piecewise_input_a_driver_echoes():
     """A driver that applies on arrival says from when the named command held; before
     it the previous interval's input did: v_mean is the mean over the interval."""

@@ -15,10 +15,12 @@ import pytest
 from ndsmc_core import controllers, loop, observer, params
 
 COMMON = params.CommonParams()
+#: The paper's observer configuration (config/variants/paper.yaml): the paper runs.
+PAPER = params.paper_params('neural_observer', params.ObserverParams())
 
 
 def _run(mode, v_max, model='improved'):
-    return loop.build(COMMON, params.PlantParams(model=model), params.ObserverParams(),
+    return loop.build(COMMON, params.PlantParams(model=model), PAPER,
                       params.ControllerParams(mode=mode, v_max=v_max)).run(10.0)
 
 
@@ -104,7 +106,7 @@ def test_controller_reinitialize_is_bumpless_for_the_integrated_u(mode):
 
 
 def test_observer_reinitialize_at_the_measurement_with_or_without_weights():
-    obs = observer.NeuralObserver(params.ObserverParams(), COMMON)
+    obs = observer.NeuralObserver(params.ObserverParams(start='fixed'), COMMON)
     x = np.array([0.5, 1.0])
     for k in range(100):
         est = obs.step(k * 0.01, x, 0.0)

@@ -110,10 +110,10 @@ def test_timing_metrics():
 # --------------------------------------------------------------- true surfaces (issue 9)
 
 def _paper_run(mode):
-    """The paper observer configuration (the defaults: xhat(0) = 0, eta = 2, rho = 3)."""
+    """The paper observer configuration (config/variants/paper.yaml)."""
     from ndsmc_core import loop, params
     ctrl = params.ControllerParams(mode=mode)
-    obs = params.ObserverParams(start='fixed', eta=2.0, rho=3.0)
+    obs = params.paper_params('neural_observer', params.ObserverParams())
     sig = loop.build(params.CommonParams(), params.PlantParams(), obs, ctrl).run(10.0)
     return sig, metrics.compute_metrics(sig, mode, duration=10.0,
                                         gains=metrics.surface_gains(ctrl))

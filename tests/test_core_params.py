@@ -85,6 +85,21 @@ def test_config_is_what_the_generator_writes(section):
     assert (CONFIG / FILES[section]).read_text() == configgen.render(section)
 
 
+def test_the_paper_file_is_what_the_generator_writes_and_gives_the_paper_values():
+    assert (CONFIG / configgen.PAPER_FILE).read_text() == configgen.render_paper()
+    files = [str(CONFIG / f) for f in FILES.values()] + [str(CONFIG / configgen.PAPER_FILE)]
+    over = params.paper_overlay()
+    assert over == {'neural_observer': {'eta': 2.0, 'rho': 3.0, 'start': 'fixed',
+                                        'no_echo_latency_s': 0.0}}
+    values = params.load(files, 'neural_observer')
+    obs = params.observer_params(values)
+    assert (obs.start, obs.eta, obs.rho) == ('fixed', 2.0, 3.0)
+    assert obs == params.paper_params('neural_observer', params.ObserverParams())
+    assert params.node_settings('neural_observer', values).no_echo_latency_s == 0.0
+    assert params.paper_params('controller', params.ControllerParams()) == \
+        params.ControllerParams()
+
+
 def test_load_merges_wildcard_first_then_node_and_files_in_order(tmp_path):
     a = tmp_path / 'a.yaml'
     a.write_text(yaml.safe_dump({
@@ -311,7 +326,7 @@ def test_an_open_ended_duration_is_zero_on_the_graph_only():
 PERIOD_SETTINGS = {('neural_observer', 'max_stamp_gap'): 5, ('neural_observer',
                    'max_interval_s'): 5, ('controller', 'max_stamp_gap'): 5,
                    ('controller', 'max_interval_s'): 5, ('plant_sim', 'command_timeout_s'): 5,
-                   ('recorder', 'period_s'): 1}
+                   ('recorder', 'period_s'): 1, ('neural_observer', 'no_echo_latency_s'): 2}
 
 
 def test_the_settings_counted_in_periods_are_exactly_these():

@@ -153,8 +153,8 @@ def test_observer_first_step_and_message_layouts():
     est = measured.step(0.0, [-1.0, 3.0], None)
     np.testing.assert_array_equal(est.xhat, [-1.0, 3.0])
     np.testing.assert_array_equal(est.W, np.zeros((2, 3)))
-    # the paper (the default): xhat(0) = xhat0 = 0
-    obs = observer.NeuralObserver(params.ObserverParams(), COMMON)
+    # the paper: xhat(0) = xhat0 = 0
+    obs = observer.NeuralObserver(params.ObserverParams(start='fixed'), COMMON)
     est = obs.step(0.0, [-1.0, 3.0], None)
     np.testing.assert_array_equal(est.xhat, [0.0, 0.0])
     np.testing.assert_array_equal(est.W, np.zeros((2, 3)))

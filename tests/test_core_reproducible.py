@@ -146,7 +146,8 @@ def test_configure_time_solutions_equal_the_golden_bits():
     g = controllers.ltro_gains(1e4, 1.0)
     assert _hex(g['L1']) == GOLDEN_GAINS['L1']
     assert _hex(g['L2']) == GOLDEN_GAINS['L2']
-    K = observer.law_gain(params.ObserverParams(law='paper'), COMMON)
+    K = observer.law_gain(params.paper_params(
+        'neural_observer', params.ObserverParams(law='paper')), COMMON)
     assert _hex(K) == GOLDEN_GAINS['K_paper']
 
 
@@ -163,7 +164,9 @@ GOLDEN_RUNS = {
 
 
 def _run_digest(mode, duration=2.0):
-    sig = loop.build(COMMON, params.PlantParams(), params.ObserverParams(),
+    # the paper's configuration (config/variants/paper.yaml), bit for bit
+    sig = loop.build(COMMON, params.PlantParams(),
+                     params.paper_params('neural_observer', params.ObserverParams()),
                      params.ControllerParams(mode=mode)).run(duration)
     cols = loop.columns_for(mode)
     data = np.ascontiguousarray(np.column_stack([sig[c] for c in cols]), dtype='<f8')

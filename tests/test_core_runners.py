@@ -18,9 +18,9 @@ DT = 0.01
 COMMON = params.CommonParams()
 
 
-def _observer(sync='lockstep', **settings):
+def _observer(sync='lockstep', obs=params.ObserverParams(), **settings):
     st = params.node_settings('neural_observer', dict(settings, dt=DT))
-    r = runners.ObserverRunner(params.ObserverParams(), COMMON, st, sync,
+    r = runners.ObserverRunner(obs, COMMON, st, sync,
                                schedule.Schedule((), '<s>', COMMON, None, None))
     r.activate()
     return r
@@ -81,7 +81,7 @@ def test_the_bus_delivers_in_time_then_publication_order():
 # ----------------------------------------------------------------- the observer
 
 def test_observer_restarts_at_the_measurement_after_a_gap_and_keeps_w():
-    r = _observer()
+    r = _observer(obs=params.ObserverParams(start='fixed'))   # so that W learns here
     for k in range(20):
         out = _feed_observer(r, k * DT, (1.0, 0.0), (k - 1) * DT if k else None)
         assert len(_published(out, topics.ESTIMATE)) == 1

@@ -23,10 +23,19 @@ TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.002, 0.008],
 V_MAX = params.ControllerParams().v_max
 
 
-def _run(faults, seed=1, duration=12.0, mode='dsmc', timing=TIMING):
+#: The paper's configuration (config/variants/paper.yaml): observer and its settings.
+PAPER_OBSERVER = params.paper_params('neural_observer', params.ObserverParams())
+PAPER_SETTINGS = {'neural_observer': {
+    k: v for k, v in params.paper_overlay()['neural_observer'].items()
+    if k in {s.name for s in params.GRAPH_SPECS['neural_observer']}}}
+
+
+def _run(faults, seed=1, duration=12.0, mode='dsmc', timing=TIMING, paper=False):
     sc = scenario.parse({'mode': mode, 'duration': duration, 'seed': seed,
                          'timing': timing, 'faults': faults})
-    res = simgraph.run_scenario(sc, controller=params.ControllerParams(mode=mode))
+    res = simgraph.run_scenario(sc, controller=params.ControllerParams(mode=mode),
+                                **({'observer': PAPER_OBSERVER, 'settings': PAPER_SETTINGS}
+                                   if paper else {}))
     return sc, res, simgraph.summarise(res, sc, V_MAX)
 
 
@@ -167,9 +176,9 @@ STANDIN_TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.001, 0.004]}
 STANDIN_STALL_SEEDS = (162, 175, 186)
 
 
-def _standin_stall_tail(seed, at, duration):
+def _standin_stall_tail(seed, at, duration, paper=False):
     _sc, res, _m = _run([{'at': at, 'stall': 'plant', 'for_s': 0.3}], seed=seed,
-                        duration=duration, timing=STANDIN_TIMING)
+                        duration=duration, timing=STANDIN_TIMING, paper=paper)
     s = res['samples']
     y = np.abs(s['x1'][s['t'] >= duration / 2])
     return float(np.median(y)), float(y.max())
@@ -177,14 +186,45 @@ def _standin_stall_tail(seed, at, duration):
 
 @pytest.mark.parametrize('seed', STANDIN_STALL_SEEDS)
 def test_a_stall_at_3_s_of_a_10_s_run_leaves_its_tail_inside_the_recovery(seed):
-    median, peak = _standin_stall_tail(seed, 3.0, 10.0)
+    """With the paper's observer, the configuration of the failed run."""
+    median, peak = _standin_stall_tail(seed, 3.0, 10.0, paper=True)
     assert median <= 0.01 and peak > 0.1, (median, peak)
 
 
+@pytest.mark.parametrize('paper', [True, False], ids=['paper', 'default'])
 @pytest.mark.parametrize('seed', STANDIN_STALL_SEEDS)
-def test_the_stall_tests_run_leaves_the_recovery_its_time(seed):
-    median, peak = _standin_stall_tail(seed, 2.5, 12.0)
+def test_the_stall_tests_run_leaves_the_recovery_its_time(seed, paper):
+    median, peak = _standin_stall_tail(seed, 2.5, 12.0, paper=paper)
     assert median <= 0.01 and peak <= 0.1, (median, peak)
+
+
+# The real graph with the jittered stand-in applying each command 5-20 ms after its
+# arrival and no echo lost one of five runs (peak |y| 2.0 in the tail) when the observer
+# assumed one period of latency: over DDS the latency from the sample is 6.5-26 ms and
+# more. These seeds replay that on the simulated graph (4 of 200 seeds; assuming two
+# periods, the default, none of 200, and none of 200 at 10-35 ms).
+REAL_5_20_TIMING = {'sample_jitter_s': 0.003, 'command_latency_s': [0.0065, 0.026]}
+REAL_5_20_SEEDS = (30, 137, 145, 184)
+
+
+def _tail_peak(seed, no_echo_latency_s=None):
+    sc = scenario.parse({'mode': 'dsmc', 'duration': 15.0, 'seed': seed,
+                         'timing': REAL_5_20_TIMING})
+    st = {} if no_echo_latency_s is None else {'no_echo_latency_s': no_echo_latency_s}
+    res = simgraph.run_scenario(sc, settings={'neural_observer': st})
+    s = res['samples']
+    return float(np.abs(s['x1'][s['t'] >= 5.0]).max())
+
+
+@pytest.mark.parametrize('seed', REAL_5_20_SEEDS)
+def test_assuming_one_period_of_latency_loses_the_real_graphs_5_20_ms_run(seed):
+    assert _tail_peak(seed, 0.01) > 0.1
+
+
+@pytest.mark.parametrize('seed', REAL_5_20_SEEDS)
+def test_the_default_assumed_latency_holds_it(seed):
+    assert params.node_settings('neural_observer').no_echo_latency_s == 0.02
+    assert _tail_peak(seed) <= 0.1
 
 
 def test_the_lockstep_scenario_runs_the_lockstep_graph():

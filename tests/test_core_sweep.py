@@ -3,11 +3,14 @@
 import csv
 import json
 import math
+import pathlib
 
 import pytest
 
 from ndsmc_analysis import sweep
 from ndsmc_core import batch, params
+
+PAPER = pathlib.Path(__file__).resolve().parent.parent / 'config' / 'variants' / 'paper.yaml'
 
 
 def _rows(out):
@@ -23,7 +26,8 @@ def _summary(out):
 def x0_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('sweep')
     # without the ghat'' bound, so that some runs diverge (the paper observer, issue 9)
-    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5', '--grid', 'ghat_ddot_max=0',
+    rc = sweep.main(['--mode', 'dsmc', '--params', str(PAPER), '--x0-grid', '-2.5:2.5:5',
+                     '--grid', 'ghat_ddot_max=0',
                      '--duration', '6', '--out', str(out)])
     assert rc == 0
     return out
@@ -74,7 +78,8 @@ def test_figures_are_written(x0_sweep):
 
 
 def test_scalar_engine_gives_the_same_rows(tmp_path, x0_sweep):
-    rc = sweep.main(['--mode', 'dsmc', '--x0-grid', '-2.5:2.5:5', '--grid', 'ghat_ddot_max=0',
+    rc = sweep.main(['--mode', 'dsmc', '--params', str(PAPER), '--x0-grid', '-2.5:2.5:5',
+                     '--grid', 'ghat_ddot_max=0',
                      '--duration', '6', '--engine', 'scalar', '--no-figures',
                      '--out', str(tmp_path)])
     assert rc == 0

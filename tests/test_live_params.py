@@ -140,7 +140,8 @@ def test_post_set_queues_for_the_next_step_and_changes_accumulate(ros):
     node, obs, log, live = _served(ros, 'neural_observer', start_parameter_services=False)
     res = node.set_parameters([Parameter('eta', value=2.5)])
     assert [r.successful for r in res] == [True]
-    assert obs.params.eta == 2.0 and obs.pending.eta == 2.5     # queued, not in force
+    from ndsmc_core import params
+    assert obs.params.eta == params.ObserverParams().eta and obs.pending.eta == 2.5  # queued
     assert _set(node, rho=4.0).successful
     assert obs.pending.eta == 2.5 and obs.pending.rho == 4.0
     live.after_step()                   # no step yet: nothing applied, nothing logged

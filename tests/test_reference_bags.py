@@ -1,8 +1,9 @@
 """The committed reference bags (bags/reference/<mode>/) still match what the current
 code records.
 
-Each test records a fresh 10 s lockstep run of the real graph (scripts/run_loop.sh, real
-nodes over DDS, the project's recorder) and compares it with the committed bag, both
+Each test records a fresh 10 s lockstep run of the real graph (scripts/run_loop.sh with
+the paper's exact configuration, config/variants/paper.yaml; real nodes over DDS, the
+project's recorder) and compares it with the committed bag, both
 read back through the analysis package's reader: the same topics with the same types
 and layouts, the same message counts, and every recorded value equal to 1e-9 (lockstep
 is deterministic). Wall-clock fields of /plant/timing are not compared; their stamps
@@ -21,7 +22,9 @@ import graph_util
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-REFERENCE = pathlib.Path(__file__).resolve().parents[1] / 'bags' / 'reference'
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / 'bags' / 'reference'
+PAPER = ROOT / 'config' / 'variants' / 'paper.yaml'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
 # Columns of /plant/timing that are wall-clock readings, different in every run.
 WALL_CLOCK = {'state_pub_wall', 'command_arrival_wall'}
@@ -44,7 +47,8 @@ def test_reference_bag_is_a_complete_recorded_run(mode):
 @pytest.mark.parametrize('mode', MODES)
 def test_current_code_records_the_reference_bag(mode, ros_domain, tmp_path):
     res = graph_util.run_loop(ros_domain, tmp_path, mode, '--mode', mode,
-                              '--timing', 'lockstep', '--duration', '10')
+                              '--timing', 'lockstep', '--duration', '10',
+                              '--params', str(PAPER))
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     new = read_run(tmp_path / mode)
     ref = read_run(REFERENCE / mode)

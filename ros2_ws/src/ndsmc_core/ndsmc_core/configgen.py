@@ -1,8 +1,9 @@
 """Write config/*.yaml from the parameter specs (the dataclass defaults are the truth).
 
 ``python -m ndsmc_core.configgen [DIR]`` (default ``config``) rewrites
-common.yaml, plant_sim.yaml, neural_observer.yaml and controller.yaml with the paper
-defaults, units, equation numbers and rules as comments;
+common.yaml, plant_sim.yaml, neural_observer.yaml and controller.yaml with the
+defaults, units, equation numbers and rules as comments, and variants/paper.yaml with
+the paper's values where the defaults differ (``params.paper_overlay``);
 ``python -m ndsmc_core.configgen --docs docs/nodes.md`` rewrites the parameter table
 there (every parameter: live or read-only with the reason, range, rule). tests/test_core_params.py
 checks that the files in the repository load to exactly the defaults.
@@ -17,9 +18,19 @@ from typing import Dict, List, Sequence
 
 from . import params
 
-HEADER = ('# ndsmc parameters (ROS 2 --params-file layout). Values are the paper defaults of\n'
-          '# ndsmc_core.params (the single source of truth); units and equations in the\n'
-          '# comments. Regenerate with `python -m ndsmc_core.configgen config`.\n')
+HEADER = ('# ndsmc parameters (ROS 2 --params-file layout). Values are the defaults of\n'
+          "# ndsmc_core.params (the single source of truth): the paper's, except the\n"
+          '# observer design that config/variants/paper.yaml sets back; units and\n'
+          '# equations in the comments. Regenerate with\n'
+          '# `python -m ndsmc_core.configgen config`.\n')
+PAPER_FILE = 'variants/paper.yaml'
+PAPER_HEADER = (
+    "# The paper's exact configuration, as an overlay on config/*.yaml: the values where\n"
+    "# the project's defaults differ from the paper's (docs/method.md, 'The default\n"
+    "# observer'). The paper's figures, thresholds and the reference bags come from\n"
+    '#   ndsmc-sim --params config/*.yaml config/variants/paper.yaml ...\n'
+    '#   scripts/run_loop.sh --params config/variants/paper.yaml ...\n'
+    '# Generated from ndsmc_core.params (`python -m ndsmc_core.configgen config`).\n')
 
 INTRO = {
     params.COMMON_SECTION: 'Shared by every node (dt, state feedback v = -a1 x1 - a2 x2 + u).',
@@ -33,24 +44,19 @@ INTRO = {
 #: Extra comment lines per parameter: the reasons behind values the paper does not give.
 NOTES: Dict[str, str] = {
     'eta': (
-        'Chosen by measurement (ndsmc-sim, paper settings otherwise, 10 s, lyapunov law; '
-        'y = y_tail_max, thresholds 0.01): eta 1.5-2.5 with rho 2-5 meets every '
-        'threshold in smc and dsmc (y 0.0031-0.0063); eta = 3 fails dsmc for rho 2 '
-        '(y 0.030) and 4 (y 0.011); eta >= 5 diverges for small rho (the 100 Hz '
-        'adaptation loop). eta = 2, rho = 3 is the middle of the safe region: '
-        'smc y 0.0050, dsmc y 0.0060, peak |v| 126 / 97. With start = measured eta = 15, '
-        'rho = 10 converge from every x0 of [-2.5, 2.5]^2 (config/variants/'
-        'measured_start_observer.yaml, docs/method.md).'),
+        'The default design (docs/method.md, "The default observer"): start = measured, '
+        'eta = 10, rho = 10 converges from every x0 of [-2.5, 2.5]^2 on both plant models '
+        'tighter than DSMC-LTRO and, with no_echo_latency_s, under every command latency '
+        "band of docs/latency.md with and without the echo. The paper's configuration "
+        '(config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed, chosen by '
+        'measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from the '
+        "paper's x0; eta >= 5 diverges for small rho with start = fixed."),
     'rho': (
-        'Chosen with eta (see there): rho = 0 drifts (dsmc fails for eta >= 2), '
-        'rho >= 1 bounds W; 3 sits in the middle of the region where both loops pass.'),
+        'Chosen with eta (see there): rho = 0 drifts, rho >= 1 bounds W.'),
     'start': (
         'measured removes the start-up transient x(0) - xhat0 that makes the neural dsmc '
-        'diverge from a third of the initial states of [-2.5, 2.5]^2 '
-        '(config/variants/measured_start_observer.yaml, docs/method.md, '
-        'docs/robustness.md). Not the default: with eta = 15 the real-time graph with the '
-        'jittered hardware stand-in (tests/test_graph_hardware.py) diverged in 3 of 4 runs '
-        'under machine load, against 1 of 3 with the paper configuration.'),
+        "of the paper's configuration diverge from a sixth of the initial states of "
+        '[-2.5, 2.5]^2 (docs/robustness.md), and admits the higher eta and rho.'),
 }
 
 
@@ -113,6 +119,17 @@ def render(section: str) -> str:
         lines.append(f'    {group}:')
         for s in members:
             emit(s, s.name.split('.', 1)[1], '      ')
+    return '\n'.join(lines) + '\n'
+
+
+def render_paper() -> str:
+    """Return the YAML text of variants/paper.yaml (``params.paper_overlay``)."""
+    lines = [PAPER_HEADER.rstrip('\n')]
+    for section, values in params.paper_overlay().items():
+        lines += [f'{section}:', '  ros__parameters:']
+        for name, value in values.items():
+            default = next(s.default for s in params.SPECS[section] if s.name == name)
+            lines.append(f'    {name}: {_yaml_value(value)}  # default {_yaml_value(default)}')
     return '\n'.join(lines) + '\n'
 
 
@@ -187,6 +204,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for section, name in FILES.items():
         (out / name).write_text(render(section), encoding='utf-8')
+    (out / PAPER_FILE).parent.mkdir(exist_ok=True)
+    (out / PAPER_FILE).write_text(render_paper(), encoding='utf-8')
     return 0
 
 

@@ -39,7 +39,7 @@ from typing import Dict, Sequence, Tuple
 
 import numpy as np
 
-from . import scenario as _scenario, simgraph
+from . import inputs, scenario as _scenario, simgraph
 from .controllers import SwitchingController
 from .errors import NonFiniteError
 from .observer import NeuralObserver
@@ -100,7 +100,8 @@ def run(duration: float, stalls: Sequence[Tuple[float, float]] = (),
     sc = _scenario.parse({'mode': controller.mode, 'duration': duration, 'seed': 0,
                           'timing': {}, 'faults': entries}, '<faults.run>', common.dt)
     mi = max_interval_s if recover else 1e6
-    settings = {'neural_observer': {'max_interval_s': mi},
+    # the plant applies each command at its sample: nothing to assume without the echo
+    settings = {'neural_observer': {'max_interval_s': mi, 'no_echo_latency_s': 0.0},
                 'controller': {'max_interval_s': mi, 'input_timeout_s': input_timeout_s,
                                'safe_command': safe_command}}
     g = simgraph.RealTimeGraph(sc, common, plant, observer, controller, settings,
@@ -132,26 +133,6 @@ def tail_max(result: Dict[str, np.ndarray], t_from: float, duration: float) -> f
         return math.inf
     m = t >= t_from - 1e-9
     return float(np.abs(y[m]).max()) if m.any() else math.inf
-
-
-def _assumed_input(sent, tau: float, t0: float, t1: float) -> Tuple[float, float]:
-    """Return the input in force at t1 and its mean over [t0, t1] (``echo='assumed'``).
-
-    Command j is taken to hold from t_j + tau on; ``sent``: (t_j, v_j) in stamp order,
-    the input 0 before the first one's arrival.
-    """
-    v, s, acc = 0.0, t0, 0.0
-    for tj, vj in sent:
-        a = tj + tau
-        if a <= t0:
-            v = vj
-            continue
-        if a >= t1:
-            break
-        acc += v * (a - s)
-        s, v = a, vj
-    acc += v * (t1 - s)
-    return v, acc / (t1 - t0)
 
 
 def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
@@ -253,7 +234,7 @@ def jittered(duration: float, seed: int, *, jitter_s: float = 0.003,
             if echo == 'off' or t_sample is None:
                 est = obs.step(t, x, v_prev)
             elif echo == 'assumed':
-                est = obs.step(t, x, *_assumed_input(sent, assumed_latency_s, t_sample, t))
+                est = obs.step(t, x, *inputs.assumed_input(sent, assumed_latency_s, t_sample, t))
             else:
                 est = obs.step(t, x, held, held_integral / (t - t_sample)
                                if echo == 'piecewise' else None)

@@ -41,7 +41,7 @@ from . import topics
 __all__ = [
     'REASONS', 'InputRejected', 'check_layout', 'MessageCheck', 'StampGate',
     'ACCEPT', 'FIRST', 'OLD', 'JUMP', 'RESYNC', 'SKIP', 'IntervalRule', 'StatePairing',
-    'CommandPairing', 'Watchdog', 'PublisherWatch',
+    'assumed_input', 'CommandPairing', 'Watchdog', 'PublisherWatch',
 ]
 
 #: Why a message was dropped; the keys of every per-reason counter.
@@ -423,6 +423,28 @@ class StatePairing:
         return None
 
 
+def assumed_input(sent: Sequence[Tuple[float, float]], tau: float, t0: float,
+                  t1: float) -> Tuple[float, float]:
+    """Return the input in force at t1 and its mean over [t0, t1], t0 < t1.
+
+    Command j is taken to hold from t_j + tau on (a driver that does not say when it
+    applied it: :class:`CommandPairing`'s ``no_echo_latency``); ``sent``: (t_j, v_j) in
+    stamp order, the input 0 before the first one holds.
+    """
+    v, s, acc = 0.0, t0, 0.0
+    for tj, vj in sent:
+        a = tj + tau
+        if a <= t0:
+            v = vj
+            continue
+        if a >= t1:
+            break
+        acc += v * (a - s)
+        s, v = a, vj
+    acc += v * (t1 - s)
+    return v, acc / (t1 - t0)
+
+
 class CommandPairing:
     """The observer's pairing of the state stamped t_k with the command since t_{k-1}.
 
@@ -454,17 +476,32 @@ class CommandPairing:
     previous interval held, and :attr:`v_mean` is the mean of that piecewise input over
     the interval (``NeuralObserver.step``'s ``v_mean``; None when it held throughout).
 
+    A driver that does not echo (no word used for the last ``keep_s`` seconds of
+    stamps) leaves the observer to assume when each command held: in real time, with
+    ``no_echo_latency`` > 0, the command stamped s is taken to hold from
+    s + ``no_echo_latency`` on (:func:`assumed_input`): the input in force at t is
+    ``v_prev`` and the mean over the interval :attr:`v_mean`. Lockstep has no latency:
+    the lockstep plant holds each command over the step after its stamp, so the stamp
+    rule is exact there. While the plant echoes (plant_sim, a driver that echoes) an
+    interval whose word is missing falls back to the stamp rule, as before; a stray
+    word can hold that off for ``keep_s`` at most.
+
     Use: ``add_state``/``add_command``/``add_applied``, then ``pop_ready()`` until
     None; after a successful core step ``commit(t, v_prev)``.
     """
 
     keep_s = 1.0
 
-    def __init__(self, sync: str = 'lockstep', max_pending: int = 10000):
+    def __init__(self, sync: str = 'lockstep', max_pending: int = 10000,
+                 no_echo_latency: float = 0.0):
         if sync not in ('lockstep', 'real_time'):
             raise ValueError(f'sync {sync!r}: expected lockstep or real_time')
+        if not (math.isfinite(no_echo_latency) and 0.0 <= no_echo_latency < self.keep_s):
+            raise ValueError(f'no_echo_latency {no_echo_latency!r}: expected a finite '
+                             f'number of seconds in [0, {self.keep_s!r})')
         self.sync = sync
         self.max_pending = int(max_pending)
+        self.no_echo_latency = float(no_echo_latency) if sync == 'real_time' else 0.0
         self.late_commands = 0
         self.out_of_order = 0
         self.overflow = 0
@@ -482,6 +519,7 @@ class CommandPairing:
         self.last_late = False
         self.v_mean: Optional[float] = None
         self._onset: 'OrderedDict[float, float]' = OrderedDict()
+        self._word_used: Optional[float] = None   # the interval of the last word used
 
     def add_state(self, t: float, x) -> bool:
         """Queue the state stamped t; False (counted) if it is not newer / a duplicate."""
@@ -532,6 +570,7 @@ class CommandPairing:
     def _input_for(self, prev_t: float, newer_state_waiting: bool) -> Optional[float]:
         held = self.applied.get(prev_t)
         if held is not None:
+            self._word_used = prev_t
             if held < 0.0:
                 return 0.0              # the plant held no command: v = 0
             v = self.commands.get(held)
@@ -562,6 +601,13 @@ class CommandPairing:
             v_prev = self._input_for(self.prev_t, len(self.pending) > 1)
             if v_prev is None:
                 return None
+            if self.no_echo_latency > 0.0 and not self.echoing:
+                tau = self.no_echo_latency
+                v_prev, self.v_mean = assumed_input(
+                    sorted(c for c in self.commands.items() if c[0] + tau < t),
+                    tau, self.prev_t, t)
+                self.pending.pop(0)
+                return t, x, v_prev
             onset = self._onset.get(self.prev_t)
             if onset is not None and self.last_v is not None:
                 h = t - self.prev_t
@@ -569,6 +615,12 @@ class CommandPairing:
                 self.v_mean = (a * self.last_v + (h - a) * v_prev) / h
         self.pending.pop(0)
         return t, x, v_prev
+
+    @property
+    def echoing(self) -> bool:
+        """Return True while the plant's words are used (one in the last ``keep_s`` s)."""
+        return (self._word_used is not None and self.prev_t is not None
+                and self.prev_t - self._word_used <= self.keep_s)
 
     def commit(self, t: float, v_prev: Optional[float]) -> None:
         """Record a successful step at t with v_prev; drop the commands before t."""

@@ -192,7 +192,7 @@ class ObserverRunner(_Runner):
                                st.resync_after_s, st.max_stamp_skip)
         self.command_in = Stream('command', topics.COMMAND, [st.command_limit])
         self.timing_in = Stream('timing', (topics.PLANT_TIMING, topics.PLANT_TIMING_ONSET))
-        self.pairing = inputs.CommandPairing(sync, max_pending)
+        self.pairing = inputs.CommandPairing(sync, max_pending, st.no_echo_latency_s)
         self.interval = inputs.IntervalRule(st.max_interval_s)
         self.max_pending = int(max_pending)
         self.estimate_limit = np.asarray(st.estimate_limit, dtype=float)

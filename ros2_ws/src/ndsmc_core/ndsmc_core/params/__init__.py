@@ -6,6 +6,7 @@ The package along its jobs, everything importable from ``ndsmc_core.params``:
   specs, the check of a change parameter by parameter;
 - :mod:`~ndsmc_core.params.paper`: the paper's parameters (Section 7), their
   dataclasses (:class:`CommonParams` ...) and :data:`SPECS`, every node's specs, complete;
+  :func:`paper_overlay` the paper's values where the project's defaults differ;
 - :mod:`~ndsmc_core.params.graph`: the loop nodes' graph-level settings (input gates,
   watchdog, start-up, QoS, diagnostics);
 - :mod:`~ndsmc_core.params.recorder`: the recorder's settings;
@@ -27,7 +28,8 @@ from .paper import (ALL_NODES, check_model_params, COMMON_SECTION, COMMON_SPECS,
                     CONTROLLER_SPECS, ControllerParams, declared_model_specs, defaults,
                     DERIVATIVES,
                     GRAPH_SPECS, LAWS, model_specs, MODELS, MODES, NODE_NAMES, OBSERVER_SPECS,
-                    ObserverParams, owner_of, PAPER_MODELS, parse_schedule, PLANT_PARAM_TYPES,
+                    ObserverParams, owner_of, PAPER_MODELS, paper_overlay, paper_params,
+                    parse_schedule, PLANT_PARAM_TYPES,
                     PLANT_PREFIX, PLANT_SPECS, PlantParams, PREDICTS, RECORDER, ROS_BUILTIN,
                     SPECS, STARTS, SWITCHINGS, TIMINGS, VIEWER)
 from .recorder import qos_overrides_refusal, RECORDER_SPECS
@@ -45,5 +47,6 @@ __all__ = [
     'COMMON_SPECS', 'PLANT_SPECS', 'OBSERVER_SPECS', 'CONTROLLER_SPECS', 'GRAPH_SPECS',
     'AUTOSTART', 'NodeSettings', 'node_settings', 'as_ros_values', 'validate_node', 'flatten',
     'parse_schedule', 'load_texts', 'model_specs', 'check_model_params', 'declared_model_specs',
-    'PLANT_PREFIX', 'PLANT_PARAM_TYPES', 'VIEWER', 'VIEWER_SPECS',
+    'PLANT_PREFIX', 'PLANT_PARAM_TYPES', 'VIEWER', 'VIEWER_SPECS', 'paper_overlay',
+    'paper_params',
 ]

@@ -84,6 +84,10 @@ class ParamSpec:
         The default is this many sampling periods: ``periods * dt`` of the run
         (:meth:`default_for`), so that it follows a run at another dt; ``default`` is
         its value at the paper's dt (:data:`DT`), checked to agree.
+    paper : optional
+        The paper's value where the project's default differs from it (None: the
+        default is the paper's); ``config/variants/paper.yaml`` sets these
+        (:func:`~ndsmc_core.params.paper_overlay`).
     """
 
     name: str
@@ -102,6 +106,7 @@ class ParamSpec:
     check: Optional[Callable[[Any, str], Any]] = None
     open_ended: bool = False
     periods: Optional[float] = None
+    paper: Any = None
 
     def __post_init__(self):
         if self.read_only and not self.reason:

@@ -136,6 +136,16 @@ _OWN: Dict[str, Tuple[ParamSpec, ...]] = {
                   'lockstep when use_sim_time is true (the lockstep plant is the sim-time '
                   'source).', 'one of auto, real_time, lockstep',
                   choices=('auto', 'real_time', 'lockstep'), read_only=True, reason=_WHY_GRAPH),
+        ParamSpec('no_echo_latency_s', 'float', 0.02,
+                  'Real time, a driver that does not echo what it applied on /plant/timing: '
+                  'the observer takes each command to hold from this long after the stamp '
+                  'of the state it answers, and integrates each interval with that '
+                  'piecewise input [s] (default 2 periods of dt; docs/method.md, "Without '
+                  'the echo"). 0: the command from its stamp on, as in the discrete '
+                  'model of the paper. Unused once the plant has echoed (plant_sim always '
+                  'does) and in lockstep.', 'finite, >= 0 and < 1 s', nonnegative=True,
+                  maximum=0.999,
+                  read_only=True, reason=_WHY_GRAPH, periods=2, paper=0.0),
     ) + _GATE_SPECS + (_ESTIMATE_LIMIT, _COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
         _ESTIMATE_LIMIT,

@@ -1,8 +1,10 @@
 """The parameters of the paper (Section 7) as specs, and every node's specs, complete.
 
-One frozen dataclass per component holds the paper's values as defaults; they are the
-single source of truth, ``config/*.yaml`` repeat them with units and equation numbers
-(a test checks that they agree). Every parameter has a :class:`ParamSpec` in
+One frozen dataclass per component holds the defaults, the paper's values except for
+the observer design of :func:`paper_overlay` (whose specs carry the paper's value as
+``paper``); they are the single source of truth, ``config/*.yaml`` repeat them with
+units and equation numbers and ``config/variants/paper.yaml`` the paper's values (a
+test checks that they agree). Every parameter has a :class:`ParamSpec` in
 :data:`SPECS`, keyed by node name, which is what the ROS nodes declare: the math ones
 here, the graph-level ones of :mod:`~ndsmc_core.params.graph` and the recorder's of
 :mod:`~ndsmc_core.params.recorder`. Dataclass field names are the ROS names with ``.``
@@ -126,12 +128,12 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               "Weight update law: 'lyapunov' W' = eta P xtil sigma^T - rho |xtil| W, or "
               "'paper' W' = -eta A^-T xtil sigma^T - rho |xtil| W (Eq. 17, sign resolved).",
               'one of lyapunov, paper', choices=LAWS),
-    ParamSpec('eta', 'float', 2.0,
+    ParamSpec('eta', 'float', 10.0,
               'Learning rate eta of the update law (Eq. 17; not given in the paper).',
-              'finite and > 0', positive=True),
-    ParamSpec('rho', 'float', 3.0,
+              'finite and > 0', positive=True, paper=2.0),
+    ParamSpec('rho', 'float', 10.0,
               'Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the '
-              'paper).', 'finite and >= 0', nonnegative=True),
+              'paper).', 'finite and >= 0', nonnegative=True, paper=3.0),
     ParamSpec('Q', 'float_array', [20.0, 30.0],
               'Diagonal of Q in A^T P + P A = -Q (Eq. 7, Eq. 80); P enters the lyapunov law.',
               'two finite numbers > 0 (Q positive definite)', length=2, positive=True),
@@ -139,11 +141,11 @@ OBSERVER_SPECS: Tuple[ParamSpec, ...] = (
               'Initial state estimate xhat(0) (W(0) = 0).', 'two finite numbers', length=2,
               read_only=True, reason=_WHY_X0),
     # Beyond the paper (docs/method.md, "A neural observer that converges everywhere").
-    ParamSpec('start', 'str', 'fixed',
+    ParamSpec('start', 'str', 'measured',
               "Start-up of the estimate: 'fixed' xhat(0) = xhat0 (the paper) or 'measured' "
               'xhat(0) = the first measured x, so the weight law starts without the '
               'initial error x(0) - xhat0.', 'one of fixed, measured', choices=STARTS,
-              read_only=True, reason=_WHY_X0),
+              read_only=True, reason=_WHY_X0, paper='fixed'),
     ParamSpec('injection', 'float', 0.0,
               "Output injection l of xhat' = A xhat + B u + W sigma + l (x - xhat); 0 = off "
               '(the paper). With it the lyapunov law uses P of A - l I.',
@@ -382,5 +384,28 @@ _CLASSES = {
 
 
 def defaults(node_name: str) -> Dict[str, Any]:
-    """Return the paper defaults of a node (including the common ones), by ROS name."""
+    """Return the defaults of a node (including the common ones), by ROS name."""
     return {s.name: s.default for s in SPECS[node_name]}
+
+
+def paper_overlay() -> Dict[str, Dict[str, Any]]:
+    """Return the paper's values where the defaults differ: node -> {ROS name: value}.
+
+    The project's default observer design differs from the paper's configuration in a
+    few parameters (docs/method.md, "The default observer"); these values give the
+    paper's back (``config/variants/paper.yaml``, written from them by configgen).
+    """
+    out: Dict[str, Dict[str, Any]] = {}
+    for node in (COMMON_SECTION,) + ALL_NODES:
+        for s in SPECS[node]:
+            if s.paper is not None and (node == COMMON_SECTION or s not in COMMON_SPECS):
+                out.setdefault(node, {})[s.name] = s.paper
+    return out
+
+
+def paper_params(node_name: str, params):
+    """Return ``params`` (a node's dataclass) with the paper's values of :func:`paper_overlay`."""
+    over = paper_overlay().get(node_name, {})
+    fields = {f.name for f in dataclasses.fields(params)}
+    return dataclasses.replace(params, **{k.replace('.', '_'): v for k, v in over.items()
+                                          if k.replace('.', '_') in fields})
