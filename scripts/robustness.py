@@ -202,7 +202,7 @@ REAL_GRAPH = (
     'hardware_standin.py: wall-clock physics, stamps +-3 ms, each command applied the '
     "band's latency after its arrival, so 1.5-6 ms of DDS more than on the simulated "
     'graph), 10 s, the default observer, 5 runs per cell; converged: median |y| <= 0.01 '
-    'and peak <= 0.1 over the second half. Measured on 2026-12-24 with '
+    'and peak <= 0.1 over the second half (notes/observer-design-2026-12.md). Measured with '
     '`python scripts/standin_ab.py --runs 5 --no-defaults --param '
     'neural_observer:no_echo_latency_s:=0.02 --standin-args "--latency-ms LO,HI '
     '[--late 0.05,20,60] [--echo]"` (the default given explicitly; `:=0.01` for the last '
