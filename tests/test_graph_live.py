@@ -188,7 +188,7 @@ def test_invalid_live_changes_are_refused_with_their_reason(live_run):
     assert live_run['h2_after'] == 0.5          # the old value stays
     ok, why = live_run['obs_refused']
     assert not ok and "parameter 'eta' = -1.0 is refused: not positive" in why
-    assert live_run['eta_after'] == 2.0
+    assert live_run['eta_after'] == params.ObserverParams().eta   # the old value stays
     from ndsmc_analysis import events
     evs = events.read_events(live_run['bag'])
     # every refusal is in the change log with its reason, the range and read-only
