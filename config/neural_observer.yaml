@@ -14,10 +14,10 @@ neural_observer:
     # The default design (docs/method.md, "The default observer"): start = measured,
     # eta = 10, rho = 10 converges from every x0 of [-2.5, 2.5]^2 on both plant models
     # tighter than DSMC-LTRO and, with no_echo_latency_s, under every command latency
-    # band of docs/latency.md with and without the echo. The paper's configuration
-    # (config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed, chosen by
-    # measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from the
-    # paper's x0; eta >= 5 diverges for small rho with start = fixed.
+    # band of docs/robustness.md (section 6) with and without the echo. The paper's
+    # configuration (config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed,
+    # chosen by measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from
+    # the paper's x0; eta >= 5 diverges for small rho with start = fixed.
     # rule: finite and > 0
     eta: 10.0
     # Leakage (e-modification) gain rho of the update law (Eq. 17; not given in the
@@ -73,8 +73,8 @@ neural_observer:
     # observer takes each command to hold from this long after the stamp of the state
     # it answers, and integrates each interval with that piecewise input [s] (default
     # 2 periods of dt; docs/method.md, "Without the echo"). 0: the command from its
-    # stamp on, as in the discrete model of the paper. Unused once the plant has
-    # echoed (plant_sim always does) and in lockstep.
+    # stamp on, as in the discrete model of the paper. Unused while the plant echoes
+    # (plant_sim always does; one echo used in the last second) and in lockstep.
     # rule: finite, >= 0 and < 1 s
     # no_echo_latency_s: 0.02  # unset: 2 periods of dt
     # Stamp gate: a stamp may advance by at most this plus the steady time elapsed

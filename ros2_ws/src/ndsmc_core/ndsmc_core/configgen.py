@@ -47,9 +47,9 @@ NOTES: Dict[str, str] = {
         'The default design (docs/method.md, "The default observer"): start = measured, '
         'eta = 10, rho = 10 converges from every x0 of [-2.5, 2.5]^2 on both plant models '
         'tighter than DSMC-LTRO and, with no_echo_latency_s, under every command latency '
-        "band of docs/latency.md with and without the echo. The paper's configuration "
-        '(config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed, chosen by '
-        'measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from the '
+        "band of docs/robustness.md (section 6) with and without the echo. The paper's "
+        'configuration (config/variants/paper.yaml) is eta = 2, rho = 3, start = fixed, '
+        'chosen by measurement: eta 1.5-2.5 with rho 2-5 meets every paper threshold from the '
         "paper's x0; eta >= 5 diverges for small rho with start = fixed."),
     'rho': (
         'Chosen with eta (see there): rho = 0 drifts, rho >= 1 bounds W.'),

@@ -142,9 +142,9 @@ _OWN: Dict[str, Tuple[ParamSpec, ...]] = {
                   'of the state it answers, and integrates each interval with that '
                   'piecewise input [s] (default 2 periods of dt; docs/method.md, "Without '
                   'the echo"). 0: the command from its stamp on, as in the discrete '
-                  'model of the paper. Unused once the plant has echoed (plant_sim always '
-                  'does) and in lockstep.', 'finite, >= 0 and < 1 s', nonnegative=True,
-                  maximum=0.999,
+                  'model of the paper. Unused while the plant echoes (plant_sim always '
+                  'does; one echo used in the last second) and in lockstep.',
+                  'finite, >= 0 and < 1 s', nonnegative=True, maximum=0.999,
                   read_only=True, reason=_WHY_GRAPH, periods=2, paper=0.0),
     ) + _GATE_SPECS + (_ESTIMATE_LIMIT, _COMMAND_LIMIT, _DIAG_SPEC) + _QOS_SPECS,
     'controller': _GATE_SPECS + (
