@@ -102,14 +102,16 @@ signal_and_wait() {  # signal_and_wait ROUND: SIGINT the nodes of stop round ROU
   done
 }
 stop_all() {  # SIGINT round by round (the loop nodes, then the recorder); escalate
-  local i r
+  local i r termed=0
   for ((r = 0; r < ${#stop_rounds[@]}; r++)); do signal_and_wait "$r"; done
   for ((i = 0; i < ${#pids[@]}; i++)); do
     if alive "${pids[$i]}"; then
       echo "run_loop: ${names[$i]} did not stop on SIGINT; SIGTERM" >&2
       kill -TERM -- "-${pids[$i]}" 2>/dev/null || true
+      termed=1
     fi
   done
+  [ $termed = 1 ] || return 0
   sleep "$kill_grace_s"
   for ((i = 0; i < ${#pids[@]}; i++)); do
     if alive "${pids[$i]}"; then
@@ -223,7 +225,7 @@ if [ $interrupted = 1 ] && [ "$open_ended" = 0 ]; then status=130; fi
 
 if [ "$records_here" = 1 ] && [ -f "$bag_dir/metadata.yaml" ]; then
   echo "run_loop: analysing $bag_dir"
-  if ndsmc-analyze "$bag_dir" >"$analyze_log" 2>&1; then
+  if ndsmc-analyze --figures "$figures" "$bag_dir" >"$analyze_log" 2>&1; then
     if [ -f "$bag_dir/metrics.json" ]; then
       python - "$bag_dir/metrics.json" <<'EOF'
 import json, sys

@@ -104,12 +104,21 @@ class Spawned:
         self._err.close()
 
 
+#: run_loop's arguments for a test that does not look at the figures: the analysis at the
+#: end of the run draws none (a few seconds of CPU less per run).
+NO_FIGURES = ('--figures', 'none')
+
+
 def run_loop(did: int, bags: pathlib.Path, bag: str, *args: str, timeout: float = 240,
-             extra_env: Optional[Dict[str, str]] = None) -> subprocess.CompletedProcess:
-    """Run scripts/run_loop.sh to the end on domain ``did``; return its result."""
+             extra_env: Optional[Dict[str, str]] = None,
+             figures: bool = False) -> subprocess.CompletedProcess:
+    """Run scripts/run_loop.sh to the end on domain ``did``; return its result.
+
+    The analysis draws no figure unless ``figures`` (:data:`NO_FIGURES`).
+    """
     env = rosgraph.ros_env(did, **(extra_env or {}))
     cmd = ['bash', str(RUN_LOOP), '--domain-id', str(did), '--bags-dir', str(bags),
-           '--bag', bag, *args]
+           '--bag', bag, *(() if figures else NO_FIGURES), *args]
     with Spawned(cmd, env, bags / f'{bag}.test', 'run_loop') as sp:
         try:
             rc = sp.wait(timeout)

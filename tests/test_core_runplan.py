@@ -47,6 +47,7 @@ def files(*names):
                                   '--respawn cannot restart one by one'),
     (['--composed', '--nodes', 'controller'],
      '--composed runs the three loop nodes on one host; not with --nodes'),
+    (['--figures', 'some'], "--figures must be all or none, not 'some'"),
     (['--discovery-range', 'LAN'],
      "--discovery-range must be LOCALHOST, SUBNET or SYSTEM_DEFAULT, not 'LAN'"),
     (['--static-peers', 'a b'], '--static-peers takes addresses separated by commas, not '
@@ -343,6 +344,14 @@ def test_bash_reads_the_plan_back_as_it_is():
     assert out[3].split('\0')[:-1] == p.restart_command('controller')
     assert out[4] == (f'{p.bag_dir}| controller neural_observer |controller neural_observer '
                       f'plant_sim|{p.status_file}')
+
+
+@pytest.mark.parametrize('argv, figures', [([], 'all'), (['--figures', 'none'], 'none')])
+def test_bash_gets_what_the_analysis_draws(argv, figures):
+    """run_loop passes ``--figures`` on to ``ndsmc-analyze``; all unless told none."""
+    script = runplan.shell_text(plan_of(*argv)) + 'printf "%s" "$figures"'
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True)
+    assert out.stdout == figures
 
 
 @pytest.mark.parametrize('argv', [[], ['--no-record'], ['--composed'],

@@ -179,7 +179,7 @@ def test_every_bad_input_class_is_dropped_counted_and_the_loop_converges(tmp_pat
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing',
                     'real_time', '--duration', '0', '--domain-id', str(did),
-                    '--bags-dir', str(tmp_path), '--bag', 'bad']
+                    '--bags-dir', str(tmp_path), '--bag', 'bad', *graph_util.NO_FIGURES]
         bad_cmd = ['python', str(graph_util.ROOT / 'tests' / 'bad_input_publisher.py'),
                    '--repeat', str(REPEAT), '--after', '1.0', '--hold', '1.0']
         logs = tmp_path / 'test_logs'
@@ -298,7 +298,8 @@ def test_driver_clock_restart_is_followed_by_one_resync_and_converges(tmp_path):
         env = rosgraph.ros_env(did)
         loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                     '--duration', '0', '--timing', 'real_time', '--domain-id', str(did),
-                    '--bags-dir', str(tmp_path), '--bag', 'restart']
+                    '--bags-dir', str(tmp_path), '--bag', 'restart',
+                    *graph_util.NO_FIGURES]
         standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                        '--duration', '14', '--jitter-ms', '3', '--subscribers', '3',
                        '--restart-clock-at', '5']

@@ -225,7 +225,7 @@ def _closed_loop_run(run_dir, env, ros_domain):
     """One 10 s run of the template against the graph; returns the driver's stats."""
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
-                '--bags-dir', str(run_dir), '--bag', 'driver']
+                '--bags-dir', str(run_dir), '--bag', 'driver', *graph_util.NO_FIGURES]
     # command_timeout_s 0.3: the safe output (v = 0) is no safe state of this chaotic
     # plant, and on a loaded 2-core CI machine single commands arrive up to ~100 ms late
     # (measured in the image: latency p99 80 ms); the watchdog itself is tested above

@@ -33,7 +33,7 @@ def test_jittered_hardware_standin_converges(tmp_path, ros_domain, mode):
     bag = tmp_path / 'hw'
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', mode,
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
-                '--bags-dir', str(tmp_path), '--bag', 'hw']
+                '--bags-dir', str(tmp_path), '--bag', 'hw', *graph_util.NO_FIGURES]
     standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                    '--duration', '10', '--jitter-ms', '3', '--subscribers', '3']
     logs = tmp_path / 'test_logs'
@@ -71,7 +71,7 @@ def test_a_driver_stall_restarts_the_integrators_and_the_loop_converges(tmp_path
     bag = tmp_path / 'stall'
     loop_cmd = ['bash', str(graph_util.RUN_LOOP), '--no-sim', '--mode', 'dsmc',
                 '--duration', '0', '--timing', 'real_time', '--domain-id', str(ros_domain),
-                '--bags-dir', str(tmp_path), '--bag', 'stall']
+                '--bags-dir', str(tmp_path), '--bag', 'stall', *graph_util.NO_FIGURES]
     standin_cmd = ['python', str(graph_util.ROOT / 'tests' / 'hardware_standin.py'),
                    '--duration', '12', '--jitter-ms', '3', '--subscribers', '3',
                    '--stall-at', '2.5', '--stall-for', '0.3']

@@ -116,7 +116,7 @@ def test_plant_observer_controller_and_recorder_on_three_hosts(hosts, tmp_path, 
     env = rosgraph.ros_env(ros_domain, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
     env.pop('ROS_STATIC_PEERS', None)
     common = ['--mode', 'dsmc', '--timing', 'lockstep', '--domain-id', str(ros_domain),
-              '--discovery-range', 'SUBNET', '--bag', 'hosts']
+              '--discovery-range', 'SUBNET', '--bag', 'hosts', *graph_util.NO_FIGURES]
 
     def loop(i, nodes, *args):
         cmd = ['ip', 'netns', 'exec', hosts.hosts[i], 'bash', str(graph_util.RUN_LOOP),

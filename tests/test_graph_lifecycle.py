@@ -397,7 +397,7 @@ def test_run_loop_manual_lifecycle_runs_once_the_operator_activated_every_node(
     env = rosgraph.ros_env(ros_domain)
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'lockstep',
            '--duration', '10', '--manual-lifecycle', '--domain-id', str(ros_domain),
-           '--bags-dir', str(tmp_path), '--bag', 'manual']
+           '--bags-dir', str(tmp_path), '--bag', 'manual', *graph_util.NO_FIGURES]
     nodes = ('controller', 'neural_observer', 'plant_sim')
     plant_log = tmp_path / 'manual.logs' / 'plant_sim.log'
     with graph_util.Spawned(cmd, env, tmp_path / 'test_logs', 'run_loop') as sp:

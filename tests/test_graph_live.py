@@ -141,7 +141,7 @@ def _live_run_once(tmp_path_factory, attempt):
         env = rosgraph.ros_env(did)
         cmd = ['bash', str(graph_util.RUN_LOOP), '--domain-id', str(did), '--bags-dir',
                str(bags), '--bag', 'live', '--mode', 'dsmc', '--duration', str(DURATION),
-               '--timing', 'real_time']
+               '--timing', 'real_time', *graph_util.NO_FIGURES]
         try:
             with graph_util.Spawned(cmd, env, bags / 'live.test', 'run_loop') as sp:
                 op = _Operator(lst)

@@ -183,7 +183,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     bags = tmp_path / 'bags'
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'real_time',
            '--duration', '30', '--respawn', '--respawn-delay', '0.5', '--domain-id',
-           str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp']
+           str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp', *graph_util.NO_FIGURES]
     plant_log = bags / 'resp.logs' / 'plant_sim.log'
     killed = {}
     with graph_util.Spawned(cmd, env, tmp_path / 'test_logs', 'run_loop') as sp:
@@ -278,6 +278,9 @@ def test_param_overrides_are_stored_in_the_bag_and_used_by_its_analysis(tmp_path
                               '--param', 'controller:dsmc.lam:=[9.0, 2.0]',
                               '--param', 'neural_observer:eta:=1.5')
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    # --figures none (graph_util.run_loop): metrics and report, no figure
+    assert (bags / 'ov' / 'metrics.json').is_file() and (bags / 'ov' / 'report.md').is_file()
+    assert not list(bags.glob('ov/**/*.png'))
     ov = bags / 'ov.logs' / 'overrides.yaml'
     assert yaml.safe_load(ov.read_text()) == {
         'controller': {'ros__parameters': {'dsmc.lam': [9.0, 2.0]}},
@@ -317,15 +320,18 @@ def test_dt_sets_every_nodes_period_and_the_bag_records_it(tmp_path, ros_domain)
 
 def test_the_nodes_run_the_plan_and_the_plant_reports_its_progress(tmp_path, ros_domain):
     """Each node's command line is the plan's (ndsmc_core.runplan), the plant writes its
-    progress to the status file run_loop shows it from, and ``--view`` serves the run."""
+    progress to the status file run_loop shows it from, ``--view`` serves the run, and the
+    analysis at the end draws the figures."""
     import shutil
     from ndsmc_core import runevents, runplan
     bags = tmp_path / 'bags'
     argv = ['--domain-id', str(ros_domain), '--bags-dir', str(bags), '--bag', 'pl',
             '--mode', 'dsmc_ltro', '--timing', 'real_time', '--duration', '3',
             '--param', 'recorder:rotate_s:=60.0', '--view', '0']
-    res = graph_util.run_loop(ros_domain, bags, 'pl', *argv[6:])
+    res = graph_util.run_loop(ros_domain, bags, 'pl', *argv[6:], figures=True)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    # the analysis at the end draws the run's figures unless told --figures none
+    assert len(list((bags / 'pl' / 'figures').glob('*.png'))) >= 10
     plan = runplan.plan_from_argv(argv, str(graph_util.ROOT), ros2=shutil.which('ros2')
                                   is not None)
     logs = bags / 'pl.logs'

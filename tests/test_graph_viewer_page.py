@@ -81,9 +81,14 @@ def test_page_plots_the_runs_values_in_headless_chromium(ros_domain, tmp_path):
             page = foxglove_client.DevTools('127.0.0.1', dport, path)
             _wait_for('the page to connect', lambda: page.evaluate(
                 'Boolean(window.ndsmcView && window.ndsmcView.connected)'))
+            # the plant starts once this viewer (started here, not by run_loop) subscribes
+            # its state too: seen on a loaded machine, the viewer's subscription matched
+            # only after the 4 s run, and the page had no y at all
             res = graph_util.run_loop(
                 ros_domain, tmp_path, 'paged', '--duration', '4', '--timing', 'real_time',
-                '--param', f"controller:schedule:=['{SWITCH_AT}: mode=smc']")
+                '--param', f"controller:schedule:=['{SWITCH_AT}: mode=smc']",
+                '--param', "plant_sim:wait_for:=['neural_observer', 'controller', "
+                           "'recorder', 'viewer']")
             time.sleep(1.5)                 # the last messages, and a redraw (5 Hz)
             marks = page.evaluate('JSON.stringify(window.ndsmcView.events)')
             mode = page.evaluate('window.ndsmcView.mode')

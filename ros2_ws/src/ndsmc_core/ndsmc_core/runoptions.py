@@ -35,6 +35,8 @@ VIEW_PORT = str(next(s.default for s in params.VIEWER_SPECS if s.name == 'port')
 #: The parameter files of ``--params-dir``, in ROS's order.
 PARAM_FILES = ('common',) + params.NODE_NAMES
 DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT')
+#: ``--figures``: what the analysis at the end of a run draws (``ndsmc-analyze --figures``).
+FIGURES = ('all', 'none')
 #: ``--nodes`` accepts this short name of the observer.
 NODE_ALIASES = {'observer': OBSERVER}
 
@@ -81,6 +83,9 @@ OPTIONS: Tuple[Option, ...] = (
     Option('--domain-id', 'N', 'domain_id', None, 'explicit `ROS_DOMAIN_ID`',
            '`$ROS_DOMAIN_ID`, else 0'),
     Option('--no-record', None, 'record', True, 'do not record (no bag, no analysis)'),
+    Option('--figures', '|'.join(FIGURES), 'figures', 'all',
+           "the analysis's figures: all, or none (metrics, `report.md` and `signals.csv` "
+           'only, a few seconds sooner; `ndsmc-analyze BAG` draws them later)'),
     Option('--bag', 'NAME', 'bag', '', 'the bag is `BAGS/NAME/`, the node logs `BAGS/NAME.logs/`',
            'MODE_TIMING[_hw]_UTCSTAMP'),
     Option('--bags-dir', 'DIR', 'bags_dir', None, 'where bags go (BAGS)', '`bags/`'),
@@ -261,6 +266,8 @@ def check(o: RunOptions) -> None:
         if o.nodes:
             raise PlanError('--composed runs the three loop nodes on one host; not with '
                             '--nodes')
+    if o.figures not in FIGURES:
+        raise PlanError(f"--figures must be {_one_of(FIGURES)}, not '{o.figures}'")
     if o.discovery not in DISCOVERY_RANGES:
         raise PlanError(f'--discovery-range must be {_one_of(DISCOVERY_RANGES)}, not '
                         f"'{o.discovery}'")
