@@ -4,7 +4,8 @@
 # recorded by the project's recorder.
 # Only the bag itself (metadata.yaml, the .mcap parts) and the recorder's report are
 # kept; `ndsmc-analyze bags/reference/<mode>` makes the figures and report on demand.
-# tests/test_reference_bags.py fails when the current code records something else:
+# tests/test_graph_loop.py (test_current_code_records_the_reference_bag) fails when the
+# current code records something else:
 # then run this and commit the result with the change that caused it.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

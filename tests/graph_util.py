@@ -31,6 +31,8 @@ CONFIG = ROOT / 'config'
 PREFIX = ROOT / 'ros2_ws' / 'install' / 'ndsmc' / 'lib' / 'ndsmc'
 PARAM_FILES = [CONFIG / f'{n}.yaml' for n in ('common', 'plant_sim', 'neural_observer',
                                               'controller')]
+#: The paper's exact configuration, laid over PARAM_FILES (``run_loop.sh --params``).
+PAPER = CONFIG / 'variants' / 'paper.yaml'
 
 
 def _tree(proc: subprocess.Popen) -> List[psutil.Process]:
@@ -252,11 +254,14 @@ def _assert_converged(bag_dir, s, median_max, peak_max):
     assert y[tail].max() <= peak_max, (float(y[tail].max()), info)
 
 
-def offline_samples(mode: str, out: pathlib.Path, duration: float = 10.0
-                    ) -> Dict[str, np.ndarray]:
-    """``ndsmc-sim`` with the config/ parameter files: its samples.csv as columns."""
+def offline_samples(mode: str, out: pathlib.Path, duration: float = 10.0,
+                    extra_params: Sequence[pathlib.Path] = ()) -> Dict[str, np.ndarray]:
+    """``ndsmc-sim`` with the config/ parameter files (and ``extra_params`` over them).
+
+    Return its samples.csv as columns.
+    """
     cmd = ['ndsmc-sim', '--mode', mode, '--params', *map(str, PARAM_FILES),
-           '--duration', str(duration), '--out', str(out)]
+           *map(str, extra_params), '--duration', str(duration), '--out', str(out)]
     subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=120)
     path = out / 'samples.csv'
     if not path.exists():

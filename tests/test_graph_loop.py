@@ -1,8 +1,10 @@
 """The closed loop on the real node graph: plant_sim, neural_observer and controller in
 separate processes over DDS, started by scripts/run_loop.sh, recorded into a bag.
 
-- For each mode a 10 s lockstep run meets the thresholds of docs/metrics.md, and
-  its recorded signals equal ndsmc-sim's for the same parameter files to 1e-9.
+- For each mode a 10 s lockstep run with the paper's exact configuration
+  (config/variants/paper.yaml) meets the paper's thresholds of docs/metrics.md, its
+  recorded signals equal ndsmc-sim's for the same parameter files to 1e-9, and its bag
+  holds what the committed reference bag holds (tests/test_reference_bags.py).
 - A real-time run (the `make run` default: dsmc, 10 s) converges too.
 """
 
@@ -11,6 +13,7 @@ import pytest
 
 import graph_util
 import rosgraph
+from test_reference_bags import assert_records_the_reference_bag
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -25,13 +28,17 @@ THRESHOLDS = {  # metrics.md, paper settings
 
 @pytest.fixture(scope='module')
 def lockstep_runs(tmp_path_factory):
-    """One recorded 10 s lockstep run per mode: mode -> (CompletedProcess, bag dir)."""
+    """One recorded 10 s lockstep run per mode, the paper's configuration.
+
+    mode -> (CompletedProcess, bag dir).
+    """
     bags = tmp_path_factory.mktemp('bags')
     runs = {}
     for mode in MODES:
         with rosgraph.domain_id() as did:
             res = graph_util.run_loop(did, bags, f'{mode}_lockstep', '--mode', mode,
-                                      '--duration', '10', '--timing', 'lockstep')
+                                      '--duration', '10', '--timing', 'lockstep',
+                                      '--params', str(graph_util.PAPER))
         runs[mode] = (res, bags / f'{mode}_lockstep')
     return runs
 
@@ -63,7 +70,8 @@ def test_lockstep_signals_equal_offline_simulation(lockstep_runs, mode, tmp_path
     res, bag = lockstep_runs[mode]
     assert res.returncode == 0, res.stderr[-4000:]
     graph = graph_util.read_signals(bag)
-    offline = graph_util.offline_samples(mode, tmp_path / 'sim')
+    offline = graph_util.offline_samples(mode, tmp_path / 'sim',
+                                         extra_params=[graph_util.PAPER])
     assert len(graph['t']) == len(offline['t']) == 1000
     common = [c for c in offline if c in graph]
     # every signal the graph carries: state, truth, estimate, weights, controller
@@ -74,6 +82,13 @@ def test_lockstep_signals_equal_offline_simulation(lockstep_runs, mode, tmp_path
         assert 'X1hat0' in common and 'X2hat1' in common
     for c in common:
         np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_current_code_records_the_reference_bag(lockstep_runs, mode):
+    res, bag = lockstep_runs[mode]
+    assert res.returncode == 0, res.stderr[-4000:]
+    assert_records_the_reference_bag(bag, mode)
 
 
 def test_composed_lockstep_run_equals_offline_simulation(tmp_path):

@@ -1,13 +1,15 @@
 """The committed reference bags (bags/reference/<mode>/) still match what the current
 code records.
 
-Each test records a fresh 10 s lockstep run of the real graph (scripts/run_loop.sh with
+The committed bags are complete recorded runs. :func:`assert_records_the_reference_bag`
+compares one with a fresh 10 s lockstep run of the real graph (scripts/run_loop.sh with
 the paper's exact configuration, config/variants/paper.yaml; real nodes over DDS, the
-project's recorder) and compares it with the committed bag, both
-read back through the analysis package's reader: the same topics with the same types
-and layouts, the same message counts, and every recorded value equal to 1e-9 (lockstep
-is deterministic). Wall-clock fields of /plant/timing are not compared; their stamps
-are. When this fails after an intended change, regenerate the bags with
+project's recorder): tests/test_graph_loop.py makes those runs once per mode, checks
+them against the paper's thresholds and ``ndsmc-sim``, and calls it. Both bags are read
+back through the analysis package's reader: the same topics with the same types and
+layouts, the same message counts, and every recorded value equal to 1e-9 (lockstep is
+deterministic). Wall-clock fields of /plant/timing are not compared; their stamps are.
+When this fails after an intended change, regenerate the bags with
 scripts/make_reference_bags.sh and commit them with that change.
 """
 
@@ -18,13 +20,10 @@ import pytest
 from ndsmc_analysis.signals import read_run
 from ndsmc_core import topics
 
-import graph_util
-
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / 'bags' / 'reference'
-PAPER = ROOT / 'config' / 'variants' / 'paper.yaml'
 MODES = ('smc', 'dsmc', 'dsmc_ltro')
 # Columns of /plant/timing that are wall-clock readings, different in every run.
 WALL_CLOCK = {'state_pub_wall', 'command_arrival_wall'}
@@ -44,13 +43,9 @@ def test_reference_bag_is_a_complete_recorded_run(mode):
     assert not ref.warnings, ref.warnings
 
 
-@pytest.mark.parametrize('mode', MODES)
-def test_current_code_records_the_reference_bag(mode, ros_domain, tmp_path):
-    res = graph_util.run_loop(ros_domain, tmp_path, mode, '--mode', mode,
-                              '--timing', 'lockstep', '--duration', '10',
-                              '--params', str(PAPER))
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    new = read_run(tmp_path / mode)
+def assert_records_the_reference_bag(bag: pathlib.Path, mode: str) -> None:
+    """Assert that the lockstep run ``bag`` holds what the committed bag of ``mode`` holds."""
+    new = read_run(bag)
     ref = read_run(REFERENCE / mode)
 
     ndsmc_topics = {t for t in ref.topics}
