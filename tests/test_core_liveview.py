@@ -187,6 +187,18 @@ def test_the_label_chooses_the_layout_and_a_change_is_flagged():
     assert view.offer(topics.STATE.topic, '', _state(0.0)) is None
 
 
+def test_the_topics_of_one_layout_are_announced_and_not_flagged_again():
+    """The viewer advertises these channels at its start; take() does not flag them new."""
+    view = liveview.LiveView(50.0, [topics.STATE.topic, topics.INTERNALS.topic,
+                                    topics.PLANT_TIMING.topic, topics.COMMAND.topic])
+    assert view.announce() == [topics.STATE, topics.COMMAND]
+    view.offer(topics.STATE.topic, topics.STATE.label, _state(0.0))
+    view.offer(topics.INTERNALS.topic, topics.INTERNALS.label,
+               [0.0] + [1.0] * (topics.INTERNALS.size - 1))
+    assert [(o.layout, o.new_layout) for o in view.take(0.0)] == [
+        (topics.STATE, False), (topics.INTERNALS, True)]
+
+
 def test_served_topics_default_to_every_topic_and_are_checked():
     assert liveview.LiveView(50.0).topics == tuple(topics.LAYOUTS)
     assert liveview.LiveView(50.0, [topics.STATE.topic]).topics == (topics.STATE.topic,)

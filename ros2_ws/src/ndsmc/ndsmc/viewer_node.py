@@ -94,6 +94,11 @@ class ViewerNode(Node):
         self.events_channel = foxglove.Channel(liveview.EVENTS_CHANNEL,
                                                schema=liveview.EVENTS_SCHEMA,
                                                context=self.fg_context)
+        # the channels of the topics with one layout, before any client connects
+        # (liveview.LiveView.announce); the others once their first message says which
+        for layout in self.view.announce():
+            self.channels[layout.topic] = foxglove.Channel(
+                layout.topic, schema=liveview.json_schema(layout), context=self.fg_context)
         # the controller's mode, asked of its parameter service (liveview.mode_wanted)
         self._mode_client = AsyncParameterClient(self, liveview.CONTROLLER)
         self._asked_at: Optional[float] = None      # steady time of the pending ask

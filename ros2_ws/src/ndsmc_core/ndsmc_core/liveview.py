@@ -203,6 +203,21 @@ class LiveView:
         #: change-log messages offered, refused (not an event), dropped (too many waiting)
         self.events_offered = self.events_refused = self.events_dropped = 0
 
+    def announce(self) -> List[topics.Layout]:
+        """Return the layouts of the served topics that have only one, taken as sent.
+
+        The viewer advertises their channels at its start, before a client connects, and
+        :meth:`take` does not flag them as new. A channel first advertised while a client
+        is connected can be lost to that client (seen with the Foxglove SDK on a loaded
+        machine: the page's subscription to /plant/state was refused as an unknown
+        channel, and the page showed no y); only the topics whose layout follows the run
+        (the controller's internals, the plant's timing) are still advertised later.
+        """
+        out = [topics.LAYOUTS[t] for t in self.topics if len(topics.layouts_of(t)) == 1]
+        for layout in out:
+            self._sent_layout[layout.topic] = layout
+        return out
+
     def offer(self, topic: str, label: str, data: Sequence[float]) -> Optional[str]:
         """Keep ``data`` as the newest message of ``topic``; return why not, or None.
 

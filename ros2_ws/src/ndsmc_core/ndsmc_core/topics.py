@@ -20,14 +20,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Dict, Mapping, Sequence, Tuple
+from typing import Dict, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
 __all__ = [
     'Layout', 'STATE', 'UNCERTAINTY', 'ESTIMATE', 'WEIGHTS', 'COMMAND', 'INTERNALS',
     'INTERNALS_LTRO', 'PLANT_TIMING', 'PLANT_TIMING_ONSET', 'LAYOUTS', 'internals_layout',
-    'layout_for_label', 'LayoutError',
+    'layouts_of', 'layout_for_label', 'LayoutError',
 ]
 
 
@@ -169,6 +169,12 @@ def internals_layout(mode: str) -> Layout:
     return INTERNALS_LTRO if mode == 'dsmc_ltro' else INTERNALS
 
 
+def layouts_of(topic: str) -> List[Layout]:
+    """Return every known layout of ``topic`` (more than one where it follows the run)."""
+    return [lay for lay in (*LAYOUTS.values(), INTERNALS_LTRO, PLANT_TIMING_ONSET)
+            if lay.topic == topic]
+
+
 def layout_for_label(topic: str, label: str) -> Layout:
     """Return the known layout of ``topic`` whose label equals ``label``.
 
@@ -177,8 +183,7 @@ def layout_for_label(topic: str, label: str) -> Layout:
     LayoutError
         If the topic is unknown or the label matches none of its layouts.
     """
-    candidates = [lay for lay in (*LAYOUTS.values(), INTERNALS_LTRO, PLANT_TIMING_ONSET)
-                  if lay.topic == topic]
+    candidates = layouts_of(topic)
     if not candidates:
         raise LayoutError(f'{topic} is not an ndsmc topic')
     for lay in candidates:
