@@ -392,11 +392,11 @@ def _lifecycle_cli(node, transition, env):
 @pytest.mark.slow
 def test_run_loop_manual_lifecycle_runs_once_the_operator_activated_every_node(
         tmp_path, ros_domain):
+    import numpy as np
     from ndsmc_analysis.events import read_events
-    from test_graph_loop import THRESHOLDS
     env = rosgraph.ros_env(ros_domain)
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'lockstep',
-           '--duration', '10', '--manual-lifecycle', '--domain-id', str(ros_domain),
+           '--duration', '4', '--manual-lifecycle', '--domain-id', str(ros_domain),
            '--bags-dir', str(tmp_path), '--bag', 'manual', *graph_util.NO_FIGURES]
     nodes = ('controller', 'neural_observer', 'plant_sim')
     plant_log = tmp_path / 'manual.logs' / 'plant_sim.log'
@@ -424,10 +424,13 @@ def test_run_loop_manual_lifecycle_runs_once_the_operator_activated_every_node(
     assert 'lifecycle NODE configure' in out
     bag = tmp_path / 'manual'
     m = graph_util.metrics(bag)
-    assert m['samples'] == 1000
+    assert m['samples'] == 400
     assert m['messages_recorded'] == m['messages_expected']
-    for key, bound in THRESHOLDS['dsmc'].items():
-        assert m[key] <= bound, (key, m[key], bound)
+    # the run, once started, is the loop's: lockstep equals ndsmc-sim
+    graph = graph_util.read_signals(bag)
+    offline = graph_util.offline_samples('dsmc', tmp_path / 'sim', duration=4)
+    for c in ('x1', 'x2', 'x1hat', 'g1hat', 'v', 's1', 's2'):
+        np.testing.assert_allclose(graph[c], offline[c], rtol=0, atol=1e-9, err_msg=c)
     # every transition is in the bag's change log
     got = {(e['node'], e['transition']) for e in read_events(bag)
            if e['kind'] == 'lifecycle'}

@@ -31,11 +31,14 @@ from ndsmc_core import controllers, observer, params
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-# 8 s segments: on a loaded machine a real-time run may need several seconds longer
-# than the paper's to converge from x0 (deadline misses in the first, violent second).
-SWITCHES = ((8.0, 'dsmc_ltro'), (16.0, 'smc'), (24.0, 'dsmc'))
-T_GAIN = 31.0
-DURATION = 38.0
+# The first segment 8 s: on a loaded machine a real-time run may need several seconds
+# longer than the paper's to converge from x0 (deadline misses in the first, violent
+# second). The others 5 s: after a switch from a converged loop |y| stayed below 0.02 in
+# these runs (DSMC's own transient after SMC: 0.5 s), so their tails (the second half)
+# start 2.5 s after it.
+SWITCHES = ((8.0, 'dsmc_ltro'), (13.0, 'smc'), (18.0, 'dsmc'))
+T_GAIN = 23.5
+DURATION = 29.0
 
 
 def _value(v):
