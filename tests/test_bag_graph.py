@@ -214,16 +214,17 @@ def test_replay_keys_in_a_terminal(lockstep_bag, ros_domain, tmp_path):
 
 def test_run_loop_lockstep_records_every_topic(ros_domain, tmp_path):
     """scripts/run_loop.sh --timing lockstep records a complete, gapless bag."""
+    steps = 300
     res = subprocess.run(
         ['bash', bh.ROOT / 'scripts' / 'run_loop.sh', '--timing', 'lockstep',
-         '--duration', '10', '--bags-dir', tmp_path, '--bag', 'rl',
-         '--domain-id', str(ros_domain)],
+         '--duration', str(steps * 0.01), '--bags-dir', tmp_path, '--bag', 'rl',
+         '--domain-id', str(ros_domain), '--figures', 'none'],
         capture_output=True, text=True, timeout=300, start_new_session=True)
     bag = tmp_path / 'rl'
     assert (bag / 'metadata.yaml').is_file(), res.stdout + res.stderr
     assert bag_cli.verify(bag) == []
     assert bh.rosbags_counts(bag) == bh.mcap_counts(bag)
     for name in LOOP_TOPICS:
-        assert len(bh.rosbags_stamps(bag, name)) == STEPS, name
+        assert len(bh.rosbags_stamps(bag, name)) == steps, name
     custom = bagmeta.read_metadata(bag)['custom_data']
     assert custom['mode'] == 'dsmc' and custom['timing'] == 'lockstep'
