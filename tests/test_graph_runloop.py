@@ -244,6 +244,11 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     assert np.abs(np.asarray(sig['v'])).max() <= 1000.0 + 1e-9      # v_max
     log = (bags / 'resp.logs' / 'neural_observer.log').read_text()
     assert 'joined a running loop' in log, log[-2000:]
+    # each restarted process logs when each of its inputs began to flow
+    again = (bags / 'resp.logs' / 'controller.log').read_text().split(
+        'controller restarted')[-1]
+    for topic in (topics.STATE.topic, topics.ESTIMATE.topic):
+        assert f'first message on {topic} (stamp ' in again, again[-2000:]
     report = (bag / 'report.md').read_text()
     assert '## Gaps and outages' in report
     rows = [ln for ln in report.splitlines()

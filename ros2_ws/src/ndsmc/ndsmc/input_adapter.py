@@ -36,10 +36,24 @@ class RunnerAdapter:
         self.throttle = messages.WarnThrottle(self._logger)
         self.publishers = publishers
         self._on_changed = on_changed
+        self._silent: set = set()
 
-    def callback(self, method) -> Callable:
-        """Return ``fn(msg, info)`` feeding ``method`` (for ``executor.subscription_callback``)."""
-        return lambda msg, info: self.feed(method, msg, info)
+    def callback(self, method, topic: str) -> Callable:
+        """Return ``fn(msg, info)`` feeding ``method`` (for ``executor.subscription_callback``).
+
+        The first message of ``topic`` this process receives is logged with its stamp:
+        after a respawn the log shows when each input began to flow (DDS matching).
+        """
+        self._silent.add(topic)
+
+        def fn(msg, info):
+            if topic in self._silent:
+                self._silent.discard(topic)
+                off = msg.layout.data_offset
+                stamp = float(msg.data[off]) if 0 <= off < len(msg.data) else None
+                self._logger.info(f'first message on {topic} (stamp {stamp!r})')
+            self.feed(method, msg, info)
+        return fn
 
     def feed(self, method, msg, info=None) -> None:
         """Unpack ``msg`` (and rclpy's message ``info``), call ``method``, carry it out."""

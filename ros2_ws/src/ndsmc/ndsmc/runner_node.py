@@ -75,7 +75,7 @@ class RunnerNode(node_support.ManagedNode):
         for lay, method in inputs:
             self._own('sub', self.create_subscription(
                 Float64MultiArray, lay.topic,
-                subscription_callback(self._io.callback(method)), qos))
+                subscription_callback(self._io.callback(method, lay.topic)), qos))
         self._own('timer', self.create_timer(settings.diagnostics_period_s,
                                              self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME)))
