@@ -45,14 +45,7 @@ def figures(t, x1, stall=None) -> dict:
     t, y = np.asarray(t, dtype=float), np.abs(np.asarray(x1, dtype=float))
     out = {'y_tail_max': float(y[t >= t[0] + (t[-1] - t[0]) / 2].max())}
     if stall:
-        end = stall[0] + stall[1]
-        bad = np.flatnonzero((t >= end) & (y > simgraph.CONVERGED_Y))
-        if bad.size == 0:
-            out['recovery_s'] = 0.0
-        elif bad[-1] + 1 < t.size:
-            out['recovery_s'] = float(t[bad[-1] + 1] - end)
-        else:
-            out['recovery_s'] = None
+        out['recovery_s'] = simgraph.recovery_time(t, y, stall[0] + stall[1])
     return out
 
 

@@ -129,6 +129,16 @@ def test_each_fault_class_keeps_the_invariants_and_recovers(fault, recovery_boun
     assert m['converged'], m['y_tail_max']
 
 
+def test_recovery_time_is_from_the_end_until_y_stays_in_the_band():
+    t = np.arange(10) * 0.5                     # 0.0 .. 4.5
+    y = np.array([0.5, 0.3, 0.01, 0.05, -0.03, 0.01, 0.0, 0.01, -0.01, 0.0])
+    assert simgraph.recovery_time(t, y, 1.0) == 2.5 - 1.0   # last outside at 2.0
+    assert simgraph.recovery_time(t, y, 2.5) == 0.0          # never outside after 2.5
+    assert simgraph.recovery_time(t, y, 0.0, stop=2.0) is None   # outside up to the stop
+    assert simgraph.recovery_time(t, y, 5.0) is None         # no sample after the end
+    assert simgraph.recovery_time(t, np.r_[y[:-1], 0.5], 1.0) is None   # out at the last
+
+
 def test_a_killed_controller_leaves_the_plant_without_commands_only_while_it_is_gone():
     # The outage is the respawn delay plus the start-up, plus at most one period and
     # the command latency (2-8 ms, 20-60 ms more for a late one): the new controller

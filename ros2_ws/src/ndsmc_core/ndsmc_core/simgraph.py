@@ -547,6 +547,26 @@ def run_scenario(sc: Scenario, common: CommonParams = CommonParams(),
             'log': list(g.log), 'faults': sc.faults, 'diverged': False}
 
 
+def recovery_time(t: np.ndarray, y: np.ndarray, end: float,
+                  stop: float = math.inf) -> Optional[float]:
+    """Return the time from ``end`` until |y| stays within :data:`CONVERGED_Y` up to ``stop``.
+
+    ``t``, ``y``: the samples and |x1| (or x1). 0.0 if it never leaves the band after
+    ``end``; None if there is no sample in [end, stop) or |y| is outside the band at the
+    last one.
+    """
+    t, y = np.asarray(t, dtype=float), np.abs(np.asarray(y, dtype=float))
+    after = (t >= end) & (t < stop)
+    bad = np.flatnonzero(after & (y > CONVERGED_Y))
+    if not after.any():
+        return None
+    if bad.size == 0:
+        return 0.0
+    if bad[-1] + 1 < t.size and t[bad[-1] + 1] < stop:
+        return float(t[bad[-1] + 1] - end)
+    return None
+
+
 def summarise(result: Mapping, sc: Scenario, v_max: float = math.inf) -> Dict[str, object]:
     """Return the scenario's figures: convergence, invariants and each fault's recovery.
 
@@ -577,16 +597,7 @@ def summarise(result: Mapping, sc: Scenario, v_max: float = math.inf) -> Dict[st
     for i, f in enumerate(faults):
         stop = faults[i + 1].at if i + 1 < len(faults) else math.inf
         win = (t >= f.at) & (t < stop)
-        after = (t >= f.end) & (t < stop)
-        bad = np.flatnonzero(after & (y > CONVERGED_Y))
-        if not after.any():
-            rec = None
-        elif bad.size == 0:
-            rec = 0.0
-        elif bad[-1] + 1 < t.size and t[bad[-1] + 1] < stop:
-            rec = float(t[bad[-1] + 1] - f.end)
-        else:
-            rec = None
+        rec = recovery_time(t, y, f.end, stop)
         rows.append({'kind': f.kind, 'target': f.target, 'at': f.at, 'end': f.end,
                      'peak_y': float(y[win].max()) if win.any() else None,
                      'outage_s': float(age[win].max()) if win.any() else None,
