@@ -82,8 +82,9 @@ def test_page_plots_the_runs_values_in_headless_chromium(ros_domain, tmp_path):
             _wait_for('the page to connect', lambda: page.evaluate(
                 'Boolean(window.ndsmcView && window.ndsmcView.connected)'))
             # the plant starts once this viewer (started here, not by run_loop) subscribes
-            # its state too: seen on a loaded machine, the viewer's subscription matched
-            # only after the 4 s run, and the page had no y at all
+            # its state too, so that the page can see the run from its first step (the
+            # page's missing y on a loaded machine was the viewer's channels, advertised
+            # while the page was connected: liveview.LiveView.announce)
             res = graph_util.run_loop(
                 ros_domain, tmp_path, 'paged', '--duration', '4', '--timing', 'real_time',
                 '--param', f"controller:schedule:=['{SWITCH_AT}: mode=smc']",
