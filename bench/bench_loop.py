@@ -25,6 +25,10 @@ baseline and their ratio; JSON goes to bench/results/bench_loop_<UTC time>.json.
 
 - ndsmc composed (``--composed``): plant_sim, the observer and the controller as nodes of
   one process and one executor, against the separate processes of the same run.
+- a second bare relay with the nodes' topology (``--role ROLE --fanout``): every topic
+  the loop nodes publish and take, in the nodes' order, sizes, labels and QoS depths,
+  still no math and no validation. The nodes against it leave only their own per-message work;
+  it against the three-hop relay is what the topology costs.
 
 ``--dt 0.001`` runs everything (nodes, relay, figures) at 1 kHz.
 
@@ -53,48 +57,95 @@ DT = 0.01
 
 
 # ----------------------------------------------------------------------- the baseline
-def relay(role: str, timing: str, duration: float, out: str) -> int:
-    """One process of the bare relay (run as ``bench_loop.py --role ROLE``)."""
+def relay(role: str, timing: str, duration: float, out: str, fanout: bool = False) -> int:
+    """One process of the bare relay (run as ``bench_loop.py --role ROLE [--fanout]``).
+
+    ``fanout``: the nodes' own topology instead of three hops: every topic the loop
+    nodes publish and subscribe (the plant's /plant/timing before and /plant/uncertainty
+    after each state, the observer's /observer/weights, the controller's
+    /controller/internals; the controller also takes /plant/state, the observer
+    /controller/command and /plant/timing), with the nodes' message sizes and QoS
+    depths (``config/``), and still no math and no validation. What is left between it
+    and the nodes is their Python.
+    """
     import rclpy
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
+    from ndsmc import messages
     from ndsmc.executor import make_executor, spin_step
+    from ndsmc_core import topics
     rclpy.init()
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    if fanout:      # the nodes' depths (config/*.yaml: qos_publisher_depth, qos_depth)
+        qos_pub = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    else:
+        qos_pub = qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     node = Node(f'relay_{role}')
     ex = make_executor()           # NDSMC_EXECUTOR, as the nodes
     ex.add_node(node)
     # as the nodes: a steady poll timer bounds the untimed waits of rclpy's executor
     node.create_timer(0.1, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def msg_of(values):
+    def msg_of(values, layout=None):
+        if fanout and layout is not None:    # labelled, as the nodes send them
+            return messages.to_msg(layout, values)
         m = Float64MultiArray()
         m.data = values
         return m
 
+    def publisher(layout):
+        return node.create_publisher(Float64MultiArray, layout.topic, qos_pub)
+
+    def sink(layout):   # a subscription that only takes the message, as a node must
+        node.create_subscription(Float64MultiArray, layout.topic, lambda m: None, qos)
+
     if role == 'observer':
-        pub = node.create_publisher(Float64MultiArray, '/observer/estimate', qos)
-        node.create_subscription(
-            Float64MultiArray, '/plant/state',
-            lambda m: pub.publish(msg_of([m.data[0], m.data[1], m.data[2]] + [0.0] * 6)), qos)
+        pub = publisher(topics.ESTIMATE)
+        extra = publisher(topics.WEIGHTS) if fanout else None
+
+        def on_state(m):
+            pub.publish(msg_of([m.data[0], m.data[1], m.data[2]]
+                               + [0.0] * (topics.ESTIMATE.size - 3), topics.ESTIMATE))
+            if extra is not None:
+                extra.publish(msg_of([m.data[0]] + [0.0] * (topics.WEIGHTS.size - 1),
+                                     topics.WEIGHTS))
+        node.create_subscription(Float64MultiArray, topics.STATE.topic, on_state, qos)
+        if fanout:
+            sink(topics.COMMAND)
+            sink(topics.PLANT_TIMING)
     elif role == 'controller':
-        pub = node.create_publisher(Float64MultiArray, '/controller/command', qos)
-        node.create_subscription(Float64MultiArray, '/observer/estimate',
-                                 lambda m: pub.publish(msg_of([m.data[0], 0.0])), qos)
+        pub = publisher(topics.COMMAND)
+        extra = publisher(topics.INTERNALS) if fanout else None
+
+        def on_estimate(m):
+            pub.publish(msg_of([m.data[0], 0.0], topics.COMMAND))
+            if extra is not None:
+                extra.publish(msg_of([m.data[0]] + [0.0] * (topics.INTERNALS.size - 1),
+                                     topics.INTERNALS))
+        node.create_subscription(Float64MultiArray, topics.ESTIMATE.topic, on_estimate, qos)
+        if fanout:
+            sink(topics.STATE)
     else:
         n = int(round(duration / DT))
-        pub = node.create_publisher(Float64MultiArray, '/plant/state', qos)
+        pub = publisher(topics.STATE)
+        timing_pub = publisher(topics.PLANT_TIMING) if fanout else None
+        unc_pub = publisher(topics.UNCERTAINTY) if fanout else None
         st = {'k': -1, 'pub': [], 'arr': [], 'started': False, 'done': False}
         wall = Clock(clock_type=ClockType.STEADY_TIME)
 
         def publish_next():
+            if timing_pub is not None and st['k'] >= 0:     # step k's echo, as the plant
+                timing_pub.publish(msg_of([st['k'] * DT, 0.0, 0.0, st['k'] * DT],
+                                          topics.PLANT_TIMING))
             st['k'] += 1
             st['arr'].append(-1.0)
             st['pub'].append(time.time())
-            pub.publish(msg_of([st['k'] * DT, 0.0, 0.0]))
+            pub.publish(msg_of([st['k'] * DT, 0.0, 0.0], topics.STATE))
+            if unc_pub is not None:
+                unc_pub.publish(msg_of([st['k'] * DT, 0.0, 0.0], topics.UNCERTAINTY))
 
         def on_command(m):
             now = time.time()
@@ -114,10 +165,11 @@ def relay(role: str, timing: str, duration: float, out: str) -> int:
                 return
             publish_next()
 
-        node.create_subscription(Float64MultiArray, '/controller/command', on_command, qos)
+        node.create_subscription(Float64MultiArray, topics.COMMAND.topic, on_command, qos)
         t0 = time.monotonic()
-        while (pub.get_subscription_count() < 1
-               or node.count_publishers('/controller/command') < 1
+        subscribers = 2 if fanout else 1
+        while (pub.get_subscription_count() < subscribers
+               or node.count_publishers(topics.COMMAND.topic) < 1
                or time.monotonic() - t0 < 1.0):
             ex.spin_once(timeout_sec=0.05)
         settle = time.monotonic() + 1.0
@@ -178,16 +230,18 @@ class CpuSampler:
         return [100.0 * (b - a) / (w1 - w0) for a, b in zip(c0, c1)]
 
 
-def run_baseline(timing: str, duration: float, tmp: pathlib.Path, executor: str = 'events'):
+def run_baseline(timing: str, duration: float, tmp: pathlib.Path, executor: str = 'events',
+                 fanout: bool = False):
     import graph_util
     import rosgraph
-    out = tmp / f'relay_{timing}_{executor}.json'
+    out = tmp / f'relay_{timing}_{executor}_{fanout}.json'
     with rosgraph.domain_id() as did:
         env = rosgraph.ros_env(did)
         env['NDSMC_EXECUTOR'] = executor
-        log = open(tmp / f'relay_{timing}_{executor}.log', 'w')
+        log = open(tmp / f'relay_{timing}_{executor}_{fanout}.log', 'w')
         me = [sys.executable, __file__, '--timing', timing, '--duration', str(duration),
-              '--dt', repr(DT), '--out', str(out), '--role']
+              '--dt', repr(DT), '--out', str(out), *(['--fanout'] if fanout else []),
+              '--role']
         procs = [_spawn(me + ['controller'], env, log), _spawn(me + ['observer'], env, log)]
         plant = _spawn(me + ['plant'], env, log)
         cpu = CpuSampler(procs + [plant])
@@ -316,11 +370,13 @@ def main(argv=None) -> int:
     ap.add_argument('--timing', default='real_time')
     ap.add_argument('--dt', type=float, default=0.01, help='sampling period [s]')
     ap.add_argument('--out')
+    ap.add_argument('--fanout', action='store_true',
+                    help="with --role: the relay with the nodes' topology")
     args = ap.parse_args(argv)
     global DT
     DT = args.dt
     if args.role:
-        return relay(args.role, args.timing, args.duration, args.out)
+        return relay(args.role, args.timing, args.duration, args.out, args.fanout)
 
     results = {}
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmpd:
@@ -334,6 +390,8 @@ def main(argv=None) -> int:
                 'baseline': figures(*run_baseline(timing, args.duration, tmp, ex), timing)}
         composed = figures(*run_ndsmc('real_time', args.duration, args.mode, tmp, 'events',
                                       composed=True), 'real_time')
+        fanout = figures(*run_baseline('real_time', args.duration, tmp, 'events',
+                                       fanout=True), 'real_time')
     rows = [('real_time', 'latency_ms_p50'), ('real_time', 'latency_ms_p99'),
             ('real_time', 'period_jitter_ms_p99'), ('real_time', 'deadline_misses'),
             ('real_time', 'cpu_percent_mean'), ('real_time', 'cpu_percent_max'),
@@ -369,6 +427,18 @@ def main(argv=None) -> int:
         composed, results['events/real_time']['ndsmc'],
         ('cpu_percent_sum', 'latency_ms_p50', 'latency_ms_p99', 'period_jitter_ms_p99',
          'deadline_misses'))
+    fanout_table = compare(
+        "ndsmc vs a bare relay with the nodes' topology (every topic, size and QoS depth "
+        'of the loop nodes, no math; EventsExecutor, real time)', ('ndsmc', 'fanout'),
+        results['events/real_time']['ndsmc'], fanout,
+        ('latency_ms_p50', 'latency_ms_p99', 'period_jitter_ms_p99', 'deadline_misses',
+         'cpu_percent_mean', 'cpu_percent_max'))
+    hops_table = compare(
+        "the relay with the nodes' topology vs the three-hop relay (EventsExecutor, real "
+        'time): what the topology itself costs', ('fanout', 'relay'),
+        fanout, results['events/real_time']['baseline'],
+        ('latency_ms_p50', 'latency_ms_p99', 'period_jitter_ms_p99', 'deadline_misses',
+         'cpu_percent_mean', 'cpu_percent_max'))
     outdir = ROOT / 'bench' / 'results'
     outdir.mkdir(parents=True, exist_ok=True)
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
@@ -377,6 +447,8 @@ def main(argv=None) -> int:
                                 'cpus': os.cpu_count(), 'results': results,
                                 'dt': DT, 'table': table, 'composed': composed,
                                 'composed_table': composed_table,
+                                'fanout': fanout, 'fanout_table': fanout_table,
+                                'fanout_vs_relay_table': hops_table,
                                 'executor_table': executor_table}, indent=2))
     print(f'JSON: {path}')
     return 0
