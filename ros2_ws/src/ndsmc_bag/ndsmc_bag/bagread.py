@@ -20,6 +20,7 @@ on its own. So a 10 min bag needs no Python work per message besides the read it
 
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -182,24 +183,49 @@ class _Rejected(Exception):
 _MIXABLE = {topics.INTERNALS.topic: (topics.INTERNALS, topics.INTERNALS_LTRO)}
 
 
-def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
-            rejected: Dict[str, int]):
+class _RawTopic:
+    """The raw messages of one topic as read: one byte buffer, their lengths, log times.
+
+    Held as a list of ``bytes`` (and of ints) a long bag took twice its payload: each
+    small object's header and the list's pointer (a 10 min bag at 100 Hz, 420,000
+    messages of 60 bytes on average: 53 MB of bytes objects and 14 MB of ints).
+    """
+
+    def __init__(self):
+        self.buf = bytearray()
+        self.lengths = array('q')
+        self.log_ns = array('q')
+
+    def add(self, log_ns: int, raw: bytes) -> None:
+        self.buf += raw
+        self.lengths.append(len(raw))
+        self.log_ns.append(log_ns)
+
+
+def _decode(topic: str, raw_topic: _RawTopic, warn: List[str], rejected: Dict[str, int]):
     """Decode all raw messages of one topic; see the module docstring.
 
     Messages that fail the layout check, carry a non-finite value or an outlying stamp
     are left out and counted in ``rejected`` (reason -> count). Returns ``(layout,
     log_ns, rows)`` of the good messages in log-time order, or None if none is good.
     """
-    n = len(raws)
-    lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
+    lengths = np.frombuffer(raw_topic.lengths, dtype=np.int64)
+    log_ns = np.frombuffer(raw_topic.log_ns, dtype=np.int64)
+    n = lengths.size
+    offsets = np.zeros(n, dtype=np.int64)
+    np.cumsum(lengths[:-1], out=offsets[1:])
+    whole = memoryview(raw_topic.buf)
     lay_of: List[Optional[topics.Layout]] = [None] * n
     data_of: Dict[int, np.ndarray] = {}
     blocks = []   # (indices, layout, rows) decoded in one vectorised step
     first_detail: Dict[str, str] = {}
 
+    def raw(i: int) -> bytes:
+        return bytes(whole[offsets[i]:offsets[i] + lengths[i]])
+
     def one(i):
         try:
-            lay_of[i], data_of[i] = _decode_one(topic, raws[i], warn)
+            lay_of[i], data_of[i] = _decode_one(topic, raw(i), warn)
         except _Rejected as rej:
             rejected[rej.reason] = rejected.get(rej.reason, 0) + 1
             first_detail.setdefault(rej.reason, str(rej))
@@ -213,13 +239,16 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
             for i in idx[1:]:
                 one(int(i))
             continue
-        first = raws[i0]
         nbytes = 8 * layout.size
         head = int(length) - nbytes
-        buf = np.frombuffer(b''.join(raws[i] for i in idx), dtype=np.uint8)
+        if idx.size == n:      # every message of the topic is this long: the buffer as is
+            buf = np.frombuffer(raw_topic.buf, dtype=np.uint8)
+        else:
+            buf = np.frombuffer(b''.join(whole[o:o + length] for o in offsets[idx]),
+                                dtype=np.uint8)
         buf = buf.reshape(idx.size, int(length))
         same = np.all(buf[:, :head] == buf[0, :head], axis=1)
-        dtype = '<f8' if first[1] == 1 else '>f8'
+        dtype = '<f8' if buf[0, 1] == 1 else '>f8'
         good = idx[same]
         rows = np.ascontiguousarray(buf[same, head:]).view(dtype).reshape(-1, layout.size)
         blocks.append((good, layout, rows.astype(float)))
@@ -230,7 +259,7 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
             one(int(i))
     # The topic's layout: the one most of its messages carry (ties: the first logged).
     votes: Dict[str, List[int]] = {}
-    order_log = np.argsort(np.asarray(log_ns, dtype=np.int64), kind='stable')
+    order_log = np.argsort(log_ns, kind='stable')
     for i in order_log:
         lay = lay_of[int(i)]
         if lay is not None:
@@ -286,7 +315,7 @@ def _decode(topic: str, log_ns: List[int], raws: List[bytes], warn: List[str],
     if not keep.any():
         return None
     sel = np.flatnonzero(keep)
-    log = np.asarray(log_ns, dtype=np.int64)[sel]
+    log = log_ns[sel]
     order = np.argsort(log, kind='stable')
     return layout, log[order], rows_out[sel][order], optional
 
@@ -414,8 +443,7 @@ def read_bag(path, topic_names: Sequence[str]) -> BagContents:
     paths, is_dir_bag = _storage_paths(path)
     warn: List[str] = []
     custom: Dict[str, str] = {}
-    per_topic_ns: Dict[str, List[int]] = {}
-    per_topic_raw: Dict[str, List[bytes]] = {}
+    per_topic_raw: Dict[str, _RawTopic] = {}
     msgtypes: Dict[str, str] = {}
     other: Dict[str, Tuple[str, int]] = {}
     bag_info: Dict[str, object] = {'storage': None, 'files': [], 'ros_distro': None,
@@ -454,8 +482,10 @@ def read_bag(path, topic_names: Sequence[str]) -> BagContents:
                     other[conn.topic] = (typ, cnt)
             if conns:
                 for conn, ts, raw in reader.messages(connections=conns):
-                    per_topic_ns.setdefault(conn.topic, []).append(ts)
-                    per_topic_raw.setdefault(conn.topic, []).append(raw)
+                    acc = per_topic_raw.get(conn.topic)
+                    if acc is None:
+                        acc = per_topic_raw[conn.topic] = _RawTopic()
+                    acc.add(ts, raw)
             # Counts of the other topics from the reader's index, without reading them.
             for conn in reader.connections:
                 if conn.topic not in wanted:
@@ -479,8 +509,7 @@ def read_bag(path, topic_names: Sequence[str]) -> BagContents:
     for topic in wanted:
         if topic in per_topic_raw:
             rej: Dict[str, int] = {}
-            got = _decode(topic, per_topic_ns.pop(topic), per_topic_raw.pop(topic), warn,
-                          rej)
+            got = _decode(topic, per_topic_raw.pop(topic), warn, rej)
             if rej:
                 rejected[topic] = dict(sorted(rej.items()))
             if got is not None:
