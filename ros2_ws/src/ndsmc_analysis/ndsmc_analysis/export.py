@@ -57,12 +57,22 @@ def write_csv(path: Path, run) -> List[str]:
     for topic, ns in run.record_log_ns.items():
         cols.append('log_t_' + topic.strip('/').replace('/', '_'))
         data.append(np.where(ns >= 0, (ns - t0) * 1e-9, np.nan))
-    buf = io.StringIO()
-    np.savetxt(buf, np.column_stack(data), fmt='%.17g', delimiter=',',
-               header=','.join(cols), comments='')
-    # 't' (first) is never missing, so every NaN field follows a comma
-    Path(path).write_text(buf.getvalue().replace(',nan', ','))
+    table = np.column_stack(data)
+    with Path(path).open('w') as out:
+        out.write(','.join(cols) + '\n')
+        # In blocks of rows: the text of a whole long run at once took several times
+        # its size (a 10 min bag: 120 MB more at the peak of the analysis).
+        for start in range(0, len(table), _CSV_BLOCK_ROWS):
+            buf = io.StringIO()
+            np.savetxt(buf, table[start:start + _CSV_BLOCK_ROWS], fmt='%.17g',
+                       delimiter=',')
+            # 't' (first) is never missing, so every NaN field follows a comma
+            out.write(buf.getvalue().replace(',nan', ','))
     return cols
+
+
+#: Rows of signals.csv formatted at a time (write_csv).
+_CSV_BLOCK_ROWS = 4096
 
 
 #: PlotJuggler panes: (title, curves); a curve is shown only if it is a CSV column.
