@@ -12,8 +12,10 @@ Measured in the same process, per bag:
 - analysis: ``ndsmc-analyze BAG`` end to end (read, metrics.json, every figure, CSV,
   PlotJuggler layout, report.md), in-process, imports already done;
 
-reported in seconds and as ratios to the baseline. Best of ``REPEATS`` runs. Results go to
-bench/results/bench_analysis.json.
+reported in seconds and as ratios to the baseline. Best of ``REPEATS`` runs. Then, once
+each, the peak of Python's traced memory (``tracemalloc``: numpy's arrays included) of
+the baseline, of ``read_run`` and of writing signals.csv, in MiB and as ratios to the
+baseline's. Results go to bench/results/bench_analysis.json.
 
 Usage: python bench/bench_analysis.py [--long-s 600] [--repeats 3]
 """
@@ -28,6 +30,7 @@ import shutil
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 import matplotlib
@@ -58,6 +61,16 @@ def baseline(path: Path) -> int:
             ts.deserialize_cdr(raw, MSGTYPE)
             n += 1
     return n
+
+
+def peak_mib(fn) -> float:
+    """Return the peak traced memory of ``fn()`` [MiB] (tracemalloc, one frame)."""
+    tracemalloc.start(1)
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
 
 
 def best(fn, repeats: int):
@@ -98,6 +111,9 @@ def bench_bag(tmp: Path, duration: float, repeats: int) -> dict:
         rc = analyze.main([str(bag_path), '--out', str(out), '-q'])
         assert rc == 0
     full_s, _ = best(full, repeats)
+    base_mib = peak_mib(lambda: baseline(bag_path))
+    read_mib = peak_mib(lambda: signals.read_run(bag_path))
+    csv_mib = peak_mib(lambda: export.write_csv(out / 'signals.csv', run))
     return {
         'duration_s': duration,
         'steps': int(samples['t'].size),
@@ -115,6 +131,11 @@ def bench_bag(tmp: Path, duration: float, repeats: int) -> dict:
         'ratio_read_run_to_baseline': read_s / base_s,
         'ratio_analysis_to_baseline': full_s / base_s,
         'analysis_us_per_message': full_s / n_msgs * 1e6,
+        'baseline_peak_mib': base_mib,
+        'read_run_peak_mib': read_mib,
+        'csv_peak_mib': csv_mib,
+        'ratio_read_run_peak_to_baseline': read_mib / base_mib,
+        'ratio_csv_peak_to_baseline': csv_mib / base_mib,
     }
 
 
@@ -149,6 +170,13 @@ def main(argv=None) -> int:
               f'{r["figures_s"]:>9.3f} {r["csv_s"]:>6.3f} '
               f'{r["analysis_s"]:>10.3f} {r["ratio_read_run_to_baseline"]:>9.2f} '
               f'{r["ratio_analysis_to_baseline"]:>13.2f}')
+    print(f'\n{"bag":>8} {"baseline peak MiB":>17} {"read_run peak MiB":>17} '
+          f'{"csv peak MiB":>12} {"read/base":>9} {"csv/base":>8}')
+    for r in rows:
+        print(f'{r["duration_s"]:>7g}s {r["baseline_peak_mib"]:>17.1f} '
+              f'{r["read_run_peak_mib"]:>17.1f} {r["csv_peak_mib"]:>12.1f} '
+              f'{r["ratio_read_run_peak_to_baseline"]:>9.2f} '
+              f'{r["ratio_csv_peak_to_baseline"]:>8.2f}')
     out = ROOT / 'results'
     out.mkdir(exist_ok=True)
     (out / 'bench_analysis.json').write_text(json.dumps(result, indent=2) + '\n')
