@@ -384,6 +384,34 @@ def test_plan_from_argv_checks_the_files_and_the_executables(tmp_path):
     assert runplan.plan_from_argv(['--help'], str(tmp_path)) is None
 
 
+def test_the_nodes_get_the_projects_fast_dds_profile_unless_the_caller_names_one():
+    argv = ['--params-dir', str(CONFIG)]
+    p = runplan.plan_from_argv(argv, str(ROOT), ros2=True, stamp='x', environ={})
+    assert p.env()[runplan.DDS_PROFILE_ENV] == str(ROOT / 'config' / 'fastdds.xml')
+    assert 'export FASTRTPS_DEFAULT_PROFILES_FILE=' in runplan.shell_text(p)
+    own = {runplan.DDS_PROFILE_ENV: '/my/profile.xml'}
+    p = runplan.plan_from_argv(argv, str(ROOT), ros2=True, stamp='x', environ=own)
+    assert runplan.DDS_PROFILE_ENV not in p.env()     # the caller's is inherited, kept
+    # docker/compose.yaml's services run without it
+    assert runplan.DDS_PROFILE_ENV not in runplan.compose_plan().env()
+
+
+def test_the_fast_dds_profile_sets_what_it_says():
+    """config/fastdds.xml: a default participant and writer profile, the documented times."""
+    import xml.etree.ElementTree as ET
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.parse(ROOT / runplan.DDS_PROFILE).getroot()
+
+    def seconds(path):
+        el = root.find(path, ns)
+        return int(el.find('f:sec', ns).text) + int(el.find('f:nanosec', ns).text) * 1e-9
+    part = 'f:participant[@is_default_profile="true"]/f:rtps/f:builtin/f:discovery_config/'
+    assert seconds(part + 'f:leaseAnnouncement') == pytest.approx(0.2)
+    assert seconds(part + 'f:leaseDuration') == pytest.approx(10.0)
+    writer = 'f:data_writer[@is_default_profile="true"]/f:times/f:heartbeatPeriod'
+    assert seconds(writer) == pytest.approx(0.1)
+
+
 # ------------------------------------------------------------------------ events
 def test_events_are_json_whatever_the_names(tmp_path):
     path = str(tmp_path / 'events.json')

@@ -50,6 +50,12 @@ KILL_GRACE = 1.0
 #: Where the colcon install puts the executables (what ``ros2 run ndsmc EXE`` runs).
 PREFIX = pathlib.PurePosixPath('ros2_ws/install/ndsmc/lib/ndsmc')
 
+#: The variable that names Fast DDS's XML profiles file (Fast DDS 2.x, the pinned rmw).
+DDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+#: The project's Fast DDS profile, relative to the repository (config/fastdds.xml says
+#: what it sets and why): run_loop's nodes get it unless the caller names one.
+DDS_PROFILE = pathlib.PurePosixPath('config/fastdds.xml')
+
 
 def ros_double(text: str, fmt: str) -> str:
     """Return ``text`` as a ROS double literal (with a decimal point), printf-style."""
@@ -81,6 +87,9 @@ class Plan:
         executable's path in :attr:`prefix`.
     prefix : str
         The install directory of the executables.
+    dds_profile : str
+        The Fast DDS profiles file the nodes get (:data:`DDS_PROFILE_ENV`); '' for none
+        (the caller's own, or docker/compose.yaml's services).
     """
 
     options: RunOptions
@@ -88,6 +97,7 @@ class Plan:
     stamp: str = '00000000-000000'
     launcher: Tuple[str, ...] = ()
     prefix: str = str(PREFIX)
+    dds_profile: str = ''
 
     # ---------------------------------------------------------------- values
     @property
@@ -222,6 +232,8 @@ class Plan:
                'PYTHONUNBUFFERED': '1', STATUS_ENV: self.status_file}
         if o.static_peers:   # Jazzy separates static peers by ';'
             out['ROS_STATIC_PEERS'] = o.static_peers.replace(',', ';')
+        if self.dds_profile:
+            out[DDS_PROFILE_ENV] = self.dds_profile
         return out
 
     # --------------------------------------------------------- command lines
@@ -517,7 +529,8 @@ OVERRIDES_TOKEN = '@OVERRIDES@'
 
 
 def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
-                   stamp: Optional[str] = None) -> Optional[Plan]:
+                   stamp: Optional[str] = None,
+                   environ: Optional[Dict[str, str]] = None) -> Optional[Plan]:
     """Return the plan of run_loop's arguments ``argv`` (None for ``--help``).
 
     Parameters
@@ -531,6 +544,10 @@ def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
         install prefix, and each must be there.
     stamp : str, optional
         The UTC time for the default bag name; now without it.
+    environ : dict, optional
+        The caller's environment (``os.environ`` without it): a Fast DDS profiles file
+        named there (:data:`DDS_PROFILE_ENV`) is kept, else the nodes get
+        :data:`DDS_PROFILE`.
 
     Raises
     ------
@@ -553,8 +570,12 @@ def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
                 raise PlanError(f"{prefix}/{exe} is missing; run 'make setup' "
                                 '(or scripts/build.sh)')
     run_dt = ros_double(o.dt, '%.9g') if o.dt else common_dt(o.params_dir, o.param_files)
+    env = os.environ if environ is None else environ
+    profile = ('' if env.get(DDS_PROFILE_ENV)
+               else os.path.join(os.path.abspath(root), str(DDS_PROFILE)))
     return Plan(o, run_dt=run_dt, launcher=('ros2', 'run', 'ndsmc') if ros2 else (),
-                prefix=prefix, stamp=stamp or time.strftime('%Y%m%d-%H%M%S', time.gmtime()))
+                prefix=prefix, stamp=stamp or time.strftime('%Y%m%d-%H%M%S', time.gmtime()),
+                dds_profile=profile)
 
 
 # ------------------------------------------------------------------------ the CLI
