@@ -306,6 +306,47 @@ def test_command_pairing_keeps_early_commands_and_evicts_junk_first():
     assert p.pop_ready()[2] == 0.0
 
 
+def test_command_pairing_index_matches_its_commands_and_the_brute_force_input():
+    """The sorted index of the stored commands (a step looks up the newest and drops the
+    oldest in O(log n)) is the dict's stamps in order after every operation, and the
+    no-echo input of each step is the one computed from all stored commands, over
+    seeded sequences with late, duplicate, far-future commands and evictions."""
+    rng = np.random.default_rng(7)
+    for case in range(40):
+        tau = float(rng.choice([0.005, 0.03, 0.2]))
+        p = inputs.CommandPairing('real_time', max_pending=int(rng.choice([5, 50, 10000])),
+                                  no_echo_latency=tau)
+        k, checked = 0, 0
+        for _ in range(600):
+            op = rng.random()
+            if op < 0.45:      # a command: mostly the next one, some late, some repeated
+                s = 0.01 * max(k - int(rng.integers(0, 8)), 0)
+                if rng.random() < 0.03:
+                    s = float(rng.choice([1e12, 1e300, -5.0]))
+                p.add_command(s, float(rng.normal()))
+            elif op < 0.8:
+                k += 1
+                p.add_state(0.01 * k, [0.0, 0.0])
+            else:
+                t0 = p.prev_t
+                want = None
+                if p.pending and t0 is not None:
+                    t = p.pending[0][0]
+                    want = inputs.assumed_input(
+                        sorted(c for c in p.commands.items() if c[0] + tau < t), tau, t0, t)
+                got = p.pop_ready()
+                if got is not None:
+                    if want is not None and not p.echoing:
+                        assert (got[2], p.v_mean) == want, (case, got[0])
+                        checked += 1
+                    before = dict(p.commands)
+                    p.commit(got[0], got[2])
+                    assert p.commands == {s: v for s, v in before.items()
+                                          if not s < got[0] - p.keep_s}, case
+            assert p._keys == sorted(p.commands), case
+        assert checked > 0, case
+
+
 def test_command_pairing_takes_the_command_the_plant_held():
     """plant_sim's /plant/timing names the command it held over a step: the observer
     integrates with it, not with the one stamped for that step (late at the plant)."""

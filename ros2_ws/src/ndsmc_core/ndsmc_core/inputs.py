@@ -30,6 +30,7 @@ the message's ``t`` (element 0, seconds of the plant's clock).
 
 from __future__ import annotations
 
+import bisect
 from collections import OrderedDict
 import math
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
@@ -512,6 +513,10 @@ class CommandPairing:
         """Forget pending states, commands and the previous stamp (a reset)."""
         self.pending: List[Tuple[float, np.ndarray]] = []
         self.commands: 'OrderedDict[float, float]' = OrderedDict()
+        # the stamps of ``commands`` in ascending order: a step looks at the few newest
+        # and drops the few oldest, in O(log n), of the keep_s s of commands it keeps
+        # (1000 at 1 kHz)
+        self._keys: List[float] = []
         self.applied: 'OrderedDict[float, float]' = OrderedDict()
         self.prev_t: Optional[float] = None
         self.last_v: Optional[float] = None
@@ -539,13 +544,17 @@ class CommandPairing:
         """Store the command stamped t; False if older than the last step by ``keep_s``."""
         if self.prev_t is not None and t < self.prev_t - self.keep_s:
             return False   # the input of an interval long integrated
+        if t not in self.commands:
+            bisect.insort(self._keys, t)
         self.commands[t] = float(v)
         while len(self.commands) > self.max_pending:
-            far = max(self.commands)
+            far = self._keys[-1]
             if self._newest is not None and far > self._newest:
                 del self.commands[far]
+                self._keys.pop()
             else:
-                self.commands.popitem(last=False)
+                first = self.commands.popitem(last=False)[0]
+                del self._keys[bisect.bisect_left(self._keys, first)]
             self.commands_evicted += 1
         return True
 
@@ -580,11 +589,11 @@ class CommandPairing:
         if v is not None:
             return v
         if self.sync == 'real_time' and newer_state_waiting:
-            older = [s for s in self.commands if s <= prev_t]
+            older = bisect.bisect_right(self._keys, prev_t)   # the stamps <= prev_t
             self.late_commands += 1
             self.last_late = True
             if older:
-                return self.commands[max(older)]
+                return self.commands[self._keys[older - 1]]
             return 0.0 if self.last_v is None else self.last_v
         return None
 
@@ -602,10 +611,9 @@ class CommandPairing:
             if v_prev is None:
                 return None
             if self.no_echo_latency > 0.0 and not self.echoing:
-                tau = self.no_echo_latency
                 v_prev, self.v_mean = assumed_input(
-                    sorted(c for c in self.commands.items() if c[0] + tau < t),
-                    tau, self.prev_t, t)
+                    self._held_between(self.prev_t, t), self.no_echo_latency,
+                    self.prev_t, t)
                 self.pending.pop(0)
                 return t, x, v_prev
             onset = self._onset.get(self.prev_t)
@@ -615,6 +623,15 @@ class CommandPairing:
                 self.v_mean = (a * self.last_v + (h - a) * v_prev) / h
         self.pending.pop(0)
         return t, x, v_prev
+
+    def _held_between(self, t0: float, t1: float) -> List[Tuple[float, float]]:
+        """The commands (s, v) in stamp order that :func:`assumed_input` needs for
+        [t0, t1]: those held from before t1 (s + tau < t1), from the last one held by t0
+        on (an earlier one is overridden by it before t0)."""
+        tau, keys = self.no_echo_latency, self._keys
+        end = bisect.bisect_left(keys, True, key=lambda s: s + tau >= t1)
+        start = max(bisect.bisect_left(keys, True, key=lambda s: s + tau > t0) - 1, 0)
+        return [(s, self.commands[s]) for s in keys[start:end]]
 
     @property
     def echoing(self) -> bool:
@@ -627,8 +644,10 @@ class CommandPairing:
         self.prev_t = t
         if v_prev is not None:
             self.last_v = v_prev
-        for s in [s for s in self.commands if s < t - self.keep_s]:
+        gone = bisect.bisect_left(self._keys, t - self.keep_s)   # the stamps < t - keep_s
+        for s in self._keys[:gone]:
             del self.commands[s]
+        del self._keys[:gone]
         for s in [s for s in self.applied if s < t]:
             del self.applied[s]
             self._onset.pop(s, None)
