@@ -212,8 +212,10 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     assert events[0]['signal'] == 'SIGKILL'
     bag = bags / 'resp'
     n = 3000
-    from bag_helpers import rosbags_stamps
+    from bag_helpers import rosbags_logged_stamps, rosbags_stamps
     state_t = np.array(rosbags_stamps(bag, topics.STATE.topic))
+    # the recorder's log time of a state minus its stamp: the log time on the loop's clock
+    offset = np.median([ns / 1e9 - t for ns, t in rosbags_logged_stamps(bag, topics.STATE.topic)])
     assert state_t.size == n and np.allclose(np.diff(state_t), 0.01)   # every state
     t_first = killed['controller'][1]
     for topic, exe in ((topics.COMMAND.topic, 'controller'),
@@ -232,9 +234,14 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         assert got.mean() >= 0.95, (topic, end[~got])
         tail = t[t >= 26.0]
         assert tail.size and np.diff(tail).max() <= 0.05 + 1e-9, (topic, np.diff(tail).max())
+        # The silence is in arrival time (the recorder's log time on the loop's clock),
+        # not in stamps: a restarted node first answers the states that reached it late,
+        # the backlog its input's writer sent once the two had matched, so its stamps
+        # can close over the outage that its arrivals show.
+        arrived = np.array([ns for ns, _ in rosbags_logged_stamps(bag, topic)]) / 1e9
+        arrived -= offset
+        holes = arrived[:-1][np.diff(arrived) > 0.3]
         t_kill = killed[exe][1]
-        d = np.diff(t)
-        holes = t[:-1][d > 0.3]
         assert np.any(np.abs(holes - t_kill) < 1.5), (topic, holes, t_kill)
     metrics = graph_util.metrics(bag)
     assert metrics['messages_rejected'] == {}
