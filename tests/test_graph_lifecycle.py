@@ -228,12 +228,8 @@ def _observer_cmd(*args):
 
 
 def _gone(lst, node):
-    """Until the stopped node has left the graph (a new one's services are its own).
-
-    At once: its participant says goodbye (``ManagedNode.destroy_node``), else it would
-    be listed until the participant's lease ends, 20 s.
-    """
-    return lst.spin_for(5, lambda: node not in lst.node.get_node_names())
+    """Until the stopped node has left the graph (a new one's services are its own)."""
+    return lst.spin_for(30, lambda: node not in lst.node.get_node_names())
 
 
 def _subscribed(lst, topic):

@@ -537,20 +537,6 @@ class ManagedNode(LifecycleNode):
         if autostart_:
             autostart(self)
 
-    def destroy_node(self):
-        """Destroy the node and also its lifecycle state machine, which rclpy leaves.
-
-        rclpy 7.1.6's LifecycleNode does not destroy its state machine, and the state
-        machine holds the node's handle: the node then lives on until Python's garbage
-        collection, which the nodes' ``os._exit`` never reaches, so the DDS participant
-        never says goodbye and every other process keeps the stopped node in its graph
-        until the participant's lease ends (20 s).
-        """
-        machine = getattr(self, '_state_machine', None)
-        super().destroy_node()
-        if machine is not None:
-            machine.destroy_when_not_in_use()
-
     def _own(self, kind: str, entity):
         """Register an entity (``lpub``, ``pub``, ``sub``, ``timer``, ``client``) for release."""
         self._entities.append((kind, entity))
