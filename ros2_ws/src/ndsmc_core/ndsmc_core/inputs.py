@@ -625,9 +625,11 @@ class CommandPairing:
         return t, x, v_prev
 
     def _held_between(self, t0: float, t1: float) -> List[Tuple[float, float]]:
-        """The commands (s, v) in stamp order that :func:`assumed_input` needs for
-        [t0, t1]: those held from before t1 (s + tau < t1), from the last one held by t0
-        on (an earlier one is overridden by it before t0)."""
+        """Return the commands (s, v) that :func:`assumed_input` needs for [t0, t1].
+
+        In stamp order: those held from before t1 (s + tau < t1), from the last one
+        held by t0 on (an earlier one is overridden by it before t0).
+        """
         tau, keys = self.no_echo_latency, self._keys
         end = bisect.bisect_left(keys, True, key=lambda s: s + tau >= t1)
         start = max(bisect.bisect_left(keys, True, key=lambda s: s + tau > t0) - 1, 0)
