@@ -1,8 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  The Fast DDS profile of the nodes that scripts/run_loop.sh starts (it exports
-  FASTRTPS_DEFAULT_PROFILES_FILE with this file unless that variable is set already:
-  a profile of your own is kept, and then these settings are not applied).
+  The Fast DDS profile of the nodes that scripts/run_loop.sh starts to respawn (it
+  exports FASTRTPS_DEFAULT_PROFILES_FILE with this file unless that variable is set
+  already: a profile of your own is kept, and then these settings are not applied).
 
   What it changes from Fast DDS's defaults, and why: a node that comes back after a
   crash (run_loop.sh respawn, or a hardware driver restarted by hand) is found by the
@@ -17,8 +17,9 @@
     at most 10 s.
 
   The loop's messages, QoS and topics are not affected; the extra traffic is a few
-  small discovery and heartbeat packets a second per process. Measured in
-  docs/notes/respawn-discovery-2026-12.md; docs/nodes.md, "Respawn".
+  small discovery and heartbeat packets a second per process and writer. At 1 kHz
+  that costs deadline misses, so run_loop gives this file only with respawn.
+  Measured in docs/notes/respawn-discovery-2026-12.md; docs/nodes.md, "Respawn".
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="ndsmc_participant" is_default_profile="true">

@@ -384,11 +384,15 @@ def test_plan_from_argv_checks_the_files_and_the_executables(tmp_path):
     assert runplan.plan_from_argv(['--help'], str(tmp_path)) is None
 
 
-def test_the_nodes_get_the_projects_fast_dds_profile_unless_the_caller_names_one():
-    argv = ['--params-dir', str(CONFIG)]
+def test_with_respawn_the_nodes_get_the_projects_fast_dds_profile_unless_the_caller_names_one():
+    argv = ['--params-dir', str(CONFIG), '--respawn']
     p = runplan.plan_from_argv(argv, str(ROOT), ros2=True, stamp='x', environ={})
     assert p.env()[runplan.DDS_PROFILE_ENV] == str(ROOT / 'config' / 'fastdds.xml')
     assert 'export FASTRTPS_DEFAULT_PROFILES_FILE=' in runplan.shell_text(p)
+    # without --respawn Fast DDS's defaults (the profile's traffic costs misses at 1 kHz)
+    p = runplan.plan_from_argv(argv[:-1], str(ROOT), ros2=True, stamp='x', environ={})
+    assert runplan.DDS_PROFILE_ENV not in p.env()
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in runplan.shell_text(p)
     own = {runplan.DDS_PROFILE_ENV: '/my/profile.xml'}
     p = runplan.plan_from_argv(argv, str(ROOT), ros2=True, stamp='x', environ=own)
     assert runplan.DDS_PROFILE_ENV not in p.env()     # the caller's is inherited, kept

@@ -53,7 +53,8 @@ PREFIX = pathlib.PurePosixPath('ros2_ws/install/ndsmc/lib/ndsmc')
 #: The variable that names Fast DDS's XML profiles file (Fast DDS 2.x, the pinned rmw).
 DDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 #: The project's Fast DDS profile, relative to the repository (config/fastdds.xml says
-#: what it sets and why): run_loop's nodes get it unless the caller names one.
+#: what it sets and why): run_loop's nodes get it with --respawn, unless the caller
+#: names one (its periodic traffic costs deadline misses at 1 kHz).
 DDS_PROFILE = pathlib.PurePosixPath('config/fastdds.xml')
 
 
@@ -546,8 +547,8 @@ def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
         The UTC time for the default bag name; now without it.
     environ : dict, optional
         The caller's environment (``os.environ`` without it): a Fast DDS profiles file
-        named there (:data:`DDS_PROFILE_ENV`) is kept, else the nodes get
-        :data:`DDS_PROFILE`.
+        named there (:data:`DDS_PROFILE_ENV`) is kept, else with ``--respawn`` the
+        nodes get :data:`DDS_PROFILE`.
 
     Raises
     ------
@@ -571,7 +572,7 @@ def plan_from_argv(argv: Sequence[str], root: str, ros2: bool = False,
                                 '(or scripts/build.sh)')
     run_dt = ros_double(o.dt, '%.9g') if o.dt else common_dt(o.params_dir, o.param_files)
     env = os.environ if environ is None else environ
-    profile = ('' if env.get(DDS_PROFILE_ENV)
+    profile = ('' if env.get(DDS_PROFILE_ENV) or not o.respawn
                else os.path.join(os.path.abspath(root), str(DDS_PROFILE)))
     return Plan(o, run_dt=run_dt, launcher=('ros2', 'run', 'ndsmc') if ros2 else (),
                 prefix=prefix, stamp=stamp or time.strftime('%Y%m%d-%H%M%S', time.gmtime()),
