@@ -31,7 +31,7 @@ import pytest
 import graph_util
 import rosgraph
 from ndsmc import messages
-from ndsmc_core import topics
+from ndsmc_core import runplan, topics
 
 pytestmark = [pytest.mark.graph]
 
@@ -228,8 +228,20 @@ def _observer_cmd(*args):
 
 
 def _gone(lst, node):
-    """Until the stopped node has left the graph (a new one's services are its own)."""
+    """Until the stopped node has left the graph (a new one's services are its own).
+
+    A stopped managed node is listed until its participant's lease ends (docs/nodes.md):
+    20 s by default, 10 s for a node started with the project's Fast DDS profile
+    (:func:`_short_lease_env`).
+    """
     return lst.spin_for(30, lambda: node not in lst.node.get_node_names())
+
+
+def _short_lease_env(ros_domain):
+    """A node's environment with config/fastdds.xml, as docs/nodes.md tells a user who
+    starts a node by hand: its lease, so the wait in :func:`_gone`, is 10 s."""
+    return rosgraph.ros_env(ros_domain, **{
+        runplan.DDS_PROFILE_ENV: str(graph_util.ROOT / runplan.DDS_PROFILE)})
 
 
 def _subscribed(lst, topic):
@@ -239,7 +251,7 @@ def _subscribed(lst, topic):
 def test_observer_configure_with_a_bad_parameter_fails_and_publishes_nothing(
         obs_listener, ros_domain, tmp_path):
     lst = obs_listener
-    env = rosgraph.ros_env(ros_domain)
+    env = _short_lease_env(ros_domain)
     cmd = _observer_cmd('-p', 'neural_observer:Q:=[20.0, -30.0]')
     with graph_util.Spawned(cmd, env, tmp_path, 'obs_bad') as sp:
         mgr = _Manager(lst, 'neural_observer')
@@ -325,7 +337,7 @@ def _states(lst):
 def test_plant_configure_with_a_bad_parameter_fails_and_publishes_nothing(
         plant_listener, ros_domain, tmp_path):
     lst = plant_listener
-    env = rosgraph.ros_env(ros_domain)
+    env = _short_lease_env(ros_domain)
     with graph_util.Spawned(_plant_cmd(lst, '-p', 'plant_sim:x0:=[1.0]'), env, tmp_path,
                             'plant_bad') as sp:
         mgr = _Manager(lst, 'plant_sim')
