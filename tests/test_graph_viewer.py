@@ -139,12 +139,15 @@ def test_client_receives_named_fields_with_the_values_of_the_run(ros_domain, tmp
 def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
     env = rosgraph.ros_env(ros_domain)
     # every message is sent (a high rate), to a client whose receive buffer is tiny: a
-    # 30 s run is 21000 messages, some MB, more than the socket buffers and the server's
-    # queue for the client hold
+    # 20 s run at dt = 5 ms is 4000 steps of 7 topics (the viewer sent 25600 messages).
+    # The socket buffers (the sender's grows to 4 MB, net.ipv4.tcp_wmem) and the
+    # server's queue for the client (1024 messages) held 19300-20700 of them: a 30 s run
+    # at 10 ms (19400 sent) had about a hundred dropped, and now and then none
     sp, port = _start_viewer(env, tmp_path / 'viewer', '-p', 'max_rate_hz:=1000.0')
     results = []
     run = threading.Thread(target=lambda: results.append(graph_util.run_loop(
-        ros_domain, tmp_path, 'stalled', '--duration', '30', '--timing', 'lockstep')))
+        ros_domain, tmp_path, 'stalled', '--duration', '20', '--dt', '0.005',
+        '--timing', 'lockstep')))
     try:
         client = foxglove_client.FoxgloveClient('127.0.0.1', port, rcvbuf=4096)
         reader = _Reader(client)
@@ -178,7 +181,7 @@ def test_a_client_that_never_reads_does_not_stop_the_loop(ros_domain, tmp_path):
     res = results[0]
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     m = graph_util.metrics(tmp_path / 'stalled')
-    assert m['samples'] == 3000
+    assert m['samples'] == 4000
     assert m['messages_recorded'] == m['messages_expected']
     err = sp.err_path.read_text()
     assert alive and rc == 0, err[-3000:]
