@@ -169,10 +169,15 @@ def test_a_child_that_exited_unreaped_is_not_a_node_and_breaks_no_listing():
     child.wait()
 
 
+# 24 s: the observer, killed at 9 s, is back by about 12 s (outages of 2-3 s); the loop
+# has 8 s to re-converge before the last 4 s, over which it is judged.
+RESPAWN_RUN_S = 24.0
+
+
 @pytest.mark.slow
 @graph_util.real_time()
 def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_domain):
-    """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 30 s real-time
+    """SIGKILL the controller at t ~ 4 s and the observer at t ~ 9 s of a 24 s real-time
     --respawn run: each comes back and rejoins the running loop, the run succeeds, the
     bag holds every message of the topics nobody killed, the killed node's output stops
     and resumes, and the analysis marks both outages."""
@@ -182,7 +187,7 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     env = rosgraph.ros_env(ros_domain)
     bags = tmp_path / 'bags'
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'real_time',
-           '--duration', '30', '--respawn', '--respawn-delay', '0.5', '--domain-id',
+           '--duration', str(RESPAWN_RUN_S), '--respawn', '--respawn-delay', '0.5', '--domain-id',
            str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp', *graph_util.NO_FIGURES]
     plant_log = bags / 'resp.logs' / 'plant_sim.log'
     killed = {}
@@ -211,7 +216,8 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         ('neural_observer', 'died'), ('neural_observer', 'restarted')]
     assert events[0]['signal'] == 'SIGKILL'
     bag = bags / 'resp'
-    n = 3000
+    n = round(RESPAWN_RUN_S / 0.01)
+    tail_from = RESPAWN_RUN_S - 4.0       # the last 4 s
     from bag_helpers import rosbags_logged_stamps, rosbags_stamps
     state_t = np.array(rosbags_stamps(bag, topics.STATE.topic))
     # the recorder's log time of a state minus its stamp: the log time on the loop's clock
@@ -229,10 +235,10 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         # The stream is back over the last 4 s. Not one answer per state: in real time
         # a late estimate leaves a state unpaired now and then (counted as unmatched,
         # seen 3 of 400 on a quiet machine), which is the controller's choice, not a loss.
-        end = state_t[state_t >= 26.0]
+        end = state_t[state_t >= tail_from]
         got = np.isin(np.round(end, 6), np.round(t, 6))
         assert got.mean() >= 0.95, (topic, end[~got])
-        tail = t[t >= 26.0]
+        tail = t[t >= tail_from]
         assert tail.size and np.diff(tail).max() <= 0.05 + 1e-9, (topic, np.diff(tail).max())
         # The silence is in arrival time (the recorder's log time on the loop's clock),
         # not in stamps: a restarted node first answers the states that reached it late,
@@ -270,8 +276,9 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     # late and starts at the measured state (max_interval_s rule), which is what makes
     # this hold: from xhat0 it was lost in about half the runs.
     with graph_util.judged_in_real_time(bag):
-        assert np.median(y[st >= 26.0]) <= 0.01 and y[st >= 26.0].max() <= 0.1, \
-            (float(np.median(y[st >= 26.0])), float(y[st >= 26.0].max()))
+        back = y[st >= tail_from]
+        assert np.median(back) <= 0.01 and back.max() <= 0.1, \
+            (float(np.median(back)), float(back.max()))
 
 
 def test_param_overrides_are_stored_in_the_bag_and_used_by_its_analysis(tmp_path,
