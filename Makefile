@@ -43,10 +43,10 @@ browser:
 run: setup
 	bash scripts/run_loop.sh --mode $(MODE) --duration $(DURATION) --timing $(TIMING)
 
-# Every tier (tests/conftest.py): what CI runs, in three stages (scripts/test_stages.sh):
-# the core and ros tiers on one worker per core (pytest-xdist), the graph and tools tiers
-# on two per core, then the real-time runs one at a time (they need the machine to
-# themselves). The 25 slowest tests of each stage are listed.
+# Every tier (tests/conftest.py): what CI runs, in two stages (scripts/test_stages.sh):
+# the real-time runs one at a time, beside them the core and tools tiers on one worker
+# per core (pytest-xdist) at idle priority; then the ros and graph tiers on two workers
+# per core. The 25 slowest tests of each run are listed.
 test: setup browser
 	bash scripts/test_stages.sh --durations=25
 

@@ -54,18 +54,19 @@ def tier_of(item) -> str:
 def pytest_configure(config):
     for name in TIERS[:2] + TIERS[3:]:     # `graph` is registered in pytest.ini
         config.addinivalue_line('markers', f'{name}: a test of the {name} tier (conftest.py)')
-    config.addinivalue_line('markers', 'serial: run with the machine to itself, after the '
-                            'parallel stages (conftest.py, stages)')
+    config.addinivalue_line('markers', 'serial: run one at a time, with nothing beside it '
+                            'but idle-priority work (conftest.py, stages)')
 
 
 # ---------------------------------------------------------------------------------------
-# Stages (scripts/test_stages.sh, what `make test` runs): the core and ros tiers on one
-# worker per core; the graph and tools tiers on two workers per core, since a graph test
-# mostly waits on its node processes and on DDS; then the `serial` tests one at a time.
+# Stages (scripts/test_stages.sh, what `make test` runs): the `serial` tests one at a
+# time, and beside them the core and tools tiers on one worker per core at idle priority
+# (they take only the CPU the real-time runs leave); then the ros and graph tiers on two
+# workers per core, since a graph test mostly waits on its node processes and on DDS.
 #   shared    the tests that take a module-scoped fixture of their module share one
 #             worker (xdist_group: the fixture's runs are made once, not once per worker)
 #   serial    a real-time test, and every test that shares a fixture with one (its runs
-#             are real-time runs): they need the machine to themselves
+#             are real-time runs): they need the CPU when they ask for it
 def shared_fixture(item):
     """``module::fixture`` for the module-scoped fixture of its own module that the test
     takes, or None."""
