@@ -7,7 +7,7 @@
 # SELECTION (a pytest -m expression, default: every test) narrows every stage:
 #   1. the serial tests (the real-time runs) one at a time at normal priority, and beside
 #      them the core and tools tiers, one worker per core at idle priority (SCHED_IDLE,
-#      `chrt -i 0`; `nice -n 19` where chrt is missing): those tests use only the CPU the
+#      `chrt -i 0`; `nice -n 19` where chrt is missing or refused): those tests use only the CPU the
 #      real-time runs leave, and they have no wall-clock wait that starving could break
 #   2. the ros and graph tiers, two workers per core (a graph test mostly waits on its
 #      node processes and on DDS); the tests that share a module's fixture on one worker
@@ -19,7 +19,7 @@ sel=''
 if [ $# -gt 0 ] && [ "${1:0:1}" != - ]; then sel="$1"; shift; fi
 and() { if [ -n "$sel" ]; then echo "($sel) and ($1)"; else echo "$1"; fi; }
 cores="$(nproc)"
-if command -v chrt >/dev/null 2>&1; then idle=(chrt -i 0); else idle=(nice -n 19); fi
+if chrt -i 0 true 2>/dev/null; then idle=(chrt -i 0); else idle=(nice -n 19); fi
 ok() { [ "$1" = 0 ] || [ "$1" = 5 ]; }      # 5: no test selected
 prio=()
 run() {   # NAME EXPR [PYTEST ARGS]: one pytest run (prefixed by ${prio[@]}); its status
