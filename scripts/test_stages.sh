@@ -7,8 +7,9 @@
 # SELECTION (a pytest -m expression, default: every test) narrows every stage:
 #   1. the serial tests (the real-time runs) one at a time at normal priority, and beside
 #      them the core and tools tiers, one worker per core at idle priority (SCHED_IDLE,
-#      `chrt -i 0`; `nice -n 19` where chrt is missing or refused): those tests use only the CPU the
-#      real-time runs leave, and they have no wall-clock wait that starving could break
+#      `chrt -i 0`; `nice -n 19` where chrt is missing or refused): those tests use
+#      only the CPU the real-time runs leave, and they have no wall-clock wait that
+#      starving could break
 #   2. the ros and graph tiers, two workers per core (a graph test mostly waits on its
 #      node processes and on DDS); the tests that share a module's fixture on one worker
 # Stage 1 shows the serial run as it goes and the other run's output once both ended. A
