@@ -183,12 +183,13 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
     and resumes, and the analysis marks both outages."""
     import json as _json
     import numpy as np
-    from ndsmc_core import topics
+    from ndsmc_core import params, topics
     env = rosgraph.ros_env(ros_domain)
     bags = tmp_path / 'bags'
     cmd = ['bash', str(graph_util.RUN_LOOP), '--mode', 'dsmc', '--timing', 'real_time',
-           '--duration', str(RESPAWN_RUN_S), '--respawn', '--respawn-delay', '0.5', '--domain-id',
-           str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp', *graph_util.NO_FIGURES]
+           '--duration', str(RESPAWN_RUN_S), '--respawn', '--respawn-delay', '0.5',
+           '--domain-id', str(ros_domain), '--bags-dir', str(bags), '--bag', 'resp',
+           *graph_util.NO_FIGURES]
     plant_log = bags / 'resp.logs' / 'plant_sim.log'
     killed = {}
     with graph_util.Spawned(cmd, env, tmp_path / 'test_logs', 'run_loop') as sp:
@@ -216,13 +217,13 @@ def test_respawn_restarts_killed_nodes_and_the_loop_reconverges(tmp_path, ros_do
         ('neural_observer', 'died'), ('neural_observer', 'restarted')]
     assert events[0]['signal'] == 'SIGKILL'
     bag = bags / 'resp'
-    n = round(RESPAWN_RUN_S / 0.01)
+    n = round(RESPAWN_RUN_S / params.DT)
     tail_from = RESPAWN_RUN_S - 4.0       # the last 4 s
     from bag_helpers import rosbags_logged_stamps, rosbags_stamps
     state_t = np.array(rosbags_stamps(bag, topics.STATE.topic))
     # the recorder's log time of a state minus its stamp: the log time on the loop's clock
     offset = np.median([ns / 1e9 - t for ns, t in rosbags_logged_stamps(bag, topics.STATE.topic)])
-    assert state_t.size == n and np.allclose(np.diff(state_t), 0.01)   # every state
+    assert state_t.size == n and np.allclose(np.diff(state_t), params.DT)   # every state
     t_first = killed['controller'][1]
     for topic, exe in ((topics.COMMAND.topic, 'controller'),
                        (topics.ESTIMATE.topic, 'neural_observer')):
