@@ -44,6 +44,7 @@ import threading
 import time
 from typing import Dict, List
 
+from ndsmc_core.params import MODES
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -51,7 +52,6 @@ sys.path.insert(0, str(ROOT / 'tests'))
 
 import rosgraph  # noqa: E402
 
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
 TIMINGS = ('real_time', 'lockstep')
 #: run_loop.sh stops with SIGINT; launch, systemd and docker stop with SIGTERM.
 SIGNALS = ('SIGINT', 'SIGTERM')

@@ -17,10 +17,11 @@ import pathlib
 import subprocess
 import sys
 
+from ndsmc_core.params import MODES
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CONFIG = [str(ROOT / 'config' / f'{n}.yaml')
           for n in ('common', 'plant_sim', 'neural_observer', 'controller')]
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
 
 
 def sweep(model: str, extra, grid: str, duration: float, out: pathlib.Path):

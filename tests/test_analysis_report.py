@@ -23,7 +23,7 @@ from ndsmc_analysis.figures import PAPER_FIGURE_MAP, figures_for
 from ndsmc_analysis.signals import read_run
 from ndsmc_core import loop, metrics, params, topics
 
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
+MODES = params.MODES
 DT = 0.01
 STEP_TOPICS = 7  # state, uncertainty, estimate, weights, command, internals, timing
 

@@ -44,7 +44,7 @@ def test_writes_metrics_and_exact_samples(tmp_path, capsys):
 def test_mode_all_writes_three_and_a_table(tmp_path, capsys):
     assert cli.main(['--mode', 'all', '--duration', '1', '--out', str(tmp_path)]) == 0
     text = capsys.readouterr().out
-    for mode in ('smc', 'dsmc', 'dsmc_ltro'):
+    for mode in params.MODES:
         assert (tmp_path / mode / 'metrics.json').is_file()
         assert (tmp_path / mode / 'samples.csv').is_file()
         assert f'ndsmc-sim {mode}:' in text

@@ -273,7 +273,7 @@ def test_controller_nonfinite_raises():
         ctrl.step(0.0, [0.0, 0.0], est)
 
 
-@pytest.mark.parametrize('mode', ['smc', 'dsmc', 'dsmc_ltro'])
+@pytest.mark.parametrize('mode', params.MODES)
 def test_refused_step_loses_nothing_that_was_good(mode):
     # A bad input (NaN state, repeated stamp) is refused and leaves observer and
     # controller as after the last good step: the run continues exactly as if the bad

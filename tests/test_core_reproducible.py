@@ -173,7 +173,7 @@ def _run_digest(mode, duration=2.0):
     return hashlib.sha256(data.tobytes()).hexdigest(), float(sig['x1'][-1]).hex()
 
 
-@pytest.mark.parametrize('mode', ['smc', 'dsmc', 'dsmc_ltro'])
+@pytest.mark.parametrize('mode', params.MODES)
 def test_a_short_run_of_each_mode_equals_the_golden_bits(mode):
     assert _run_digest(mode) == GOLDEN_RUNS[mode]
 
@@ -206,7 +206,7 @@ def _forbid(monkeypatch):
         monkeypatch.setattr(control, name, trap(f'control.{name}'))
 
 
-@pytest.mark.parametrize('mode', ['smc', 'dsmc', 'dsmc_ltro'])
+@pytest.mark.parametrize('mode', params.MODES)
 @pytest.mark.parametrize('law,injection', [('lyapunov', 0.0), ('lyapunov', 2.0),
                                            ('paper', 0.0)])
 def test_configuring_and_stepping_calls_no_blas_or_lapack(monkeypatch, mode, law,

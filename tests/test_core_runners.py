@@ -54,7 +54,7 @@ def _feed_observer(r, t, x, v_prev_stamp=None, v=0.0, received=None):
 
 # ---------------------------------------------------------------- simulated graph
 
-@pytest.mark.parametrize('mode', ['smc', 'dsmc', 'dsmc_ltro'])
+@pytest.mark.parametrize('mode', params.MODES)
 def test_the_simulated_lockstep_graph_equals_ndsmc_sim(mode):
     cp = params.ControllerParams(mode=mode)
     got = simgraph.Graph(controller=cp).run(300)

@@ -13,11 +13,11 @@ import pytest
 
 import graph_util
 import rosgraph
+from ndsmc_core.params import MODES
 from test_reference_bags import assert_records_the_reference_bag
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
 THRESHOLDS = {  # metrics.md, paper settings
     'smc': {'y_tail_max': 0.01, 's1_tail_max': 0.02, 's2_tail_max': 0.02},
     'dsmc': {'y_tail_max': 0.01, 's1_tail_max': 0.02, 's2_tail_max': 0.02, 'v_tail_tv': 60},

@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 from ndsmc_analysis.signals import read_run
 from ndsmc_core import topics
+from ndsmc_core.params import MODES
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / 'bags' / 'reference'
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
 # Columns of /plant/timing that are wall-clock readings, different in every run.
 WALL_CLOCK = {'state_pub_wall', 'command_arrival_wall'}
 

@@ -31,12 +31,12 @@ import warnings as _warnings
 from ndsmc_bag import bagread
 from ndsmc_bag.bagread import BagError, MSGTYPE, recorded_params, REJECT_REASONS, TopicData
 from ndsmc_core import metrics as core_metrics, topics
+from ndsmc_core.params import MODES
 import numpy as np
 
 __all__ = ['BagError', 'TopicData', 'Run', 'read_run', 'STEP_TOPICS', 'MSGTYPE',
            'timing_from_log_times', 'MODES', 'REJECT_REASONS']
 
-MODES = ('smc', 'dsmc', 'dsmc_ltro')
 
 #: Topics published once per control step, in graph order; their fields make ``signals``.
 STEP_TOPICS = (topics.STATE.topic, topics.UNCERTAINTY.topic, topics.ESTIMATE.topic,

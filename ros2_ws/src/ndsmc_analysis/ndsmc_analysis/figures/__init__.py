@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, Tuple
 
+from ndsmc_core.params import MODES
+
 from . import estimation, inputs, plant, sliding, states, timing
 
 __all__ = ['FigureSpec', 'FIGURES', 'PAPER_FIGURE_MAP', 'figures_for']
@@ -59,10 +61,9 @@ class FigureSpec:
 
 
 def _per_mode(*numbers):
-    modes = ('smc', 'dsmc', 'dsmc_ltro')
     if len(numbers) == 3:
-        return dict(zip(modes, numbers))
-    return dict(zip(modes[1:], numbers))  # u': no SMC figure (SMC has no u' law)
+        return dict(zip(MODES, numbers))
+    return dict(zip(MODES[1:], numbers))  # u': no SMC figure (SMC has no u' law)
 
 
 FIGURES: Tuple[FigureSpec, ...] = (
